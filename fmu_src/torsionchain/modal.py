@@ -1,0 +1,161 @@
+"""Modal analysis of the chain (paper section 3, eqs 15–18).
+
+:class:`ModalModel` holds the natural frequencies ``k_m``, the mode shapes
+``h_m`` (as in the paper, first component 1, and mass-normalized), the modal
+inertias ``alpha_m``, stiffnesses ``gamma_m``, participations ``g_m``, the
+coefficients ``rho_s^(m)`` and the modal damping matrix ``beta_ms`` with a
+check of whether it is diagonal.  It also holds the complex poles of the
+damped system, exact for any damping.
+
+Convention: mode ``m`` is column ``m`` of :attr:`ModalModel.H`; ``H[s, m]`` is
+the paper's ``h_ms`` (component ``s`` of mode ``m``).
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ModalModel", "modal_analysis", "natural_frequencies", "frequency_equation"]
+
+#: relative size of an off-diagonal modal damping term that still counts as decoupled
+DECOUPLING_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class ModalModel:
+    """Modes of a :class:`~torsionchain.chain.FixedEndSystem` or :class:`~torsionchain.chain.FreeSystem`.
+
+    Attributes
+    ----------
+    system : the analysed system
+    k : ndarray (n,)
+        Natural frequencies ``k_m`` [rad/s], ascending (``k_0 = 0`` for the free system's rigid mode).
+    H : ndarray (n, n)
+        Mode shapes, column ``m`` is ``h_m`` with first component 1 (paper normalization).
+    H_mass : ndarray (n, n)
+        Mass-normalized mode shapes, ``H_mass.T @ J @ H_mass = I``.
+    alpha, gamma : ndarray (n,)
+        Modal inertia ``(J h_m)^T h_m`` [kg·m²] and stiffness ``(C h_m)^T h_m`` [N·m/rad] (eq 17).
+    g : ndarray (n,)
+        Participation ``g_m = (J 1)^T h_m`` [kg·m²] (eq 17).
+    beta : ndarray (n, n)
+        ``beta_ms = (B h_m)^T h_s`` [N·m·s/rad] (eq 17).
+    decoupled : bool
+        True if ``beta`` is diagonal to :data:`DECOUPLING_RTOL` (eq 18 then holds exactly).
+    poles : ndarray (2n,) complex
+        Eigenvalues of the damped first-order system, exact for any damping.
+    orthogonality_error : float
+        Largest off-diagonal term of ``H^T J H`` and ``H^T C H``, relative to the diagonal.
+    """
+
+    system: object
+    k: np.ndarray
+    H: np.ndarray
+    H_mass: np.ndarray
+    alpha: np.ndarray
+    gamma: np.ndarray
+    g: np.ndarray
+    beta: np.ndarray
+    decoupled: bool
+    poles: np.ndarray
+    orthogonality_error: float
+    coupling: float
+
+    @property
+    def n_modes(self) -> int:
+        return self.k.size
+
+    @property
+    def natural_frequencies(self) -> np.ndarray:
+        """``k_m`` [rad/s]."""
+        return self.k
+
+    @property
+    def rho(self) -> np.ndarray:
+        """``rho[s, m] = g_m h_ms / gamma_m`` [s²] (eq 25); NaN for a rigid-body mode."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(self.gamma > 0, self.H * self.g / self.gamma, np.nan)
+
+    @property
+    def zeta(self) -> np.ndarray:
+        """Modal damping ratios ``beta_m / (2 sqrt(alpha_m gamma_m))`` (diagonal of beta)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.diag(self.beta) / (2.0 * np.sqrt(self.alpha * self.gamma))
+
+    @property
+    def decay(self) -> np.ndarray:
+        """Decay rates ``n_m = beta_m / (2 alpha_m)`` [1/s]."""
+        return np.diag(self.beta) / (2.0 * self.alpha)
+
+    @property
+    def periods(self) -> np.ndarray:
+        with np.errstate(divide="ignore"):
+            return 2 * np.pi / self.k
+
+
+def frequency_equation(system) -> np.ndarray:
+    """Coefficients of ``det(C - k^2 J)`` as a polynomial in ``k^2``, highest power first.
+
+    For the 3-mass fixed-end chain this is the paper's frequency equation (section 3),
+    up to its overall sign.
+    """
+    lam = np.linalg.eigvals(np.linalg.solve(system.M, system.K)).real
+    n = system.n_dof
+    # det(K - lam M) = det(M) prod(lam_i - lam) = (-1)^n det(M) prod(lam - lam_i)
+    return (-1) ** n * np.prod(np.diag(system.M)) * np.poly(np.sort(lam))
+
+
+def natural_frequencies(system) -> np.ndarray:
+    """Undamped natural frequencies ``k_m`` [rad/s] of a system, ascending."""
+    return modal_analysis(system).k
+
+
+def _eigh_generalized(K: np.ndarray, M_diag: np.ndarray):
+    """Solve ``K v = w^2 M v`` for diagonal ``M`` via the symmetric form ``M^-1/2 K M^-1/2``."""
+    r = 1.0 / np.sqrt(M_diag)
+    S = r[:, None] * K * r[None, :]
+    S = 0.5 * (S + S.T)
+    lam, W = np.linalg.eigh(S)
+    V = r[:, None] * W  # mass-normalized: V^T M V = I
+    return lam, V
+
+
+def modal_analysis(system) -> ModalModel:
+    """Modes of a fixed-end or free chain system (eqs 15–17)."""
+    Md = np.diag(system.M).copy()
+    K, B = system.K, system.B
+    lam, V = _eigh_generalized(K, Md)
+    scale = np.abs(lam).max()
+    lam = np.where(np.abs(lam) < 1e-12 * scale, 0.0, lam)  # rigid-body mode of the free chain
+    if np.any(lam < 0):
+        raise ValueError(f"stiffness matrix is not positive semi-definite: eigenvalue {lam.min():.3e}")
+    k = np.sqrt(lam)
+    # paper normalization: first component 1
+    first = V[0, :]
+    small = np.abs(first) < 1e-12 * np.abs(V).max(axis=0)
+    if np.any(small):
+        warnings.warn("a mode has a first component ~0; normalizing it by its largest component",
+                      RuntimeWarning, stacklevel=2)
+    pivot = np.where(small, V[np.argmax(np.abs(V), axis=0), np.arange(V.shape[1])], first)
+    H = V / pivot
+    Mm = H.T @ (Md[:, None] * H)
+    Km = H.T @ K @ H
+    alpha = np.diag(Mm).copy()
+    gamma = np.diag(Km).copy()
+    gamma = np.where(lam == 0.0, 0.0, gamma)
+    off = lambda X: np.abs(X - np.diag(np.diag(X))).max() / max(np.abs(np.diag(X)).max(), 1e-300)
+    ortho = max(off(Mm), off(Km))
+    beta = H.T @ B @ H
+    db = np.sqrt(np.abs(np.outer(np.diag(beta), np.diag(beta))))
+    offb = np.abs(beta - np.diag(np.diag(beta)))
+    bmax = np.abs(beta).max()
+    coupling = float(offb.max() / max(db.max(), 1e-300)) if bmax > 0 else 0.0
+    decoupled = bool(bmax == 0 or coupling <= DECOUPLING_RTOL)
+    g = Md @ H  # (J 1)^T h_m
+    A, _ = system.state_space()
+    poles = np.linalg.eigvals(A)
+    poles = poles[np.lexsort((poles.imag, np.abs(poles)))]
+    return ModalModel(system, k, H, V * np.sign(first)[None, :] if not np.any(small) else V, alpha,
+                      gamma, g, beta, decoupled, poles, float(ortho), coupling)

@@ -1,0 +1,342 @@
+"""Dynamic errors of the chain in closed form (paper sections 3 and 4).
+
+* :func:`static_error` — the static deformation under a constant load.
+* :func:`dynamic_compliance` — ``e_sr(j nu)`` (eq 22) by a direct solve,
+  exact for any damping; :func:`dynamic_compliance_modal` is the modal sum of
+  eq 22 itself (decoupled damping only).
+* :func:`kinematic_transfer` — ``sigma_s(j nu)`` (eq 23).
+* :func:`harmonic_error` — the steady-state error under
+  ``M3 = -M30 + M31 sin(nu t)`` (eq 24), amplitude and phase for each mass.
+* :func:`transient_error` — the error under a prescribed rotor acceleration,
+  Duhamel's integral (eq 26) in closed form for a piecewise-constant
+  acceleration, with the first-mode approximation (eq 27) and its error.
+* :func:`duhamel` — Duhamel's integral for any sampled acceleration profile
+  (exact for its piecewise-linear interpolant), vectorized with a recursive
+  filter: the batch path for long runs.
+
+The time-domain functions decompose the response into first-order complex
+modes.  With decoupled damping these are the paper's modes (eq 18, two poles
+each); otherwise they are the complex modes of the first-order system.  The
+choice is reported in the result's ``method``; decoupling is never assumed
+silently.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .modal import ModalModel, modal_analysis
+from .params import Load
+from .profiles import PiecewiseConstantAcceleration
+
+__all__ = [
+    "StaticError",
+    "HarmonicError",
+    "FrequencyResponse",
+    "TransientError",
+    "static_error",
+    "dynamic_compliance",
+    "dynamic_compliance_modal",
+    "kinematic_transfer",
+    "frequency_response",
+    "harmonic_error",
+    "transient_error",
+    "duhamel",
+    "PoleForm",
+    "pole_form",
+]
+
+
+# ----------------------------------------------------------------------------- results
+@dataclass
+class StaticError:
+    """Static deformation ``theta = C^-1 M`` and its principal coordinates ``z_m0``."""
+
+    theta: np.ndarray
+    z: np.ndarray
+
+
+@dataclass
+class HarmonicError:
+    """Steady-state error ``theta_s(t) = static_s + amplitude_s sin(nu t + phase_s)`` (eq 24).
+
+    ``z_amplitude``/``z_phase`` are the principal-coordinate terms ``z~_m`` (decoupled damping only,
+    else NaN).  Angles in rad, phases in rad.
+    """
+
+    nu: float
+    static: np.ndarray
+    amplitude: np.ndarray
+    phase: np.ndarray
+    z_static: np.ndarray
+    z_amplitude: np.ndarray
+    z_phase: np.ndarray
+    method: str
+
+    def __call__(self, t) -> np.ndarray:
+        t = np.asarray(t, float)[..., None]
+        return self.static + self.amplitude * np.sin(self.nu * t + self.phase)
+
+
+@dataclass
+class FrequencyResponse:
+    """``e[k, s, r] = e_sr(j nu_k)`` [rad/(N·m)] and ``sigma[k, s] = sigma_s(j nu_k)`` [s²]."""
+
+    nu: np.ndarray
+    e: np.ndarray
+    sigma: np.ndarray
+
+
+@dataclass
+class TransientError:
+    """Transient deformation under a prescribed rotor acceleration (eq 26).
+
+    Attributes
+    ----------
+    time : (n,)
+    theta, theta_dot : (n, dof) — the full modal sum
+    theta_first_mode : (n, dof) — eq 27, the first mode only
+    first_mode_error : (dof,) — ``max_t |theta - theta_first_mode|``
+    method : "modal" (decoupled, eq 26) or "complex-modes"
+    """
+
+    time: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    theta_first_mode: np.ndarray
+    first_mode_error: np.ndarray
+    method: str
+
+
+# ----------------------------------------------------------------------------- frequency domain
+def _dynamic_stiffness(system, nu: float) -> np.ndarray:
+    return system.K - nu**2 * system.M + 1j * nu * system.B
+
+
+def dynamic_compliance(system, nu) -> np.ndarray:
+    """``e(j nu) = (C - nu^2 J + j nu B)^-1`` (eq 22), shape ``(len(nu), n, n)``; exact for any damping."""
+    nu = np.atleast_1d(np.asarray(nu, float))
+    return np.array([np.linalg.inv(_dynamic_stiffness(system, w)) for w in nu])
+
+
+def dynamic_compliance_modal(modal: ModalModel, nu) -> np.ndarray:
+    """The modal sum of eq 22: ``e_sr = sum_m h_ms h_mr / (alpha_m p^2 + beta_m p + gamma_m)``, ``p = j nu``.
+
+    Raises ``ValueError`` if the damping does not decouple the modes.
+    """
+    if not modal.decoupled:
+        raise ValueError(f"damping couples the modes (coupling {modal.coupling:.2e}); "
+                         "eq 22 does not apply, use dynamic_compliance()")
+    nu = np.atleast_1d(np.asarray(nu, float))
+    p = 1j * nu[:, None]
+    den = modal.alpha * p**2 + np.diag(modal.beta) * p + modal.gamma  # (n_nu, modes)
+    return np.einsum("sm,rm,km->ksr", modal.H, modal.H, 1.0 / den)
+
+
+def kinematic_transfer(system, nu) -> np.ndarray:
+    """``sigma_s(j nu) = [e(j nu) J 1]_s`` (eq 23), shape ``(len(nu), n)`` [s²]."""
+    e = dynamic_compliance(system, nu)
+    return e @ np.diag(system.M)
+
+
+def frequency_response(system, nu) -> FrequencyResponse:
+    """``e_sr(j nu)`` and ``sigma_s(j nu)`` on a grid of ``nu`` [rad/s]."""
+    nu = np.atleast_1d(np.asarray(nu, float))
+    e = dynamic_compliance(system, nu)
+    return FrequencyResponse(nu, e, e @ np.diag(system.M))
+
+
+# ----------------------------------------------------------------------------- static and harmonic
+def static_error(system, M) -> StaticError:
+    """Static deformation under generalized torques ``M`` (length n): ``theta = C^-1 M``.
+
+    For the fixed-end system and ``M = (0, .., -M30)`` this is ``Delta_s`` of eq 24.
+    """
+    M = np.asarray(M, float)
+    theta = np.linalg.solve(system.K, M)
+    modal = modal_analysis(system)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (modal.H.T @ M) / modal.gamma          # z_m0 = M^T h_m / gamma_m
+    return StaticError(theta, z)
+
+
+def harmonic_error(system, load: Load, body: int | None = None) -> HarmonicError:
+    """Steady-state error under ``M_body = -M30 + M31 sin(nu t)`` (eq 24); default body = last.
+
+    The system's damping is used as it is: for the paper's positional damping build the chain
+    with ``Damping("positional", psi, nu)`` at the same ``nu``.
+    """
+    n = system.n_dof
+    r = n - 1 if body is None else body
+    e0 = np.linalg.inv(system.K)[:, r]
+    e = dynamic_compliance(system, load.nu)[0][:, r]
+    modal = modal_analysis(system)
+    static = -load.M30 * e0
+    z_static = -load.M30 * modal.H[r, :] / modal.gamma
+    if modal.decoupled:
+        p = 1j * load.nu
+        zc = load.M31 * modal.H[r, :] / (modal.alpha * p**2 + np.diag(modal.beta) * p + modal.gamma)
+        z_amp, z_ph, method = np.abs(zc), np.angle(zc), "modal"
+    else:
+        z_amp = z_ph = np.full(n, np.nan)
+        method = "direct"
+    return HarmonicError(float(load.nu), static, load.M31 * np.abs(e), np.angle(e),
+                         z_static, z_amp, z_ph, method)
+
+
+# ----------------------------------------------------------------------------- pole form
+@dataclass
+class PoleForm:
+    """First-order modal form: ``q_j' = p_j q_j + b_j u``, ``x = Re(Cx q)``, ``x' = Re(Cv q)``.
+
+    ``group[j]`` is the index of the (undamped) mode that pole ``j`` belongs to, ascending in
+    frequency; the first mode is ``group == 0``.
+    """
+
+    p: np.ndarray
+    b: np.ndarray
+    Cx: np.ndarray
+    Cv: np.ndarray
+    group: np.ndarray
+    method: str
+
+
+def pole_form(system, modal: ModalModel | None = None) -> PoleForm:
+    """Decompose a fixed-end system into first-order modes (paper modes if damping decouples)."""
+    modal = modal_analysis(system) if modal is None else modal
+    F = system.F
+    if modal.decoupled and np.all(modal.gamma > 0):
+        ps, bs, cx, cv, grp = [], [], [], [], []
+        for m in range(modal.n_modes):
+            a, bt, g = modal.alpha[m], modal.beta[m, m], modal.gamma[m]
+            disc = np.sqrt(complex(bt * bt - 4 * a * g))
+            p1, p2 = (-bt + disc) / (2 * a), (-bt - disc) / (2 * a)
+            if abs(p1 - p2) < 1e-7 * abs(p1):  # critically damped: nudge apart (rel. error ~1e-7)
+                p1, p2 = p1 * (1 + 1e-7), p2 * (1 - 1e-7)
+            w = modal.H[:, m] / (a * (p1 - p2))  # z = (q1 - q2) / (alpha (p1 - p2))
+            f = modal.H[:, m] @ F                   # Z_m = h_m^T F u
+            for pk, sgn in ((p1, 1.0), (p2, -1.0)):
+                ps.append(pk)
+                bs.append(f)
+                cx.append(sgn * w)
+                cv.append(sgn * pk * w)
+                grp.append(m)
+        return PoleForm(np.array(ps), np.array(bs, dtype=complex), np.array(cx).T, np.array(cv).T,
+                        np.array(grp), "modal")
+    A, Bu = system.state_space()
+    lam, V = np.linalg.eig(A)
+    order = np.argsort(np.abs(lam))
+    lam, V = lam[order], V[:, order]
+    n = system.n_dof
+    b = np.linalg.solve(V, Bu.astype(complex))
+    # group complex-conjugate pairs into modes by ascending |p|
+    group = np.empty(lam.size, int)
+    g, j = 0, 0
+    while j < lam.size:
+        group[j] = g
+        if j + 1 < lam.size and abs(lam[j + 1] - np.conj(lam[j])) <= 1e-9 * abs(lam[j]) and lam[j].imag != 0:
+            group[j + 1] = g
+            j += 1
+        j += 1
+        g += 1
+    return PoleForm(lam, b, V[:n, :], V[n:, :], group, "complex-modes")
+
+
+def _phi1(z):
+    """``(e^z - 1)/z`` for complex arrays, accurate near 0."""
+    z = np.asarray(z, complex)
+    out = np.empty_like(z)
+    small = np.abs(z) < 0.5
+    zs = z[small]
+    acc = np.zeros_like(zs)
+    term = np.ones_like(zs)
+    for k in range(1, 25):
+        acc += term
+        term = term * zs / (k + 1)
+    out[small] = acc
+    zb = z[~small]
+    out[~small] = np.expm1(zb) / zb
+    return out
+
+
+def _phi2(z):
+    """``(e^z - 1 - z)/z^2``, accurate near 0."""
+    z = np.asarray(z, complex)
+    out = np.empty_like(z)
+    small = np.abs(z) < 0.5
+    zs = z[small]
+    acc = np.zeros_like(zs)
+    term = np.full_like(zs, 0.5)
+    for k in range(2, 26):
+        acc += term
+        term = term * zs / (k + 1)
+    out[small] = acc
+    zb = z[~small]
+    out[~small] = (np.expm1(zb) - zb) / zb**2
+    return out
+
+
+# ----------------------------------------------------------------------------- transient
+def _combine(pf: PoleForm, q: np.ndarray, mask=None):
+    Cx, Cv = pf.Cx, pf.Cv
+    if mask is not None:
+        Cx, Cv = Cx[:, mask], Cv[:, mask]
+        q = q[:, mask]
+    return (q @ Cx.T).real, (q @ Cv.T).real
+
+
+def transient_error(system, profile: PiecewiseConstantAcceleration, time, M_N: float = 0.0) -> TransientError:
+    """Deformation of the fixed-end system under a piecewise-constant rotor acceleration (eq 26).
+
+    Exact in closed form: each jump ``Delta eps_i`` at ``t_i`` excites every first-order mode with
+    ``q_j(t) = b_j Delta eps_i (e^{p_j (t - t_i)} - 1) / p_j``.  Starts at rest.  ``M_N`` is a constant
+    generalized torque on the last mass from ``t = 0`` (the paper takes external moments as zero here).
+    """
+    t = np.asarray(time, float)
+    pf = pole_form(system)
+    q = np.zeros((t.size, pf.p.size), complex)
+    for ti, dj in zip(profile.times, profile.jumps):
+        tau = np.maximum(t - ti, 0.0)[:, None]
+        q += dj * pf.b[:, 0][None, :] * tau * _phi1(pf.p[None, :] * tau)
+    if M_N:
+        tau = np.maximum(t, 0.0)[:, None]
+        q += M_N * pf.b[:, 1][None, :] * tau * _phi1(pf.p[None, :] * tau)
+    th, thd = _combine(pf, q)
+    th1, _ = _combine(pf, q, pf.group == 0)
+    return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method)
+
+
+def duhamel(system, time, eps, M_N=None, x0=None) -> TransientError:
+    """Duhamel's integral (eq 26) for any sampled rotor acceleration ``eps`` on a uniform grid.
+
+    Exact for the piecewise-linear interpolant of the samples: each first-order mode obeys
+    ``q_{k+1} = e^{p h} q_k + b (a0 u_k + a1 u_{k+1})`` with ``a0 = h (phi1 - phi2)``, ``a1 = h phi2``,
+    run by ``scipy.signal.lfilter`` (vectorized; this is the batch path for long runs).
+    ``M_N`` is an optional sampled generalized torque on the last mass.
+    """
+    from scipy.signal import lfilter  # noqa: PLC0415  (kept out of the FMU runtime)
+
+    t = np.asarray(time, float)
+    h = float(t[1] - t[0])
+    if not np.allclose(np.diff(t), h, rtol=1e-9, atol=0):
+        raise ValueError("duhamel: time must be a uniform grid")
+    u = np.zeros((t.size, 2))
+    u[:, 0] = eps
+    if M_N is not None:
+        u[:, 1] = M_N
+    pf = pole_form(system)
+    z = pf.p * h
+    E = np.exp(z)
+    a1 = h * _phi2(z)
+    a0 = h * _phi1(z) - a1
+    f = u @ pf.b.T  # (n, poles): b_j . u_k
+    q = np.empty((t.size, pf.p.size), complex)
+    for j in range(pf.p.size):
+        bcoef = np.array([a1[j], a0[j]])
+        acoef = np.array([1.0, -E[j]])
+        zi = np.array([-a1[j] * f[0, j]])  # q_0 = 0
+        q[:, j] = lfilter(bcoef, acoef, f[:, j], zi=zi)[0]
+    th, thd = _combine(pf, q)
+    th1, _ = _combine(pf, q, pf.group == 0)
+    return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method)

@@ -1,0 +1,185 @@
+"""Exact discretization of the chain: the stepper the FMUs use.
+
+For ``x' = A x + Bu u`` with the input held constant (zero-order hold, ``"zoh"``)
+or linear (first-order hold, ``"foh"``) over a step ``h``, the state at the end of
+the step is exact (up to rounding) for any ``h``:
+
+``x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}``,
+
+from one matrix exponential of the Van Loan block matrix
+``[[A h, Bu h, 0], [0, 0, I], [0, 0, 0]]``, whose blocks are
+``Phi = e^{Ah}``, ``Gamma = int_0^h e^{A s} ds Bu`` and
+``Lambda = int_0^h e^{A s} (1 - s/h) ds Bu``;  ``G0 = Gamma - Lambda``, ``G1 = Lambda``
+for the linear hold and ``G0 = Gamma``, ``G1 = 0`` for the constant hold.
+
+The velocities are scaled by the highest uncoupled frequency before the
+exponential, so the matrix is balanced even for the stiff mesh mode
+(≈ 29 000 rad/s in the paper's example).  Only numpy is imported.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .linalg import expm
+
+__all__ = ["Discretization", "discretize", "ExactStepper", "TimeResponse", "simulate"]
+
+HOLDS = ("zoh", "foh")
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """``x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}`` for one step ``h``."""
+
+    h: float
+    hold: str
+    Phi: np.ndarray
+    G0: np.ndarray
+    G1: np.ndarray
+
+
+def _velocity_scale(A: np.ndarray) -> float:
+    n = A.shape[0] // 2
+    stiff = np.abs(np.diag(A[n:, :n]))
+    w = float(np.sqrt(stiff.max())) if stiff.size and stiff.max() > 0 else 1.0
+    return w if np.isfinite(w) and w > 0 else 1.0
+
+
+def discretize(A, Bu, h: float, hold: str = "foh") -> Discretization:
+    """Exact discretization of ``x' = A x + Bu u`` over a step ``h`` (see module docstring).
+
+    ``A`` must be a second-order system in first-order form, state ``[x, x']``.
+    """
+    if hold not in HOLDS:
+        raise ValueError(f"hold = {hold!r}: must be one of {HOLDS}")
+    h = float(h)
+    if not (np.isfinite(h) and h > 0):
+        raise ValueError(f"step size h = {h!r}: must be finite and > 0")
+    A = np.asarray(A, dtype=float)
+    Bu = np.asarray(Bu, dtype=float)
+    n2, m = Bu.shape
+    n = n2 // 2
+    w = _velocity_scale(A)
+    s = np.concatenate([np.ones(n), np.full(n, 1.0 / w)])  # z = S x, velocities / w
+    As = s[:, None] * A / s[None, :]
+    Bs = s[:, None] * Bu
+    big = np.zeros((n2 + 2 * m, n2 + 2 * m))
+    big[:n2, :n2] = As * h
+    big[:n2, n2:n2 + m] = Bs * h
+    big[n2:n2 + m, n2 + m:] = np.eye(m)
+    E = expm(big)
+    Phi = E[:n2, :n2] / s[:, None] * s[None, :]
+    Gam = E[:n2, n2:n2 + m] / s[:, None]
+    Lam = E[:n2, n2 + m:] / s[:, None]
+    if hold == "foh":
+        return Discretization(h, hold, Phi, Gam - Lam, Lam)
+    return Discretization(h, hold, Phi, Gam, np.zeros_like(Gam))
+
+
+class ExactStepper:
+    """Steps ``x' = A x + Bu u`` exactly, with a cache of discretizations per step size.
+
+    Step sizes that agree to ``rtol`` share one discretization: some FMI masters send
+    steps that differ in the last bit.
+
+    Parameters
+    ----------
+    system : FreeSystem or FixedEndSystem (anything with ``state_space()``)
+    hold : {"foh", "zoh"}
+    rtol : float
+        Relative tolerance for reusing a cached step size.
+    max_cache : int
+        Oldest entries are dropped beyond this many step sizes.
+    """
+
+    def __init__(self, system, hold: str = "foh", rtol: float = 1e-12, max_cache: int = 64):
+        if hold not in HOLDS:
+            raise ValueError(f"hold = {hold!r}: must be one of {HOLDS}")
+        self.system = system
+        self.hold = hold
+        self.A, self.Bu = system.state_space()
+        self.rtol = float(rtol)
+        self.max_cache = int(max_cache)
+        self._cache: dict = {}
+
+    def discretization(self, h: float) -> Discretization:
+        for key, d in self._cache.items():
+            if abs(key - h) <= self.rtol * max(abs(h), abs(key)):
+                return d
+        d = discretize(self.A, self.Bu, h, self.hold)
+        if len(self._cache) >= self.max_cache:
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[float(h)] = d
+        return d
+
+    def step(self, x, u0, u1, h: float) -> np.ndarray:
+        """State after a step ``h`` from ``x`` with inputs ``u0`` at its start and ``u1`` at its end."""
+        d = self.discretization(h)
+        return d.Phi @ x + d.G0 @ np.asarray(u0, float) + d.G1 @ np.asarray(u1, float)
+
+
+@dataclass
+class TimeResponse:
+    """A simulated response.
+
+    Attributes
+    ----------
+    time : ndarray (n,)
+    x : ndarray (n, dof)
+        Coordinates (``theta`` for the fixed-end system, ``phi`` for the free one) [rad].
+    xdot : ndarray (n, dof) [rad/s]
+    inputs : ndarray (n, m)
+    system : the system simulated
+    """
+
+    time: np.ndarray
+    x: np.ndarray
+    xdot: np.ndarray
+    inputs: np.ndarray
+    system: object
+
+    @property
+    def states(self) -> np.ndarray:
+        return np.hstack([self.x, self.xdot])
+
+
+def simulate(system, time, inputs, x0=None, v0=None, hold: str = "foh") -> TimeResponse:
+    """Simulate ``system`` exactly at the samples ``time`` with sampled ``inputs`` (n, m).
+
+    The input is held constant (``"zoh"``) or interpolated linearly (``"foh"``)
+    between samples.  A uniform grid costs one matrix exponential.
+    """
+    t = np.asarray(time, dtype=float)
+    u = np.atleast_2d(np.asarray(inputs, dtype=float))
+    if u.shape[0] != t.size:
+        u = u.T
+    n = system.n_dof
+    if u.shape != (t.size, len(system.input_names)):
+        raise ValueError(f"inputs: shape {u.shape}, expected ({t.size}, {len(system.input_names)})")
+    x = np.zeros(2 * n)
+    if x0 is not None:
+        x[:n] = x0
+    if v0 is not None:
+        x[n:] = v0
+    stepper = ExactStepper(system, hold=hold, rtol=1e-9)
+    out = np.empty((t.size, 2 * n))
+    out[0] = x
+    dts = np.diff(t)
+    if dts.size and np.any(dts <= 0):
+        raise ValueError("time: samples must be strictly increasing")
+    uniform = dts.size > 0 and np.allclose(dts, dts[0], rtol=1e-9, atol=0)
+    if uniform:
+        d = stepper.discretization(float(dts[0]))
+        # precompute the input part for all steps at once
+        forced = u[:-1] @ d.G0.T + u[1:] @ d.G1.T
+        Phi = d.Phi
+        for k in range(dts.size):
+            x = Phi @ x + forced[k]
+            out[k + 1] = x
+    else:
+        for k, h in enumerate(dts):
+            x = stepper.step(x, u[k], u[k + 1], h)
+            out[k + 1] = x
+    return TimeResponse(t, out[:, :n], out[:, n:], u, system)
