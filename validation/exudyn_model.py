@@ -409,7 +409,14 @@ class ExudynGearTrain:
         """Fixed-end system: rotor motion prescribed by
         ``rotor_motion(t) -> (phi0, w0, eps0)`` [rad, rad/s, rad/s^2]; drag
         torque ``Mc(t)`` [N m] on q3 (a constant number is accepted too).
-        q_init[0]/qdot_init[0] are replaced by ``rotor_motion(0)``."""
+        q_init[0]/qdot_init[0] are replaced by ``rotor_motion(0)``.
+
+        ``eps0`` is not needed by the model (Exudyn differentiates the
+        prescribed angle itself); it is part of the callable's signature for
+        compatibility with the rest of the package.  With index-3
+        generalized-alpha (rho_inf < 1) the recorded rotor *velocity* shows a
+        small decaying start-up oscillation (1e-6 rad/s for the paper preset
+        at h = 1e-5); positions satisfy the constraint to round-off."""
         return self._run("fixed-end", solver, t_end, step_size,
                          spectral_radius, rotor_motion=rotor_motion, Mc=Mc,
                          q_init=q_init, qdot_init=qdot_init)
