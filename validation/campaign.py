@@ -1,0 +1,529 @@
+"""Cross-validation campaign: closed form (core) vs FMU (fmpy) vs Exudyn.
+
+Run by ``torsionchain validate``.  The gear train is the ``paper-physical``
+preset: real base radii (rb1 = 0.04 m, rb2 = 0.12 m, i12 = 3) whose reduction
+to the motor axis equals the paper's chain.  The core works on the reduced
+chain (eqs 1–14), the FMUs on the same core stepper behind the FMI interface,
+and Exudyn on the PHYSICAL, unreduced coordinates q0..q3 with its own
+assembly, so agreement checks the reduction (eqs 1–8) too.
+
+Each comparison is a :class:`Check` with its measured maximum error and a
+tolerance whose justification is in ``note``.  The physics battery (gear
+kinematics, energy balance, rest, reaction sign) runs on every backend.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from torsionchain.chain import Chain
+from torsionchain.modal import modal_analysis
+from torsionchain.params import Damping, GearTrain, Load
+from torsionchain.presets import PAPER_PHYSICAL
+from torsionchain.profiles import trapezoid
+from torsionchain.response import harmonic_error, static_error, transient_error
+from torsionchain.stepper import simulate
+
+__all__ = ["Check", "CampaignResult", "run", "write_report"]
+
+PSI, NU = 0.4, 350.0           # positional damping and harmonic drag (section 3)
+M30, M31 = 10.0, 50.0          # motor-axis drag torques [N m]
+EPS0, TP, N1 = 10.0, 3.0, 1.0  # run-up and braking (section 4)
+
+
+@dataclass
+class Check:
+    name: str
+    backend: str
+    max_abs_error: float
+    max_rel_error: float
+    tolerance: float
+    passed: bool
+    note: str = ""
+
+    def as_dict(self):
+        d = asdict(self)
+        for k in ("max_abs_error", "max_rel_error", "tolerance"):
+            d[k] = float(d[k]) if np.isfinite(d[k]) else None
+        return d
+
+
+@dataclass
+class CampaignResult:
+    checks: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    exudyn_sweep: list = field(default_factory=list)
+    series: dict = field(default_factory=dict)
+    quick: bool = False
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+
+class _Progress:
+    def __init__(self, total: int, stream=sys.stderr):
+        self.total, self.i, self.stream = total, 0, stream
+        self.t0 = time.perf_counter()
+
+    def __call__(self, what: str):
+        self.i += 1
+        el = time.perf_counter() - self.t0
+        bar = "#" * int(20 * self.i / self.total)
+        print(f"[{bar:<20s}] {self.i}/{self.total} {what} ({el:.0f} s)", file=self.stream, flush=True)
+
+
+def _rel(err, ref):
+    ref = float(np.max(np.abs(ref)))
+    return float(np.max(np.abs(err))) / ref if ref > 0 else float(np.max(np.abs(err)))
+
+
+def _check(res, name, backend, err, ref, tol, note, rel=True):
+    a = float(np.max(np.abs(err)))
+    r = _rel(err, ref)
+    res.checks.append(Check(name, backend, a, r, tol, bool((r if rel else a) <= tol), note))
+
+
+def physical_params(lam: float = 0.0) -> dict:
+    """The paper-physical preset with stiffness-proportional damping ``b = lam c`` on every link.
+
+    Proportional damping is invariant under the reduction (``b* = b d^2``, ``c* = c d^2``).
+    """
+    p = dict(PAPER_PHYSICAL)
+    p["b01"], p["b12"], p["b23"] = lam * p["c01"], lam * p["c12"], lam * p["c23"]
+    return p
+
+
+def _chain(p) -> Chain:
+    return Chain.from_train(GearTrain.four_mass(**p))
+
+
+def _reduced_theta(chain: Chain, q) -> np.ndarray:
+    """theta_s = i_0s q_s - q_0 (eqs 1, 12) from physical angles (n, 4)."""
+    phi = q * chain.ratio
+    return phi[:, 1:] - phi[:, :1]
+
+
+# ----------------------------------------------------------------------------- physics battery
+def energy_terms(p: dict, t, q, qd, M0, Mc):
+    """Input work, kinetic, potential and dissipated energy from PHYSICAL samples (trapezoid rule)."""
+    J = np.array([p["J0"], p["J1"], p["J2"], p["J3"]])
+    T = 0.5 * np.sum(J * qd**2, axis=1)
+    d01, d12, d23 = q[:, 1] - q[:, 0], p["rb2"] * q[:, 2] - p["rb1"] * q[:, 1], q[:, 3] - q[:, 2]
+    V = 0.5 * (p["c01"] * d01**2 + p["c12"] * d12**2 + p["c23"] * d23**2)
+    v01, v12, v23 = qd[:, 1] - qd[:, 0], p["rb2"] * qd[:, 2] - p["rb1"] * qd[:, 1], qd[:, 3] - qd[:, 2]
+    Pd = p["b01"] * v01**2 + p["b12"] * v12**2 + p["b23"] * v23**2
+    Pin = M0 * qd[:, 0] + Mc * qd[:, 3]
+    cum = lambda y: np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))])
+    return cum(Pin), T - T[0], V - V[0], cum(Pd)
+
+
+def physics_battery(res: CampaignResult, backend: str, p: dict, free_run, fixed_run, rest_max: float, h: float):
+    """Gear kinematics, energy balance, rest and reaction sign on one backend's runs.
+
+    ``free_run``: (t, q, qd, M0, Mc) of a damped torque-driven run with constant M0, Mc.
+    ``fixed_run``: (t, q, T01, M0_drive) of a fixed-end run-up (accelerating rotor).
+    """
+    t, q, qd, M0, Mc = free_run
+    i12 = p["rb2"] / p["rb1"]
+    late = t >= t[-1] * 0.8
+    ratio = qd[late, 1] / qd[late, 2]
+    _check(res, "gear kinematic ratio w1/w2 = i12 in steady state", backend, ratio - i12, i12, 1e-3,
+           "damped run with constant torques: after the transients decay the deformations are "
+           "constant, so w1/w2 -> rb2/rb1 up to the decaying remainder (tolerance 1e-3)")
+    W, T, V, D = energy_terms(p, t, q, qd, M0, Mc)
+    bal = W - (T + V + D)
+    tol = 1e-5
+    _check(res, "energy balance: work = kinetic + potential + dissipated", backend, bal, W, tol,
+           f"trapezoid-rule integrals of sampled power at h = {h:g} s (error O((k1 h)^2) = "
+           "1e-3 of the first mode's share); the damping (zeta_1 = 0.3) keeps the stiff modes small; "
+           "tolerance 1e-5 of the input work")
+    _check(res, "rest under zero input", backend, np.array([rest_max]), np.array([1.0]), 1e-12,
+           "from rest with zero torques every angle must stay at 0 (absolute, rad)", rel=False)
+    tf, qf, T01, M0d = fixed_run
+    acc = (tf > 0.05) & (tf < TP)
+    frac_ok = float(np.mean(T01[acc] < 0))
+    m0_ok = float(np.mean(M0d[acc] > 0)) if M0d is not None else 1.0
+    err = np.array([1.0 - min(frac_ok, m0_ok)])
+    res.checks.append(Check("sign of the reaction torque while accelerating", backend, float(err[0]),
+                            float(err[0]), 0.0, bool(err[0] == 0.0),
+                            "run-up: the shaft torque T01 = c01 (q1 - q0) < 0 (gear lags the rotor) and "
+                            "the drive torque M0 > 0 at every sample (fraction of violating samples)"))
+
+
+# ----------------------------------------------------------------------------- campaign
+def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignResult:
+    """Run all comparisons.  ``quick`` shortens the runs (as in the test suite)."""
+    from exudyn_model import ExudynGearTrain  # validation/ is on sys.path
+
+    res = CampaignResult(quick=quick)
+    steps = 8 if quick else 9
+    prog = _Progress(steps) if progress else (lambda s: None)
+    try:
+        fmus = _fmus(fmu_dir)
+        res.checks.append(Check("FMUs build", "fmu", 0.0, 0.0, 0.0, True, "torsionchain.fmu.build.build_all"))
+    except Exception as exc:  # noqa: BLE001 - a failed build is a failed check, never a skip
+        fmus = None
+        res.checks.append(Check("FMUs build", "fmu", math.inf, math.inf, 0.0, False, f"build failed: {exc}"))
+    prog("FMUs built")
+
+    p0 = physical_params(0.0)
+    ch0 = _chain(p0)
+    md0 = modal_analysis(ch0.fixed_end())
+    k1 = md0.k[0]
+
+    # --- natural frequencies ---------------------------------------------------------------
+    ex0 = ExudynGearTrain.from_dict(p0)
+    for kind in ("fixed-end", "free"):
+        kc = modal_analysis(ch0.fixed_end() if kind == "fixed-end" else ch0.free()).k
+        ke = ex0.natural_frequencies(kind)
+        sl = slice(1, None) if kind == "free" else slice(None)
+        _check(res, f"natural frequencies, {kind} system", "exudyn", ke[sl] - kc[sl], kc[sl], 1e-6,
+               "Exudyn ComputeODE2Eigenvalues on physical coordinates (connector Jacobian by numerical "
+               "differentiation, exact for linear springs up to round-off) vs eigh of the reduced chain")
+    prog("natural frequencies")
+
+    # --- static deflection under M30 ----------------------------------------------------------
+    i12 = ch0.ratio[-1]
+    Mc_static = -M30 * i12                          # physical drag torque on q3 [N m]
+    th_cf = static_error(ch0.fixed_end(), [0.0, 0.0, -M30]).theta
+    q_cf = np.r_[0.0, th_cf] / ch0.ratio
+    q_ex = ex0.static_deflection(Mc_static)
+    _check(res, "static deflection under M30", "exudyn", q_ex - q_cf, q_cf, 1e-8,
+           "Exudyn static solver (Newton, relative tolerance 1e-10) on physical angles vs C^-1 M")
+    lam_s = 2 * 0.5 / k1   # heavy damping: zeta_1 = 0.5, settles in a few periods
+    ps = physical_params(lam_s)
+    fr = _run_fixed(fmus, ps, stop=2.0, h=2.0 / 4, eps=lambda t: 0 * t, Mc=Mc_static)
+    if fr is not None:
+        q_f = np.array([fr.outputs[f"q{s}"][-1] for s in range(4)])
+        _check(res, "static deflection under M30", "fmu", q_f - q_cf, q_cf, 1e-9,
+               "fixed-end FMU with damping zeta_1 = 0.5 stepped in 4 exact steps of 0.5 s: the exact "
+               "discretization has settled to round-off")
+    prog("static deflection")
+
+    # --- steady-state harmonic error, positional damping ----------------------------------------
+    lam_h = PSI / (2 * np.pi * NU)
+    ph = physical_params(lam_h)
+    chh = _chain(ph)
+    he = harmonic_error(chh.fixed_end(), Load(M30=0.0, M31=M31, nu=NU))
+    per = 2 * np.pi / NU
+    t_end = (3 if quick else 20) * per
+    h_ex = 1e-5
+    n_ex = int(round(t_end / h_ex))
+    t_end = n_ex * h_ex
+    th0 = he.amplitude * np.sin(he.phase)          # steady state at t = 0
+    thd0 = he.amplitude * NU * np.cos(he.phase)
+    exh = ExudynGearTrain.from_dict(ph)
+    Mc_h = lambda t: i12 * M31 * math.sin(NU * t)
+    rm0 = lambda t: (0.0, 0.0, 0.0)
+    q_init = np.r_[0.0, th0] / chh.ratio
+    qd_init = np.r_[0.0, thd0] / chh.ratio
+    r = exh.simulate_fixed_end(rm0, Mc_h, t_end, h_ex, solver="trapezoidal", q_init=q_init, qdot_init=qd_init)
+    th_ex = _reduced_theta(chh, r.q)
+    th_ref = he(r.time)
+    _check(res, "steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "exudyn", th_ex - th_ref,
+           th_ref, 2e-4, f"started on the closed-form steady state (eq 24), trapezoidal rule h = {h_ex:g} s: "
+           "phase error (nu h)^2/12 per radian plus the stiff modes' start-up, tolerance 2e-4")
+    h_f = 1e-4
+    n_f = int(round(t_end / h_f))
+    tf = np.arange(n_f + 1) * h_f
+    fr = _run_fixed(fmus, ph, stop=n_f * h_f, h=h_f, eps=lambda t: 0 * t, Mc=lambda t: i12 * M31 * np.sin(NU * t),
+                    theta0=th0, dtheta0=thd0)
+    if fr is not None:
+        th_f = np.column_stack([fr.outputs[f"theta{s}"] for s in (1, 2, 3)])
+        # the FMU holds Mc constant over each step (ZOH): its fundamental is the sine delayed by
+        # h/2 and scaled by sinc(nu h/2); the closed form with that correction is the reference
+        x = NU * h_f / 2
+        ref_zoh = he.amplitude * np.sinc(x / np.pi) * np.sin(NU * (fr.time[:, None] - h_f / 2) + he.phase)
+        _check(res, "steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "fmu", th_f - ref_zoh,
+               ref_zoh, 5e-3, f"FMU with zero-order-hold input at h = {h_f:g} s vs eq 24 corrected for the "
+               "hold (delay h/2, gain sinc(nu h/2)); the remaining error is the hold's harmonics and the "
+               "start-up from the continuous steady state, O(nu h)")
+    prog("steady-state harmonic")
+
+    # --- run-up and braking transient (Fig. 4) ---------------------------------------------------
+    lam_t = 2 * N1 / k1**2
+    pt = physical_params(lam_t)
+    cht = _chain(pt)
+    prof = trapezoid(EPS0, TP)
+    t_stop = 0.2 if quick else 8.0
+    h_f = 1e-3
+    n_f = int(round(t_stop / h_f))
+    tt = np.arange(n_f + 1) * h_f
+    tr = transient_error(cht.fixed_end(), prof, tt)
+    t0 = time.perf_counter()
+    tr_cf = transient_error(cht.fixed_end(), prof, tt)
+    res.timings["closed form (run-up, 1 ms grid)"] = time.perf_counter() - t0
+    res.series["time"] = tt
+    res.series["closed form"] = tr.theta
+    fr = _run_fixed(fmus, pt, stop=t_stop, h=h_f, eps=prof.eps, Mc=0.0, prof=prof)
+    if fr is not None:
+        th_f = np.column_stack([fr.outputs[f"theta{s}"] for s in (1, 2, 3)])
+        res.series["fmu"] = th_f
+        res.timings["fmu (fmpy, run-up, 1 ms steps)"] = fr.wall_time_s
+        _check(res, "run-up and braking transient theta_s(t) (Fig. 4)", "fmu", th_f - tr_cf.theta,
+               tr_cf.theta, 1e-9, "exact discretization with the piecewise-constant acceleration held "
+               "over 1 ms steps aligned with tp and tT vs Duhamel's integral in closed form (eq 26)")
+    h_ex = 1e-5
+    ex_t = ExudynGearTrain.from_dict(pt)
+    r = ex_t.simulate_fixed_end(_scalar_motion(prof), 0.0, t_stop, h_ex, solver="trapezoidal")
+    res.timings[f"exudyn (trapezoidal, run-up, h = {h_ex:g} s)"] = r.wall_time_s
+    th_ex = _reduced_theta(cht, r.q)
+    stride = int(round(h_f / h_ex))
+    th_ex_s = th_ex[::stride][: tt.size]
+    res.series["exudyn"] = th_ex_s
+    tol = 3 * k1 * t_stop * (k1 * h_ex) ** 2 / 12 + 2e-5
+    _check(res, "run-up and braking transient theta_s(t) (Fig. 4)", "exudyn", th_ex_s - tr_cf.theta,
+           tr_cf.theta, tol, f"trapezoidal rule h = {h_ex:g} s: first-mode phase error k1 t (k1 h)^2/12 "
+           f"accumulates over {t_stop:g} s; tolerance 3x that + 2e-5 for the stiff modes")
+    prog("run-up and braking transient")
+
+    # --- Exudyn error vs solver and step ----------------------------------------------------------
+    t_sw = 0.1 if quick else 0.5
+    nn = int(round(t_sw / h_f))
+    ts = np.arange(nn + 1) * h_f
+    ref = transient_error(cht.fixed_end(), prof, ts).theta
+    grid = [("trapezoidal", 2e-5), ("generalized-alpha", 2e-5), ("RK44", 2e-5)] if quick else [
+        (s, h) for s in ("trapezoidal", "generalized-alpha", "RK44") for h in (5e-5, 2e-5, 1e-5, 5e-6)]
+    for solver, hh in grid:
+        try:
+            rr = ex_t.simulate_fixed_end(_scalar_motion(prof), 0.0, t_sw, hh, solver=solver)
+            th = _reduced_theta(cht, rr.q)[:: int(round(h_f / hh))][: ts.size]
+            err = _rel(th - ref, ref)
+            res.exudyn_sweep.append({"solver": solver, "step_size_s": hh, "max_rel_error": err,
+                                     "wall_time_s": rr.wall_time_s, "k3_h": 29048.0 * hh})
+        except Exception as exc:  # noqa: BLE001 - an unstable or failing setting is a result
+            res.exudyn_sweep.append({"solver": solver, "step_size_s": hh, "max_rel_error": None,
+                                     "wall_time_s": None, "k3_h": 29048.0 * hh, "failed": str(exc)[:200]})
+    prog("Exudyn solver/step sweep")
+
+    # --- torque-driven free system: torque step and sinusoidal drag -------------------------------
+    lam_f = 2 * 0.05 / k1     # zeta_1 = 5 %
+    pf = physical_params(lam_f)
+    chf = _chain(pf)
+    t_stop = 0.2 if quick else 1.0
+    h_f = 1e-4
+    n_f = int(round(t_stop / h_f))
+    tg = np.arange(n_f + 1) * h_f
+    M0v = np.where(tg >= 0.0, 300.0, 0.0)
+    Mcv = -150.0 + 60.0 * np.sin(NU * tg)
+    u = np.column_stack([M0v, Mcv / i12])
+    t0 = time.perf_counter()
+    sim = simulate(chf.free(), tg, u, hold="zoh")
+    res.timings["core exact stepper (free run)"] = time.perf_counter() - t0
+    q_cf, qd_cf = chf.to_physical(sim.x), chf.to_physical(sim.xdot)
+    fr = _run_torque(fmus, pf, stop=t_stop, h=h_f, M0=M0v, Mc=Mcv, t=tg)
+    if fr is not None:
+        q_f = np.column_stack([fr.outputs[f"q{s}"] for s in range(4)])
+        res.timings["fmu (fmpy, free run)"] = fr.wall_time_s
+        _check(res, "torque-driven free run: torque step and sinusoidal drag", "fmu",
+               _reduced_theta(chf, q_f) - _reduced_theta(chf, q_cf), _reduced_theta(chf, q_cf), 1e-9,
+               "both hold the inputs over the step; FMU through fmpy vs the core's exact stepper")
+    h_ex = 1e-5
+    exf = ExudynGearTrain.from_dict(pf)
+    zoh = lambda f: (lambda t: f(math.floor(t / h_f + 1e-9) * h_f))
+    rf = exf.simulate_free(zoh(lambda t: 300.0), zoh(lambda t: -150.0 + 60.0 * math.sin(NU * t)), t_stop, h_ex,
+                           solver="trapezoidal")
+    res.timings[f"exudyn (trapezoidal, free run, h = {h_ex:g} s)"] = rf.wall_time_s
+    stride = int(round(h_f / h_ex))
+    q_ex = rf.q[::stride][: tg.size]
+    d_ex, d_cf = _reduced_theta(chf, q_ex), _reduced_theta(chf, q_cf)
+    _check(res, "torque-driven free run: torque step and sinusoidal drag", "exudyn", d_ex - d_cf, d_cf, 1e-3,
+           f"deformations theta_s; Exudyn sees the same held inputs; trapezoidal rule at h = {h_ex:g} s "
+           "has phase error (k h)^2/12 on the mesh modes (k h = 0.29 at 29 000 rad/s), which the "
+           "step excites, damped at zeta_1 = 5 %; tolerance 1e-3 of the peak deformation")
+    prog("torque-driven free run")
+
+    # --- physics battery on every backend ------------------------------------------------------------
+    t_stop_b = 0.3 if quick else 1.5
+    h_b = 1e-4
+    nb = int(round(t_stop_b / h_b))
+    tb = np.arange(nb + 1) * h_b
+    M0c, Mcc = 300.0, -150.0
+    lam_b = 2 * 0.3 / k1
+    pb = physical_params(lam_b)
+    chb = _chain(pb)
+    cfb = simulate(chb.free(), tb, np.column_stack([np.full(tb.size, M0c), np.full(tb.size, Mcc / i12)]), hold="zoh")
+    q_b, qd_b = chb.to_physical(cfb.x), chb.to_physical(cfb.xdot)
+    rest = simulate(chb.free(), tb[:100], np.zeros((100, 2)), hold="zoh")
+    t_fix = 0.3
+    t_run = np.arange(int(round(t_fix / 1e-3)) + 1) * 1e-3
+    trb = transient_error(chb.fixed_end(), prof, t_run)
+    phi0 = prof.phi(t_run)
+    T01 = chb.link_forces(np.column_stack([np.zeros_like(t_run), trb.theta]))[:, 0]
+    M0d = chb.fixed_end().drive_torque(trb.theta[:, 0], trb.theta_dot[:, 0], prof.eps(t_run))
+    physics_battery(res, "closed form", pb, (tb, q_b, qd_b, M0c, Mcc), (t_run, None, T01, M0d),
+                    float(np.abs(rest.x).max()), h_b)
+    frb = _run_torque(fmus, pb, stop=t_stop_b, h=h_b, M0=np.full(tb.size, M0c), Mc=np.full(tb.size, Mcc), t=tb,
+                      extra=["w0", "w1", "w2", "w3"])
+    fr0 = _run_torque(fmus, pb, stop=0.01, h=h_b, M0=np.zeros(101), Mc=np.zeros(101), t=np.arange(101) * h_b)
+    frr = _run_fixed(fmus, pb, stop=t_fix, h=1e-3, eps=prof.eps, Mc=0.0, prof=prof, extra=["T01", "M0"])
+    if frb is not None and fr0 is not None and frr is not None:
+        qf = np.column_stack([frb.outputs[f"q{s}"] for s in range(4)])
+        qdf = np.column_stack([frb.outputs[f"w{s}"] for s in range(4)])
+        rest_f = max(float(np.abs(fr0.outputs[f"q{s}"]).max()) for s in range(4))
+        physics_battery(res, "fmu", pb, (frb.time, qf, qdf, M0c, Mcc),
+                        (frr.time, None, frr.outputs["T01"], frr.outputs["M0"]), rest_f, h_b)
+    exb = ExudynGearTrain.from_dict(pb)
+    h_e = 1e-5
+    reb = exb.simulate_free(M0c, Mcc, t_stop_b, h_e, solver="trapezoidal")
+    re0 = exb.simulate_free(0.0, 0.0, 0.01, h_e, solver="trapezoidal")
+    rer = exb.simulate_fixed_end(_scalar_motion(prof), 0.0, t_fix, h_e, solver="trapezoidal")
+    T01e = pb["c01"] * (rer.q[:, 1] - rer.q[:, 0])
+    physics_battery(res, "exudyn", pb, (reb.time, reb.q, reb.qdot, M0c, Mcc), (rer.time, None, T01e, None),
+                    float(np.abs(re0.q).max()), h_e)
+    prog("physics battery")
+    if not quick:
+        prog("done")
+    return res
+
+
+def _scalar_motion(prof):
+    """A fast scalar ``t -> (phi0, w0, eps0)`` of a piecewise-constant acceleration (for Exudyn's
+    per-step user functions)."""
+    times = [float(x) for x in prof.times]
+    jumps = [float(x) for x in prof.jumps]
+
+    def f(t):
+        phi = w = e = 0.0
+        for ti, dj in zip(times, jumps):
+            if t >= ti:
+                tau = t - ti
+                phi += 0.5 * dj * tau * tau
+                w += dj * tau
+                e += dj
+        return phi, w, e
+
+    return f
+
+
+# ----------------------------------------------------------------------------- FMU plumbing
+def _fmus(fmu_dir):
+    """Build the FMUs (or use ``fmu_dir``); returns {name: path} or None if not buildable."""
+    from torsionchain.fmu.build import build_all
+
+    if fmu_dir is None:
+        import tempfile
+
+        fmu_dir = Path(tempfile.mkdtemp(prefix="tc_validate_"))
+    paths = {Path(p).stem: Path(p) for p in build_all(fmu_dir)}
+    return paths
+
+
+def _start_values(p, extra=None):
+    sv = {k: float(v) for k, v in p.items()}
+    sv.update(extra or {})
+    return sv
+
+
+def _run_fixed(fmus, p, stop, h, eps, Mc, prof=None, theta0=None, dtheta0=None, extra=()):
+    from fmu_runner import run_fmu
+
+    if fmus is None:
+        return None
+    n = int(round(stop / h))
+    t = np.arange(n + 1) * h
+    if prof is not None:
+        phi, w, e = prof.phi(t), prof.w(t), prof.eps(t)
+    else:
+        phi, w, e = 0 * t, 0 * t, eps(t)
+    mc = Mc(t) if callable(Mc) else np.full(t.size, float(Mc))
+    sv = {}
+    if theta0 is not None:
+        sv.update({f"theta{s}_start": float(theta0[s - 1]) for s in (1, 2, 3)})
+        sv.update({f"dtheta{s}_start": float(dtheta0[s - 1]) for s in (1, 2, 3)})
+    outs = [f"theta{s}" for s in (1, 2, 3)] + [f"q{s}" for s in range(4)] + list(extra)
+    return run_fmu(fmus["GearTrainFixedEnd"], stop, h, outs, _start_values(p, sv),
+                   {"time": t, "phi0": phi, "w0": w, "eps0": e, "Mc": mc})
+
+
+def _run_torque(fmus, p, stop, h, M0, Mc, t, extra=()):
+    from fmu_runner import run_fmu
+
+    if fmus is None:
+        return None
+    outs = [f"q{s}" for s in range(4)] + list(extra)
+    return run_fmu(fmus["GearTrainTorque"], stop, h, outs, _start_values(p), {"time": t, "M0": M0, "Mc": Mc})
+
+
+# ----------------------------------------------------------------------------- report
+def write_report(res: CampaignResult, out_dir) -> list:
+    """Markdown summary and PNG plots, each written atomically.  Returns the paths."""
+    from torsionchain.config import atomic_write_text
+    from torsionchain.plots import _plt, plot_compliance, plot_modes, save
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    lines = ["# torsionchain cross-validation report", "",
+             f"Variant: {'quick' if res.quick else 'full'}. Gear train: paper-physical preset "
+             "(rb1 = 0.04 m, rb2 = 0.12 m, i12 = 3; reduced values equal the paper's chain).", "",
+             "| check | backend | max abs error | max rel error | tolerance | passed |",
+             "|---|---|---|---|---|---|"]
+    for c in res.checks:
+        lines.append(f"| {c.name} | {c.backend} | {c.max_abs_error:.3e} | {c.max_rel_error:.3e} | "
+                     f"{c.tolerance:.1e} | {'yes' if c.passed else '**NO**'} |")
+    lines += ["", "## Tolerances", ""]
+    seen = set()
+    for c in res.checks:
+        key = (c.name, c.backend)
+        if key not in seen:
+            seen.add(key)
+            lines.append(f"- **{c.name}** ({c.backend}): {c.note}")
+    lines += ["", "## Exudyn error against solver and step (fixed-end run-up, theta_s vs closed form)", "",
+              "| solver | h [s] | k3 h | max rel error | wall time [s] |", "|---|---|---|---|---|"]
+    for s in res.exudyn_sweep:
+        e = "failed" if s.get("max_rel_error") is None else f"{s['max_rel_error']:.2e}"
+        w = "-" if s.get("wall_time_s") is None else f"{s['wall_time_s']:.2f}"
+        lines.append(f"| {s['solver']} | {s['step_size_s']:g} | {s['k3_h']:.3f} | {e} | {w} |")
+    lines += ["", "## Wall time of each backend", "", "| run | wall time [s] |", "|---|---|"]
+    for k, v in res.timings.items():
+        lines.append(f"| {k} | {v:.3f} |")
+    lines += ["", f"Overall: {'PASSED' if res.passed else 'FAILED'} "
+                  f"({sum(c.passed for c in res.checks)}/{len(res.checks)} checks)."]
+    md = out / "summary.md"
+    atomic_write_text(md, "\n".join(lines) + "\n")
+    paths.append(md)
+
+    # theta_s(t) overlay and differences
+    if "time" in res.series:
+        plt = _plt()
+        t = res.series["time"]
+        fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+        styles = {"closed form": "-", "fmu": "--", "exudyn": ":"}
+        for name, st in styles.items():
+            if name in res.series:
+                th = res.series[name]
+                for s in range(th.shape[1]):
+                    axes[0].plot(t, th[:, s] * 1e6, st, lw=0.8, label=f"{name}, theta{s + 1}")
+        for name in ("fmu", "exudyn"):
+            if name in res.series:
+                d = res.series[name] - res.series["closed form"]
+                for s in range(d.shape[1]):
+                    axes[1].plot(t, d[:, s] * 1e6, lw=0.7, label=f"{name} - closed form, theta{s + 1}")
+        axes[0].set_ylabel(r"$\theta_s$ [$\mu$rad]")
+        axes[1].set_ylabel(r"difference [$\mu$rad]")
+        axes[1].set_xlabel("t [s]")
+        axes[0].set_title("run-up and braking: closed form vs FMU vs Exudyn")
+        for a in axes:
+            a.grid(alpha=0.3)
+            a.legend(fontsize=6, ncol=3)
+        fig.tight_layout()
+        pth = out / "theta_backends.png"
+        save(fig, pth)
+        paths.append(pth)
+    ch = _chain(physical_params(PSI / (2 * np.pi * NU)))
+    fx = ch.fixed_end()
+    mdd = modal_analysis(fx)
+    pth = out / "compliance.png"
+    plot_compliance(fx, mdd, pth)
+    paths.append(pth)
+    pth = out / "modes.png"
+    plot_modes(mdd, pth)
+    paths.append(pth)
+    return paths
