@@ -43,6 +43,7 @@ __all__ = [
     "harmonic_error",
     "transient_error",
     "duhamel",
+    "batch_response",
     "PoleForm",
     "pole_form",
 ]
@@ -307,36 +308,147 @@ def transient_error(system, profile: PiecewiseConstantAcceleration, time, M_N: f
     return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method)
 
 
-def duhamel(system, time, eps, M_N=None, x0=None) -> TransientError:
+def _half_poles(pf: PoleForm):
+    """Indices of the poles to filter and their weights: one of each conjugate pair (weight 2)."""
+    keep, weight = [], []
+    for j, pj in enumerate(pf.p):
+        if pj.imag > 0:
+            keep.append(j)
+            weight.append(2.0)
+        elif pj.imag == 0:
+            keep.append(j)
+            weight.append(1.0)
+    keep = np.array(keep, int)
+    # every pole with Im < 0 must have its conjugate among the kept ones
+    if 2 * np.sum(np.array(weight) == 2.0) + np.sum(np.array(weight) == 1.0) != pf.p.size:
+        raise ValueError("pole form: complex poles are not in conjugate pairs")
+    return keep, np.array(weight)
+
+
+def _filter_poles(pf: PoleForm, t, u):
+    """Run the first-order modal recursions (FOH-exact) on a uniform grid; one pole per conjugate pair."""
+    from scipy.signal import lfilter  # noqa: PLC0415  (kept out of the FMU runtime)
+
+    t = np.asarray(t, float)
+    h = float(t[1] - t[0])
+    if not np.allclose(np.diff(t), h, rtol=1e-9, atol=0):
+        raise ValueError("time: must be a uniform grid")
+    keep, weight = _half_poles(pf)
+    p = pf.p[keep]
+    z = p * h
+    E = np.exp(z)
+    a1 = h * _phi2(z)
+    a0 = h * _phi1(z) - a1
+    f = u @ pf.b[keep].T  # (n, kept poles)
+    q = np.empty((t.size, keep.size), complex)
+    for j in range(keep.size):
+        zi = np.array([-a1[j] * f[0, j]])  # q_0 = 0: the response starts at rest
+        q[:, j] = lfilter(np.array([a1[j], a0[j]]), np.array([1.0, -E[j]]), f[:, j], zi=zi)[0]
+    return keep, weight, q
+
+
+def _real_combine(C, keep, weight, q, mask=None):
+    Ck = C[:, keep] * weight
+    if mask is not None:
+        Ck = Ck[:, mask]
+        q = q[:, mask]
+    return q.real @ Ck.real.T - q.imag @ Ck.imag.T
+
+
+def _modal_sos(modal: ModalModel, h: float, rate: bool = False):
+    """Real second-order recursions of each decoupled mode, exact for a linear input over a step.
+
+    Mode m: ``alpha z'' + beta z' + gamma z = f``, poles ``p1, p2``;
+    ``z = sum_i c_i q_i`` with ``c_1 = -c_2 = 1/(alpha (p1 - p2))`` (``c_i p_i`` for ``z'``).
+    Returns per mode ``(b, a, c, a0, a1)`` with the real filter ``b/a`` in ``z^-1``.
+    """
+    out = []
+    for m in range(modal.n_modes):
+        a_, bt, g = modal.alpha[m], modal.beta[m, m], modal.gamma[m]
+        disc = np.sqrt(complex(bt * bt - 4 * a_ * g))
+        p1, p2 = (-bt + disc) / (2 * a_), (-bt - disc) / (2 * a_)
+        if abs(p1 - p2) < 1e-7 * abs(p1):
+            p1, p2 = p1 * (1 + 1e-7), p2 * (1 - 1e-7)
+        P = np.array([p1, p2])
+        zz = P * h
+        E = np.exp(zz)
+        a1 = h * _phi2(zz)
+        a0 = h * _phi1(zz) - a1
+        c = np.array([1.0, -1.0]) / (a_ * (p1 - p2))
+        if rate:
+            c = c * P
+        b0 = c[0] * a1[0] + c[1] * a1[1]
+        b1 = c[0] * (a0[0] - a1[0] * E[1]) + c[1] * (a0[1] - a1[1] * E[0])
+        b2 = -(c[0] * a0[0] * E[1] + c[1] * a0[1] * E[0])
+        den = np.array([1.0, -(E[0] + E[1]).real, (E[0] * E[1]).real])
+        out.append((np.array([b0, b1, b2]).real, den, c, a0, a1))
+    return out
+
+
+def batch_response(system, time, eps, M_N=None, rates: bool = False):
+    """The fast batch path: ``theta(t)`` (and ``theta'(t)`` if ``rates``) of a fixed-end system.
+
+    Inputs are sampled on a uniform grid and interpolated linearly (exact for the interpolant),
+    starting at rest.  With decoupled damping each mode is one real second-order recursion
+    (``scipy.signal.lfilter``, no Python loop over steps); otherwise the complex modes are used.
+    """
+    from scipy.signal import lfilter, lfiltic  # noqa: PLC0415
+
+    t = np.asarray(time, float)
+    modal = modal_analysis(system)
+    if not modal.decoupled or np.any(modal.gamma <= 0) or t.size < 3:
+        u = np.zeros((t.size, 2))
+        u[:, 0] = eps
+        if M_N is not None:
+            u[:, 1] = M_N
+        pf = pole_form(system, modal)
+        keep, weight, q = _filter_poles(pf, t, u)
+        th = _real_combine(pf.Cx, keep, weight, q)
+        return (th, _real_combine(pf.Cv, keep, weight, q)) if rates else th
+    h = float(t[1] - t[0])
+    if abs((t[-1] - t[0]) - h * (t.size - 1)) > 1e-9 * abs(t[-1] - t[0]) or h <= 0:
+        raise ValueError("time: must be a uniform grid")
+    eps = np.broadcast_to(np.asarray(eps, float), t.shape)
+    F = system.F
+    H = modal.H
+    n = system.n_dof
+    th = np.zeros((n, t.size))        # one contiguous row per mass; returned transposed
+    thd = np.zeros((n, t.size)) if rates else None
+    kinds = [(False, th)] + ([(True, thd)] if rates else [])
+    sos = {rate: _modal_sos(modal, h, rate) for rate, _ in kinds}
+    y = np.empty(t.size)
+    for m in range(modal.n_modes):
+        Fm = H[:, m] @ F                            # Z_m = h_m^T F u (eq 17)
+        f = Fm[0] * eps
+        if M_N is not None:
+            f = f + Fm[1] * np.asarray(M_N, float)
+        for rate, dest in kinds:
+            b, a, c, a0, a1 = sos[rate][m]
+            y[0] = 0.0
+            y[1] = float(np.real(np.sum(c * (a1 * f[1] + a0 * f[0]))))
+            zi = lfiltic(b, a, y=[y[1], y[0]], x=[f[1], f[0]])
+            y[2:] = lfilter(b, a, f[2:], zi=zi)[0]
+            for s_ in range(n):                     # theta = sum_m h_m z_m (eq 15)
+                dest[s_] += H[s_, m] * y
+    return (th.T, thd.T) if rates else th.T
+
+
+def duhamel(system, time, eps, M_N=None) -> TransientError:
     """Duhamel's integral (eq 26) for any sampled rotor acceleration ``eps`` on a uniform grid.
 
     Exact for the piecewise-linear interpolant of the samples: each first-order mode obeys
-    ``q_{k+1} = e^{p h} q_k + b (a0 u_k + a1 u_{k+1})`` with ``a0 = h (phi1 - phi2)``, ``a1 = h phi2``,
-    run by ``scipy.signal.lfilter`` (vectorized; this is the batch path for long runs).
+    ``q_{k+1} = e^{p h} q_k + b (a0 u_k + a1 u_{k+1})`` with ``a0 = h (phi1 - phi2)``, ``a1 = h phi2``
+    (``phi1 = (e^z - 1)/z``, ``phi2 = (e^z - 1 - z)/z^2``, ``z = p h``), run by ``scipy.signal.lfilter``.
     ``M_N`` is an optional sampled generalized torque on the last mass.
     """
-    from scipy.signal import lfilter  # noqa: PLC0415  (kept out of the FMU runtime)
-
     t = np.asarray(time, float)
-    h = float(t[1] - t[0])
-    if not np.allclose(np.diff(t), h, rtol=1e-9, atol=0):
-        raise ValueError("duhamel: time must be a uniform grid")
     u = np.zeros((t.size, 2))
     u[:, 0] = eps
     if M_N is not None:
         u[:, 1] = M_N
     pf = pole_form(system)
-    z = pf.p * h
-    E = np.exp(z)
-    a1 = h * _phi2(z)
-    a0 = h * _phi1(z) - a1
-    f = u @ pf.b.T  # (n, poles): b_j . u_k
-    q = np.empty((t.size, pf.p.size), complex)
-    for j in range(pf.p.size):
-        bcoef = np.array([a1[j], a0[j]])
-        acoef = np.array([1.0, -E[j]])
-        zi = np.array([-a1[j] * f[0, j]])  # q_0 = 0
-        q[:, j] = lfilter(bcoef, acoef, f[:, j], zi=zi)[0]
-    th, thd = _combine(pf, q)
-    th1, _ = _combine(pf, q, pf.group == 0)
+    keep, weight, q = _filter_poles(pf, t, u)
+    th = _real_combine(pf.Cx, keep, weight, q)
+    thd = _real_combine(pf.Cv, keep, weight, q)
+    th1 = _real_combine(pf.Cx, keep, weight, q, pf.group[keep] == 0)
     return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method)
