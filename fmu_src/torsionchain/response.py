@@ -149,13 +149,26 @@ def frequency_response(system, nu) -> FrequencyResponse:
 
 
 # ----------------------------------------------------------------------------- static and harmonic
+def _static_solve(system, M) -> np.ndarray:
+    """``C^-1 M``.  For the fixed-end chain in closed form (series springs): link ``s`` carries
+    ``sum_{j >= s} M_j``, so ``theta_s = sum_{i <= s} (sum_{j >= i} M_j) / c_i``.  This is exact
+    to rounding even when the stiffnesses span many decades, where assembling ``C``
+    (``c_s + c_{s+1}``) already loses ``eps * c_max / c_min``."""
+    M = np.asarray(M, float)
+    chain = getattr(system, "chain", None)
+    if getattr(system, "kind", None) == "fixed-end" and chain is not None and M.ndim == 1:
+        link_torque = np.cumsum(M[::-1])[::-1]
+        return np.cumsum(link_torque / chain.c)
+    return np.linalg.solve(system.K, M)
+
+
 def static_error(system, M) -> StaticError:
     """Static deformation under generalized torques ``M`` (length n): ``theta = C^-1 M``.
 
     For the fixed-end system and ``M = (0, .., -M30)`` this is ``Delta_s`` of eq 24.
     """
     M = np.asarray(M, float)
-    theta = np.linalg.solve(system.K, M)
+    theta = _static_solve(system, M)
     modal = modal_analysis(system)
     with np.errstate(divide="ignore", invalid="ignore"):
         z = (modal.H.T @ M) / modal.gamma          # z_m0 = M^T h_m / gamma_m
@@ -170,7 +183,7 @@ def harmonic_error(system, load: Load, body: int | None = None) -> HarmonicError
     """
     n = system.n_dof
     r = n - 1 if body is None else body
-    e0 = np.linalg.inv(system.K)[:, r]
+    e0 = _static_solve(system, np.eye(n)[r])
     e = dynamic_compliance(system, load.nu)[0][:, r]
     modal = modal_analysis(system)
     static = -load.M30 * e0
@@ -325,7 +338,7 @@ def _half_poles(pf: PoleForm):
     return keep, np.array(weight)
 
 
-def _filter_poles(pf: PoleForm, t, u):
+def _filter_poles(pf: PoleForm, t, u, hold: str = "foh"):
     """Run the first-order modal recursions (FOH-exact) on a uniform grid; one pole per conjugate pair."""
     from scipy.signal import lfilter  # noqa: PLC0415  (kept out of the FMU runtime)
 
@@ -337,8 +350,12 @@ def _filter_poles(pf: PoleForm, t, u):
     p = pf.p[keep]
     z = p * h
     E = np.exp(z)
-    a1 = h * _phi2(z)
-    a0 = h * _phi1(z) - a1
+    if hold == "foh":
+        a1 = h * _phi2(z)
+        a0 = h * _phi1(z) - a1
+    else:
+        a1 = np.zeros_like(z)
+        a0 = h * _phi1(z)
     f = u @ pf.b[keep].T  # (n, kept poles)
     q = np.empty((t.size, keep.size), complex)
     for j in range(keep.size):
@@ -355,7 +372,7 @@ def _real_combine(C, keep, weight, q, mask=None):
     return q.real @ Ck.real.T - q.imag @ Ck.imag.T
 
 
-def _modal_sos(modal: ModalModel, h: float, rate: bool = False):
+def _modal_sos(modal: ModalModel, h: float, rate: bool = False, hold: str = "foh"):
     """Real second-order recursions of each decoupled mode, exact for a linear input over a step.
 
     Mode m: ``alpha z'' + beta z' + gamma z = f``, poles ``p1, p2``;
@@ -372,8 +389,12 @@ def _modal_sos(modal: ModalModel, h: float, rate: bool = False):
         P = np.array([p1, p2])
         zz = P * h
         E = np.exp(zz)
-        a1 = h * _phi2(zz)
-        a0 = h * _phi1(zz) - a1
+        if hold == "foh":
+            a1 = h * _phi2(zz)
+            a0 = h * _phi1(zz) - a1
+        else:  # input held over the step
+            a1 = np.zeros(2, complex)
+            a0 = h * _phi1(zz)
         c = np.array([1.0, -1.0]) / (a_ * (p1 - p2))
         if rate:
             c = c * P
@@ -385,24 +406,26 @@ def _modal_sos(modal: ModalModel, h: float, rate: bool = False):
     return out
 
 
-def batch_response(system, time, eps, M_N=None, rates: bool = False):
+def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str = "foh"):
     """The fast batch path: ``theta(t)`` (and ``theta'(t)`` if ``rates``) of a fixed-end system.
 
-    Inputs are sampled on a uniform grid and interpolated linearly (exact for the interpolant),
-    starting at rest.  With decoupled damping each mode is one real second-order recursion
+    Inputs are sampled on a uniform grid and interpolated linearly (``hold="foh"``) or held over
+    each step (``"zoh"``; exact for piecewise-constant inputs switching on the grid), starting at rest.  With decoupled damping each mode is one real second-order recursion
     (``scipy.signal.lfilter``, no Python loop over steps); otherwise the complex modes are used.
     """
     from scipy.signal import lfilter, lfiltic  # noqa: PLC0415
 
     t = np.asarray(time, float)
     modal = modal_analysis(system)
+    if hold not in ("foh", "zoh"):
+        raise ValueError(f"hold = {hold!r}: must be 'foh' or 'zoh'")
     if not modal.decoupled or np.any(modal.gamma <= 0) or t.size < 3:
         u = np.zeros((t.size, 2))
         u[:, 0] = eps
         if M_N is not None:
             u[:, 1] = M_N
         pf = pole_form(system, modal)
-        keep, weight, q = _filter_poles(pf, t, u)
+        keep, weight, q = _filter_poles(pf, t, u, hold)
         th = _real_combine(pf.Cx, keep, weight, q)
         return (th, _real_combine(pf.Cv, keep, weight, q)) if rates else th
     h = float(t[1] - t[0])
@@ -415,21 +438,34 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False):
     th = np.zeros((n, t.size))        # one contiguous row per mass; returned transposed
     thd = np.zeros((n, t.size)) if rates else None
     kinds = [(False, th)] + ([(True, thd)] if rates else [])
-    sos = {rate: _modal_sos(modal, h, rate) for rate, _ in kinds}
-    y = np.empty(t.size)
+    sos = {rate: _modal_sos(modal, h, rate, hold) for rate, _ in kinds}
+    MN = None if M_N is None else np.broadcast_to(np.asarray(M_N, float), t.shape)
+    peak = float(np.max(np.abs(eps))) + (0.0 if MN is None else float(np.max(np.abs(MN))))
+    # keep the decaying recursions out of the subnormal range (10-100x slower arithmetic):
+    # an input offset of 1e-250 of the peak changes the result by a relative 1e-250
+    offset = 1e-250 * max(peak, 1e-300)
+    chunk = 1 << 16                                 # bounded working memory for long runs
     for m in range(modal.n_modes):
         Fm = H[:, m] @ F                            # Z_m = h_m^T F u (eq 17)
-        f = Fm[0] * eps
-        if M_N is not None:
-            f = f + Fm[1] * np.asarray(M_N, float)
+
+        def forcing(i0, i1):
+            f = Fm[0] * eps[i0:i1]
+            if MN is not None:
+                f += Fm[1] * MN[i0:i1]
+            f += offset
+            return f
+
+        f01 = forcing(0, 2)
         for rate, dest in kinds:
             b, a, c, a0, a1 = sos[rate][m]
-            y[0] = 0.0
-            y[1] = float(np.real(np.sum(c * (a1 * f[1] + a0 * f[0]))))
-            zi = lfiltic(b, a, y=[y[1], y[0]], x=[f[1], f[0]])
-            y[2:] = lfilter(b, a, f[2:], zi=zi)[0]
-            for s_ in range(n):                     # theta = sum_m h_m z_m (eq 15)
-                dest[s_] += H[s_, m] * y
+            y1 = float(np.real(np.sum(c * (a1 * f01[1] + a0 * f01[0]))))   # from rest: y0 = 0
+            dest[:, 1] += H[:, m] * y1
+            zi = lfiltic(b, a, y=[y1, 0.0], x=[f01[1], f01[0]])
+            for i0 in range(2, t.size, chunk):
+                i1 = min(i0 + chunk, t.size)
+                y, zi = lfilter(b, a, forcing(i0, i1), zi=zi)
+                for s_ in range(n):                 # theta = sum_m h_m z_m (eq 15)
+                    dest[s_, i0:i1] += H[s_, m] * y
     return (th.T, thd.T) if rates else th.T
 
 
