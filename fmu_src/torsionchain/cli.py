@@ -219,6 +219,12 @@ def cmd_validate(args) -> int:
     return run_campaign(quick=args.quick, json_out=args.json, out_dir=args.out)
 
 
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    return run_bench(quick=args.quick, json_out=args.json)
+
+
 # ---------------------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="torsionchain", description=__doc__.splitlines()[0])
@@ -256,6 +262,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quick", action="store_true", help="the short variant (as in the tests)")
     sp.add_argument("--out", default=None, help="report directory (default validation/report)")
     sp.set_defaults(func=cmd_validate)
+    sp = sub.add_parser("bench", help="benchmarks against peers and floors (ratios measured side by side)")
+    sp.add_argument("--json", action="store_true", help="JSON output (keys in the README)")
+    sp.add_argument("--quick", action="store_true", help="1 s instead of the 8 s run")
+    sp.set_defaults(func=cmd_bench)
     return p
 
 
