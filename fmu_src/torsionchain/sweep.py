@@ -1,0 +1,302 @@
+"""``torsionchain sweep``: design sweeps over stiffness, inertia, run-up time and damping, on Dask.
+
+Each design point scales the base chain (``c_scale`` on every link stiffness, ``J_scale`` on the
+inertias of the driven masses 1..N), and sets the run-up time ``tp`` (braking ``tT = 2 tp``,
+acceleration ``eps0 = speed / tp`` so every move ends at the same speed) and the absorption
+coefficient ``psi``.
+
+Evaluators
+----------
+``closed-form`` (vectorized over points; eigen-decompositions stacked in numpy):
+
+* ``k1_rad_s``: first natural frequency of the fixed-end chain;
+* ``residual_rad``: amplitude of the residual vibration of mass ``s`` (default 2) right after
+  braking, summed over the modes, from the closed form of eq 26: mode m's deviation ``y`` and
+  rate ``y'`` at ``tT`` give ``A_sm = |rho_sm| eps0 sqrt(y^2 + (y'/k_m)^2)``; without damping
+  ``A_sm = 4 |rho_sm| eps0 sin^2(k_m tp / 2)``, zero at ``k_m tp = 2 pi n``;
+* ``quasi_static_rad``: ``eps0 sigma_s(0)`` (eq 25 at p = 0), the error during the run-up;
+* ``harmonic_rad``: steady-state amplitude of the last mass under ``M31 sin(nu t)`` (eq 24).
+
+Damping in the transient is the equivalent viscous damping of the loss factor ``psi / 2 pi`` at
+the first mode (``b = lambda c``, ``lambda = psi / (2 pi k1)``, so ``zeta_1 = psi / 4 pi``).
+
+``fmu``: runs the fixed-end FMU for each point (the FMU is loaded once per worker process and
+reset for every run; parallelism comes from processes, since pythonfmu instances share one
+interpreter per process).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .params import ParameterError, check_positive
+
+__all__ = ["SweepGrid", "parse_range", "closed_form_points", "run_sweep"]
+
+COLUMNS = ("c_scale", "J_scale", "tp_s", "psi")
+
+
+def parse_range(field: str, text: str) -> np.ndarray:
+    """``"a"`` → [a];  ``"a:b:n"`` → n points from a to b (linear);  ``"a,b,c"`` → a list."""
+    try:
+        if ":" in text:
+            a, b, n = text.split(":")
+            n = int(n)
+            if n < 1:
+                raise ValueError
+            return np.linspace(float(a), float(b), n)
+        return np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise ParameterError(field, text, "must be a number, a list a,b,c or a range start:stop:count") from None
+
+
+@dataclass
+class SweepGrid:
+    c_scale: np.ndarray
+    J_scale: np.ndarray
+    tp: np.ndarray
+    psi: np.ndarray
+
+    def __post_init__(self):
+        for name in ("c_scale", "J_scale", "tp"):
+            for v in np.atleast_1d(getattr(self, name)):
+                check_positive(name, float(v))
+        for v in np.atleast_1d(self.psi):
+            if not (np.isfinite(v) and v >= 0):
+                raise ParameterError("psi", float(v), "must be finite and >= 0")
+
+    def points(self) -> np.ndarray:
+        """All combinations, shape (P, 4) in the order of :data:`COLUMNS`."""
+        return np.array(list(itertools.product(self.c_scale, self.J_scale, self.tp, self.psi)), float)
+
+
+def closed_form_points(points: np.ndarray, J, c, speed: float = 30.0, body: int = 2, M31: float = 50.0,
+                       nu: float = 350.0) -> np.ndarray:
+    """Evaluate design points in closed form, vectorized.  Returns (P, 4) results:
+    ``k1_rad_s, residual_rad, quasi_static_rad, harmonic_rad`` (see module docstring)."""
+    P = points.shape[0]
+    cs, js, tp, psi = points.T
+    J = np.asarray(J, float)
+    c = np.asarray(c, float)
+    n = J.size - 1                                         # fixed-end dof
+    Jd = J[None, 1:] * js[:, None]                         # (P, n)
+    cc = c[None, :] * cs[:, None]                          # (P, n)
+    K = np.zeros((P, n, n))
+    for s in range(n):                                     # eq 14: C from the link stiffnesses
+        K[:, s, s] += cc[:, s]
+        if s + 1 < n:
+            K[:, s, s] += cc[:, s + 1]
+            K[:, s, s + 1] -= cc[:, s + 1]
+            K[:, s + 1, s] -= cc[:, s + 1]
+    r = 1.0 / np.sqrt(Jd)
+    S = r[:, :, None] * K * r[:, None, :]
+    lam, W = np.linalg.eigh(S)                             # stacked symmetric eigenproblems
+    V = r[:, :, None] * W                                  # mass-normalized modes: alpha = 1
+    k = np.sqrt(lam)                                       # (P, n)
+    g = np.einsum("ps,psm->pm", Jd, V)                     # g_m = (J 1)^T h_m
+    rho = V * (g / lam)[:, None, :]                        # rho[s, m] = g_m h_ms / gamma_m
+    eps0 = speed / tp
+    lam_d = psi / (2 * np.pi * k[:, 0])                    # b = lam c: zeta_m = lam k_m / 2
+    beta = lam_d[:, None] * lam                           # modal damping (alpha = 1)
+    disc = np.sqrt((beta**2 - 4 * lam).astype(complex))
+    p1, p2 = (-beta + disc) / 2, (-beta - disc) / 2       # complex pair, or two real (overdamped)
+    p2 = np.where(np.abs(p1 - p2) < 1e-7 * np.abs(p1), p2 * (1 - 1e-7), p2)
+    s = body - 1
+    # jumps +eps0 at 0, -2 eps0 at tp, +eps0 at tT = 2 tp; tau_i = tT - t_i
+    taus = (2 * tp[:, None], tp[:, None], np.zeros((P, 1)))
+    dj = (1.0, -2.0, 1.0)
+    y = sum(d * (p2 * np.exp(p1 * tau) - p1 * np.exp(p2 * tau)) for d, tau in zip(dj, taus)) / (p1 - p2)
+    yd = sum(d * p1 * p2 * (np.exp(p1 * tau) - np.exp(p2 * tau)) for d, tau in zip(dj, taus)) / (p1 - p2)
+    # mode m's deviation from rest at tT and its rate; amplitude sqrt(y^2 + (y'/k)^2)
+    amp = np.abs(rho[:, s, :]) * eps0[:, None] * np.hypot(y.real, yd.real / k)
+    residual = amp.sum(axis=1)
+    quasi = eps0 * np.abs(rho[:, s, :].sum(axis=1))
+    # eq 24: positional damping b = psi c / (2 pi nu): e_33 = sum h_m3^2 / (gamma_m (1 - nu^2/k^2 + j psi/2pi))
+    den = lam * (1 - nu**2 / lam + 1j * psi[:, None] / (2 * np.pi))
+    harm = M31 * np.abs(np.sum(V[:, -1, :] ** 2 / den, axis=1))
+    return np.column_stack([k[:, 0], residual, quasi, harm])
+
+
+def _closed_form_task(points, J, c, speed, body):
+    return closed_form_points(points, J, c, speed=speed, body=body)
+
+
+# ----------------------------------------------------------------------------- FMU evaluator
+_FMU_CACHE: dict = {}
+
+
+def _fmu_task(points, fmu_path, params, speed, body, dt):
+    """Run the fixed-end FMU for each point (in a worker process; the FMU is loaded once)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    key = str(fmu_path)
+    if key not in _FMU_CACHE:
+        md = read_model_description(key)
+        d = extract(key)
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="sweep")
+        fmu.instantiate()
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        _FMU_CACHE[key] = (fmu, vr, [False])
+    fmu, vr, started = _FMU_CACHE[key]
+    out = np.empty((points.shape[0], 1))
+    from .chain import Chain
+    from .params import GearTrain
+
+    for i, (cs, js, tp, psi) in enumerate(points):
+        p = dict(params)
+        for kk in ("c01", "c12", "c23"):
+            p[kk] = params[kk] * cs
+        for kk in ("J1", "J2", "J3"):
+            p[kk] = params[kk] * js
+        ch = Chain.from_train(GearTrain.four_mass(**p))
+        from .modal import modal_analysis
+
+        k1 = modal_analysis(ch.fixed_end()).k[0]
+        lam = psi / (2 * np.pi * k1)
+        for kk in ("01", "12", "23"):
+            p["b" + kk] = lam * p["c" + kk]
+        if started[0]:
+            fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        names = list(p)
+        fmu.setReal([vr[nm] for nm in names], [float(p[nm]) for nm in names])
+        fmu.exitInitializationMode()
+        started[0] = True
+        eps0 = speed / tp
+        tT = 2 * tp
+        n_steps = int(round(tT / dt))
+        h = tT / n_steps
+        t = 0.0
+        vin = [vr["phi0"], vr["w0"], vr["eps0"], vr["Mc"]]
+        for kstep in range(n_steps):
+            e = eps0 if t < tp - 1e-12 else -eps0
+            fmu.setReal(vin, [0.0, 0.0, e, 0.0])
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            t += h
+        th, dth = fmu.getReal([vr[f"theta{body}"]]), fmu.getReal([vr[f"dtheta{body}"]])
+        # after braking, theta_body oscillates in the first mode about 0: amplitude from the state
+        out[i, 0] = math.hypot(th[0], dth[0] / k1)
+    return out
+
+
+# ----------------------------------------------------------------------------- driver
+def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n_workers: int = 2,
+              chunk: int = 100_000, speed: float = 30.0, body: int = 2, fmu_path=None, dt: float = 1e-3,
+              progress: bool = True):
+    """Evaluate every grid point on Dask; returns ``(columns, table, info)``.
+
+    ``scheduler``: address of an existing ``dask.distributed`` scheduler, else a LocalCluster with
+    ``n_workers`` processes (one thread each) on this machine.
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    from .presets import PAPER_PHYSICAL, preset_chain
+
+    base = preset_chain("paper")
+    pts = grid.points()
+    if evaluator not in ("closed-form", "fmu"):
+        raise ParameterError("evaluator", evaluator, "must be 'closed-form' or 'fmu'")
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    t0 = time.perf_counter()
+    try:
+        if evaluator == "closed-form":
+            parts = [pts[i:i + chunk] for i in range(0, pts.shape[0], chunk)]
+            futs = [client.submit(_closed_form_task, p, base.J, base.c, speed, body, pure=False) for p in parts]
+        else:
+            if fmu_path is None:
+                raise ParameterError("fmu", None, "an FMU sweep needs --fmu PATH (build it with torsionchain build)")
+            per = max(1, int(math.ceil(pts.shape[0] / (4 * n_workers))))
+            parts = [pts[i:i + per] for i in range(0, pts.shape[0], per)]
+            futs = [client.submit(_fmu_task, p, str(fmu_path), PAPER_PHYSICAL, speed, body, dt, pure=False)
+                    for p in parts]
+        index = {f.key: i for i, f in enumerate(futs)}
+        results = [None] * len(futs)
+        done = 0
+        for fut in as_completed(futs):
+            results[index[fut.key]] = fut.result()
+            done += 1
+            if progress:
+                bar = "#" * int(30 * done / len(futs))
+                print(f"\r[{bar:<30s}] {done}/{len(futs)} chunks", end="", file=sys.stderr, flush=True)
+        if progress:
+            print(file=sys.stderr)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    wall = time.perf_counter() - t0
+    table = np.hstack([pts, np.vstack(results)])
+    cols = list(COLUMNS) + (["k1_rad_s", "residual_rad", "quasi_static_rad", "harmonic_rad"]
+                            if evaluator == "closed-form" else ["residual_rad"])
+    info = {"points": int(pts.shape[0]), "wall_time_s": wall, "evaluator": evaluator,
+            "workers": n_workers if not scheduler else None,
+            "points_per_s": pts.shape[0] / wall}
+    return cols, table, info
+
+
+def write_table(path, cols, table) -> Path:
+    """CSV (or Parquet for a ``.parquet`` path, if pyarrow is installed), written atomically."""
+    from .config import atomic_path
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        if path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            pq.write_table(pa.table({c: table[:, i] for i, c in enumerate(cols)}), tmp)
+        else:
+            np.savetxt(tmp, table, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+    return path
+
+
+def plot_sweep(path, cols, table) -> None:
+    """Residual against tp (with the 1/(tp k1^2) trend) and against c and J scales."""
+    from .plots import _plt, save
+
+    plt = _plt()
+    ci = {c: i for i, c in enumerate(cols)}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    base_c, base_j = np.median(table[:, 0]), np.median(table[:, 1])
+    near = lambda col, v: np.isclose(table[:, ci[col]], v)
+    sel = near("c_scale", table[np.argmin(np.abs(table[:, 0] - base_c)), 0]) & \
+        near("J_scale", table[np.argmin(np.abs(table[:, 1] - base_j)), 1])
+    for psi in np.unique(table[sel, 3]):
+        s2 = sel & np.isclose(table[:, 3], psi)
+        o = np.argsort(table[s2, 2])
+        axes[0].semilogy(table[s2, 2][o], np.maximum(table[s2, ci["residual_rad"]][o], 1e-16), lw=0.8,
+                         label=f"psi = {psi:g}")
+    if "k1_rad_s" in ci and sel.any():
+        tp = np.sort(np.unique(table[sel, 2]))
+        k1 = table[sel, ci["k1_rad_s"]][0]
+        env = table[sel, ci["residual_rad"]].max() * tp.min() / tp
+        axes[0].semilogy(tp, env, "k--", lw=0.8, label=r"$\propto 1/(t_p k_1^2)$ envelope")
+    axes[0].set_xlabel("run-up time tp [s]")
+    axes[0].set_ylabel("residual vibration [rad]")
+    axes[0].legend(fontsize=7)
+    axes[0].grid(alpha=0.3, which="both")
+    for col in ("c_scale", "J_scale"):
+        vals = np.unique(table[:, ci[col]])
+        worst = [table[np.isclose(table[:, ci[col]], v), ci["residual_rad"]].max() for v in vals]
+        axes[1].loglog(vals, worst, "o-", label=f"max residual vs {col}")
+    axes[1].set_xlabel("scale factor")
+    axes[1].set_ylabel("max residual over tp, psi [rad]")
+    axes[1].legend(fontsize=7)
+    axes[1].grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    save(fig, path)
