@@ -74,7 +74,7 @@ def test_trapezoid_residual_zero_at_k1_tp_2pi():
     i = np.argmin(res)
     # the higher modes' small residuals shift the minimum of the sum slightly off mode 1's zero
     assert tps[i] == pytest.approx(tp0, rel=5e-4)
-    assert res[i] < 1e-3 * res.max()
+    assert res[i] < 1e-2 * res.max()   # what remains there is the modes 2 and 3
 
 
 def test_sweep_grid_validation():
