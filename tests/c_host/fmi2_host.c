@@ -1,0 +1,662 @@
+/*
+ * fmi2_host.c -- a minimal, non-Python FMI 2.0 Co-Simulation host (C99).
+ *
+ * Build:  gcc -O2 -o fmi2_host fmi2_host.c -ldl
+ *
+ * Usage:  fmi2_host FMU_DIR MODEL_IDENTIFIER GUID RESOURCE_URI [options]
+ *
+ *   FMU_DIR           an already extracted FMU (this program unzips nothing)
+ *   MODEL_IDENTIFIER  loads FMU_DIR/binaries/linux64/MODEL_IDENTIFIER.so
+ *   GUID              the guid attribute of modelDescription.xml
+ *   RESOURCE_URI      file:///.../resources
+ *
+ * Options
+ *   --stop T          stop time (required)
+ *   --step H          communication step size (required, > 0)
+ *   --start T         start time (default 0)
+ *   --set VR=VALUE    real set once, before fmi2EnterInitializationMode
+ *                     (parameters), repeatable
+ *   --in VR=VALUE     constant real input, set in initialization mode and
+ *                     before every fmi2DoStep, repeatable
+ *   --input-csv FILE  real inputs from a table: header "time,VR,VR,...",
+ *                     rows of numbers, time ascending; linearly interpolated
+ *                     at the communication point (held before the first and
+ *                     after the last row), the same rule as fmpy's Input
+ *   --out VR[,VR...]  real outputs to print (repeatable)
+ *   --mode M          simulate (default) | state | serialize | reset | badstep
+ *   --split N         step index at which state/serialize snapshot (default N/2)
+ *   --bad-step H      step size for badstep mode (repeatable; default 0, -step)
+ *   --no-logging      instantiate with loggingOn = fmi2False
+ *   --instance NAME   instance name (default "instance")
+ *   --output FILE     write the CSV / CHECK lines to FILE instead of stdout
+ *                     (an FMU's own prints go to stdout and would mix in)
+ *
+ * The communication grid is the one fmpy.simulate_fmu uses for output_interval
+ * = step: t_n = start + n*step, each fmi2DoStep(t_n, t_{n+1} - t_n), stop when
+ * t >= stop (math.isclose, rel_tol 1e-9); a last partial step is clipped to stop.
+ *
+ * Output (stdout, or --output FILE)
+ *   simulate:  CSV "time,VR,..." then one row at start (after initialization)
+ *              and one after every step, all numbers printed with %.17g.
+ *   others:    lines "CHECK <name> PASS|FAIL <details>".
+ *
+ * Exit status: 0 all well; 1 usage / loading error; 2 an FMI call returned
+ * fmi2Discard, fmi2Error or fmi2Fatal (message on stderr); 3 a check failed.
+ * FMU log messages go to stderr as "[fmu <status>] <instance> <category>: <msg>".
+ * The program ends with fflush + _exit: a pythonfmu FMU finalizes its embedded
+ * interpreter from a library destructor at process exit, which can abort.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+/* ---- FMI 2.0 types (as in fmi2TypesPlatform.h / fmi2FunctionTypes.h) ---- */
+typedef void *fmi2Component;
+typedef void *fmi2ComponentEnvironment;
+typedef void *fmi2FMUstate;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Integer;
+typedef int fmi2Boolean;
+typedef char fmi2Char;
+typedef const fmi2Char *fmi2String;
+typedef char fmi2Byte;
+#define fmi2True 1
+#define fmi2False 0
+
+typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
+typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+
+typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status,
+                                   fmi2String, fmi2String, ...);
+typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
+typedef void (*fmi2CallbackFreeMemory)(void *);
+typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
+
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2CallbackAllocateMemory allocateMemory;
+    fmi2CallbackFreeMemory freeMemory;
+    fmi2StepFinished stepFinished;
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+typedef fmi2Component (*fmi2InstantiateT)(fmi2String, fmi2Type, fmi2String, fmi2String,
+                                           const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
+typedef void (*fmi2FreeInstanceT)(fmi2Component);
+typedef fmi2Status (*fmi2SetupExperimentT)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real,
+                                           fmi2Boolean, fmi2Real);
+typedef fmi2Status (*fmi2ComponentOnlyT)(fmi2Component);
+typedef fmi2Status (*fmi2SetRealT)(fmi2Component, const fmi2ValueReference[], size_t,
+                                   const fmi2Real[]);
+typedef fmi2Status (*fmi2GetRealT)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]);
+typedef fmi2Status (*fmi2DoStepT)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
+typedef fmi2Status (*fmi2GetFMUstateT)(fmi2Component, fmi2FMUstate *);
+typedef fmi2Status (*fmi2SetFMUstateT)(fmi2Component, fmi2FMUstate);
+typedef fmi2Status (*fmi2FreeFMUstateT)(fmi2Component, fmi2FMUstate *);
+typedef fmi2Status (*fmi2SerializedFMUstateSizeT)(fmi2Component, fmi2FMUstate, size_t *);
+typedef fmi2Status (*fmi2SerializeFMUstateT)(fmi2Component, fmi2FMUstate, fmi2Byte[], size_t);
+typedef fmi2Status (*fmi2DeSerializeFMUstateT)(fmi2Component, const fmi2Byte[], size_t,
+                                               fmi2FMUstate *);
+
+typedef struct {
+    fmi2InstantiateT Instantiate;
+    fmi2FreeInstanceT FreeInstance;
+    fmi2SetupExperimentT SetupExperiment;
+    fmi2ComponentOnlyT EnterInitializationMode, ExitInitializationMode, Terminate, Reset;
+    fmi2SetRealT SetReal;
+    fmi2GetRealT GetReal;
+    fmi2DoStepT DoStep;
+    fmi2GetFMUstateT GetFMUstate;
+    fmi2SetFMUstateT SetFMUstate;
+    fmi2FreeFMUstateT FreeFMUstate;
+    fmi2SerializedFMUstateSizeT SerializedFMUstateSize;
+    fmi2SerializeFMUstateT SerializeFMUstate;
+    fmi2DeSerializeFMUstateT DeSerializeFMUstate;
+} Api;
+
+/* ------------------------------------------------------------------ host -- */
+typedef struct {
+    int n_messages;     /* messages received since the last reset */
+    int worst_status;   /* highest status seen in a message */
+    char last_message[1024];
+} LogEnv;
+
+static const char *status_name(int s)
+{
+    static const char *names[] = {"fmi2OK", "fmi2Warning", "fmi2Discard",
+                                  "fmi2Error", "fmi2Fatal", "fmi2Pending"};
+    return (s >= 0 && s <= 5) ? names[s] : "fmi2<unknown>";
+}
+
+/* The standard allows printf-style arguments in message; pythonfmu passes the
+ * text as it is (no arguments), so it is printed verbatim: treating a Python
+ * message that contains '%' as a format would read absent arguments. */
+static void host_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                        fmi2String category, fmi2String message, ...)
+{
+    LogEnv *le = (LogEnv *)env;
+    if (le) {
+        le->n_messages++;
+        if ((int)status > le->worst_status) le->worst_status = (int)status;
+        snprintf(le->last_message, sizeof le->last_message, "%s", message ? message : "");
+    }
+    fprintf(stderr, "[fmu %s] %s %s: %s\n", status_name((int)status), instance ? instance : "",
+            category ? category : "", message ? message : "");
+    fflush(stderr);
+}
+
+static void host_exit(int code)
+{
+    fflush(NULL);   /* every output stream, --output FILE included */
+    _exit(code);
+}
+
+static void die(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "fmi2_host: ");
+    vfprintf(stderr, fmt, ap);
+    fprintf(stderr, "\n");
+    va_end(ap);
+    host_exit(1);
+}
+
+/* Status of an FMI call: fmi2OK/fmi2Warning go on, anything else ends the
+ * program with exit status 2 and the name of the call. */
+static void check(fmi2Status s, const char *what, double t)
+{
+    if (s == fmi2OK || s == fmi2Warning) return;
+    fprintf(stderr, "fmi2_host: %s returned %s at t=%.17g\n", what, status_name((int)s), t);
+    host_exit(2);
+}
+
+static void *sym(void *lib, const char *name, int required)
+{
+    void *p = dlsym(lib, name);
+    if (!p && required) die("symbol %s not found: %s", name, dlerror());
+    return p;
+}
+
+/* ---------------------------------------------------------------- options -- */
+#define MAXV 1024
+static FILE *out;        /* results: stdout or --output FILE */
+
+typedef struct {
+    const char *dir, *model_id, *guid, *resources, *instance, *input_csv, *mode, *output;
+    double start, stop, step;
+    int have_stop, have_step, logging, split;
+    size_t n_set, n_in, n_out, n_bad;
+    fmi2ValueReference set_vr[MAXV], in_vr[MAXV], out_vr[MAXV];
+    double set_val[MAXV], in_val[MAXV], bad_steps[MAXV];
+} Options;
+
+typedef struct {         /* input table: nrows x (1 + ncols), row major */
+    size_t nrows, ncols;
+    fmi2ValueReference vr[MAXV];
+    double *data;
+} Table;
+
+typedef struct {
+    Options *o;
+    Api *api;
+    Table *table;
+    LogEnv log;
+    fmi2CallbackFunctions cb;
+    fmi2Component c;
+    double *inbuf;       /* constant + table inputs, in one SetReal */
+    fmi2ValueReference *invr;
+    size_t nin;
+} Host;
+
+static double parse_double(const char *s, const char *what)
+{
+    char *end;
+    double v = strtod(s, &end);
+    if (end == s || *end != '\0') die("bad number for %s: '%s'", what, s);
+    return v;
+}
+
+static fmi2ValueReference parse_vr(const char *s, const char *what)
+{
+    char *end;
+    unsigned long v = strtoul(s, &end, 10);
+    if (end == s || *end != '\0') die("bad value reference for %s: '%s'", what, s);
+    return (fmi2ValueReference)v;
+}
+
+static void parse_assignment(const char *arg, fmi2ValueReference *vr, double *val, const char *what)
+{
+    char buf[256];
+    const char *eq = strchr(arg, '=');
+    if (!eq || (size_t)(eq - arg) >= sizeof buf) die("%s expects VR=VALUE, got '%s'", what, arg);
+    memcpy(buf, arg, (size_t)(eq - arg));
+    buf[eq - arg] = '\0';
+    *vr = parse_vr(buf, what);
+    *val = parse_double(eq + 1, what);
+}
+
+static void parse_args(int argc, char **argv, Options *o)
+{
+    int i;
+    memset(o, 0, sizeof *o);
+    if (argc < 5) die("usage: %s FMU_DIR MODEL_IDENTIFIER GUID RESOURCE_URI --stop T --step H "
+                      "[--start T] [--set VR=V]... [--in VR=V]... [--input-csv FILE] "
+                      "[--out VR[,VR]]... [--mode simulate|state|serialize|reset|badstep] "
+                      "[--split N] [--bad-step H]... [--no-logging] [--instance NAME] [--output FILE]", argv[0]);
+    o->dir = argv[1];
+    o->model_id = argv[2];
+    o->guid = argv[3];
+    o->resources = argv[4];
+    o->instance = "instance";
+    o->mode = "simulate";
+    o->logging = 1;
+    o->split = -1;
+    for (i = 5; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v = (i + 1 < argc) ? argv[i + 1] : NULL;
+#define NEED_VALUE() do { if (!v) die("%s needs a value", a); i++; } while (0)
+        if (!strcmp(a, "--stop")) { NEED_VALUE(); o->stop = parse_double(v, a); o->have_stop = 1; }
+        else if (!strcmp(a, "--step")) { NEED_VALUE(); o->step = parse_double(v, a); o->have_step = 1; }
+        else if (!strcmp(a, "--start")) { NEED_VALUE(); o->start = parse_double(v, a); }
+        else if (!strcmp(a, "--set")) {
+            NEED_VALUE();
+            if (o->n_set >= MAXV) die("too many --set");
+            parse_assignment(v, &o->set_vr[o->n_set], &o->set_val[o->n_set], a);
+            o->n_set++;
+        } else if (!strcmp(a, "--in")) {
+            NEED_VALUE();
+            if (o->n_in >= MAXV) die("too many --in");
+            parse_assignment(v, &o->in_vr[o->n_in], &o->in_val[o->n_in], a);
+            o->n_in++;
+        } else if (!strcmp(a, "--out")) {
+            char buf[4096], *tok, *save = NULL;
+            NEED_VALUE();
+            snprintf(buf, sizeof buf, "%s", v);
+            for (tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+                if (o->n_out >= MAXV) die("too many outputs");
+                o->out_vr[o->n_out++] = parse_vr(tok, a);
+            }
+        } else if (!strcmp(a, "--input-csv")) { NEED_VALUE(); o->input_csv = v; }
+        else if (!strcmp(a, "--mode")) { NEED_VALUE(); o->mode = v; }
+        else if (!strcmp(a, "--split")) { NEED_VALUE(); o->split = (int)parse_double(v, a); }
+        else if (!strcmp(a, "--bad-step")) {
+            NEED_VALUE();
+            if (o->n_bad >= MAXV) die("too many --bad-step");
+            o->bad_steps[o->n_bad++] = parse_double(v, a);
+        } else if (!strcmp(a, "--no-logging")) o->logging = 0;
+        else if (!strcmp(a, "--instance")) { NEED_VALUE(); o->instance = v; }
+        else if (!strcmp(a, "--output")) { NEED_VALUE(); o->output = v; }
+        else die("unknown option '%s'", a);
+#undef NEED_VALUE
+    }
+    if (!o->have_stop) die("--stop is required");
+    if (!o->have_step) die("--step is required");
+    if (strcmp(o->mode, "badstep") && !(o->step > 0)) die("--step must be > 0 (use --mode badstep)");
+}
+
+/* ------------------------------------------------------------ input table -- */
+static void read_table(const char *path, Table *t)
+{
+    FILE *f = fopen(path, "r");
+    char line[65536];
+    size_t cap = 0, n = 0;
+    memset(t, 0, sizeof *t);
+    if (!f) die("cannot open input table %s", path);
+    if (!fgets(line, sizeof line, f)) die("empty input table %s", path);
+    {   /* header: time,VR,VR,... */
+        char *save = NULL, *tok = strtok_r(line, ",\r\n", &save);
+        if (!tok) die("bad header in %s", path);
+        for (tok = strtok_r(NULL, ",\r\n", &save); tok; tok = strtok_r(NULL, ",\r\n", &save)) {
+            if (t->ncols >= MAXV) die("too many columns in %s", path);
+            t->vr[t->ncols++] = parse_vr(tok, "input table header");
+        }
+    }
+    while (fgets(line, sizeof line, f)) {
+        char *p = line, *end;
+        size_t j;
+        if (line[0] == '\n' || line[0] == '\r' || line[0] == '\0') continue;
+        if (n + 1 > cap) {
+            cap = cap ? 2 * cap : 256;
+            t->data = (double *)realloc(t->data, cap * (t->ncols + 1) * sizeof(double));
+            if (!t->data) die("out of memory");
+        }
+        for (j = 0; j <= t->ncols; j++) {
+            double v = strtod(p, &end);
+            if (end == p) die("bad number in %s row %zu column %zu", path, n + 1, j);
+            t->data[n * (t->ncols + 1) + j] = v;
+            p = end;
+            while (*p == ',' || *p == ' ') p++;
+        }
+        n++;
+    }
+    fclose(f);
+    if (n == 0) die("no rows in %s", path);
+    t->nrows = n;
+}
+
+static int isclose(double a, double b)
+{
+    return a == b || fabs(a - b) <= 1e-9 * (fabs(a) > fabs(b) ? fabs(a) : fabs(b));
+}
+
+/* fmpy.simulation.Input.interpolate for continuous signals, after_event=True */
+static void table_values(const Table *t, double time, double *out)
+{
+    size_t w = t->ncols + 1, i0 = 0, j;
+    const double *d = t->data;
+    while (i0 < t->nrows && d[i0 * w] < time) i0++;   /* numpy searchsorted, side left */
+    if (i0 == 0 || i0 == t->nrows) {
+        size_t r = (i0 == 0) ? 0 : t->nrows - 1;
+        for (j = 0; j < t->ncols; j++) out[j] = d[r * w + 1 + j];
+        return;
+    }
+    if (isclose(time, d[i0 * w]) && i0 < t->nrows - 1 && isclose(d[i0 * w], d[(i0 + 1) * w])) {
+        while (i0 < t->nrows - 1 && isclose(d[i0 * w], d[(i0 + 1) * w])) i0++;
+        for (j = 0; j < t->ncols; j++) out[j] = d[i0 * w + 1 + j];
+        return;
+    }
+    {
+        double t0 = d[(i0 - 1) * w], t1 = d[i0 * w];
+        double w0 = (t1 - time) / (t1 - t0), w1 = 1 - w0;
+        for (j = 0; j < t->ncols; j++)
+            out[j] = w0 * d[(i0 - 1) * w + 1 + j] + w1 * d[i0 * w + 1 + j];
+    }
+}
+
+/* ------------------------------------------------------------ simulation -- */
+static void load_api(const Options *o, Api *api)
+{
+    char path[4096];
+    void *lib;
+    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", o->dir, o->model_id);
+    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) die("dlopen %s failed: %s", path, dlerror());
+    api->Instantiate = (fmi2InstantiateT)sym(lib, "fmi2Instantiate", 1);
+    api->FreeInstance = (fmi2FreeInstanceT)sym(lib, "fmi2FreeInstance", 1);
+    api->SetupExperiment = (fmi2SetupExperimentT)sym(lib, "fmi2SetupExperiment", 1);
+    api->EnterInitializationMode = (fmi2ComponentOnlyT)sym(lib, "fmi2EnterInitializationMode", 1);
+    api->ExitInitializationMode = (fmi2ComponentOnlyT)sym(lib, "fmi2ExitInitializationMode", 1);
+    api->Terminate = (fmi2ComponentOnlyT)sym(lib, "fmi2Terminate", 1);
+    api->Reset = (fmi2ComponentOnlyT)sym(lib, "fmi2Reset", 1);
+    api->SetReal = (fmi2SetRealT)sym(lib, "fmi2SetReal", 1);
+    api->GetReal = (fmi2GetRealT)sym(lib, "fmi2GetReal", 1);
+    api->DoStep = (fmi2DoStepT)sym(lib, "fmi2DoStep", 1);
+    api->GetFMUstate = (fmi2GetFMUstateT)sym(lib, "fmi2GetFMUstate", 0);
+    api->SetFMUstate = (fmi2SetFMUstateT)sym(lib, "fmi2SetFMUstate", 0);
+    api->FreeFMUstate = (fmi2FreeFMUstateT)sym(lib, "fmi2FreeFMUstate", 0);
+    api->SerializedFMUstateSize = (fmi2SerializedFMUstateSizeT)sym(lib, "fmi2SerializedFMUstateSize", 0);
+    api->SerializeFMUstate = (fmi2SerializeFMUstateT)sym(lib, "fmi2SerializeFMUstate", 0);
+    api->DeSerializeFMUstate = (fmi2DeSerializeFMUstateT)sym(lib, "fmi2DeSerializeFMUstate", 0);
+    /* the library is never dlclose'd: unloading an embedded interpreter is unsafe */
+}
+
+static void instantiate(Host *h)
+{
+    h->log.n_messages = 0;
+    h->log.worst_status = 0;
+    h->c = h->api->Instantiate(h->o->instance, fmi2CoSimulation, h->o->guid, h->o->resources,
+                               &h->cb, fmi2False, h->o->logging ? fmi2True : fmi2False);
+    if (!h->c) {
+        fprintf(stderr, "fmi2_host: fmi2Instantiate returned NULL%s\n",
+                h->o->logging ? "" : " (logging is off: the FMU's reason was not reported)");
+        host_exit(2);
+    }
+}
+
+static void apply_inputs(Host *h, double t, const char *when)
+{
+    size_t j, n = 0;
+    if (h->nin == 0) return;
+    for (j = 0; j < h->o->n_in; j++) h->inbuf[n++] = h->o->in_val[j];
+    if (h->table) { table_values(h->table, t, h->inbuf + n); n += h->table->ncols; }
+    check(h->api->SetReal(h->c, h->invr, n, h->inbuf), when, t);
+}
+
+/* setup experiment, parameters, initialization mode with inputs */
+static void initialize(Host *h)
+{
+    const Options *o = h->o;
+    check(h->api->SetupExperiment(h->c, fmi2False, 0.0, o->start, fmi2True, o->stop),
+          "fmi2SetupExperiment", o->start);
+    if (o->n_set) check(h->api->SetReal(h->c, o->set_vr, o->n_set, o->set_val), "fmi2SetReal(--set)", o->start);
+    check(h->api->EnterInitializationMode(h->c), "fmi2EnterInitializationMode", o->start);
+    apply_inputs(h, o->start, "fmi2SetReal(inputs, initialization)");
+    check(h->api->ExitInitializationMode(h->c), "fmi2ExitInitializationMode", o->start);
+}
+
+/* The grid: number of points after start, following fmpy's loop. */
+static int grid_size(const Options *o)
+{
+    int n = 0;
+    double t = o->start;
+    while (!(t > o->stop || isclose(t, o->stop))) {
+        double next = o->start + (n + 1) * o->step;
+        if (next > o->stop && !isclose(next, o->stop)) next = o->stop;
+        t = next;
+        n++;
+        if (n > 100000000) die("too many steps");
+    }
+    return n;
+}
+
+static double grid_time(const Options *o, int n, int npoints)
+{
+    double t;
+    if (n == 0) return o->start;
+    t = o->start + n * o->step;
+    if (n == npoints && t > o->stop && !isclose(t, o->stop)) t = o->stop;
+    return t;
+}
+
+static void get_outputs(Host *h, double t, double *row)
+{
+    if (h->o->n_out) check(h->api->GetReal(h->c, h->o->out_vr, h->o->n_out, row), "fmi2GetReal", t);
+}
+
+/* steps from grid index n0 to n1, rows[(n - n0 - 1) * nout] after each step */
+static void run_steps(Host *h, int n0, int n1, int npoints, double *rows)
+{
+    int n;
+    for (n = n0; n < n1; n++) {
+        double t = grid_time(h->o, n, npoints), tn = grid_time(h->o, n + 1, npoints);
+        apply_inputs(h, t, "fmi2SetReal(inputs)");
+        check(h->api->DoStep(h->c, t, tn - t, fmi2True), "fmi2DoStep", t);
+        if (rows) get_outputs(h, tn, rows + (size_t)(n - n0) * h->o->n_out);
+    }
+}
+
+static int report(const char *name, int pass, const char *fmt, ...)
+{
+    va_list ap;
+    fprintf(out, "CHECK %s %s ", name, pass ? "PASS" : "FAIL");
+    va_start(ap, fmt);
+    vfprintf(out, fmt, ap);
+    va_end(ap);
+    fprintf(out, "\n");
+    fflush(out);
+    return pass;
+}
+
+static size_t first_difference(const double *a, const double *b, size_t n)
+{
+    size_t i;
+    for (i = 0; i < n; i++)
+        if (memcmp(&a[i], &b[i], sizeof(double)) != 0) return i;
+    return n;
+}
+
+static void require_state_api(const Api *api, int serialize)
+{
+    if (!api->GetFMUstate || !api->SetFMUstate || !api->FreeFMUstate)
+        die("the FMU does not export fmi2GetFMUstate/fmi2SetFMUstate/fmi2FreeFMUstate");
+    if (serialize && (!api->SerializedFMUstateSize || !api->SerializeFMUstate || !api->DeSerializeFMUstate))
+        die("the FMU does not export the fmi2*SerializeFMUstate functions");
+}
+
+static double *alloc_rows(size_t nrows, size_t nout)
+{
+    double *p = (double *)calloc(nrows * nout + 1, sizeof(double));
+    if (!p) die("out of memory");
+    return p;
+}
+
+int main(int argc, char **argv)
+{
+    Options o;
+    Api api;
+    Table table;
+    Host h;
+    int npoints, ok = 1;
+    size_t nout;
+
+    parse_args(argc, argv, &o);
+    out = stdout;
+    if (o.output && !(out = fopen(o.output, "w"))) die("cannot write %s", o.output);
+    nout = o.n_out;
+    memset(&h, 0, sizeof h);
+    memset(&api, 0, sizeof api);
+    h.o = &o;
+    h.api = &api;
+    h.cb.logger = host_logger;
+    h.cb.allocateMemory = calloc;
+    h.cb.freeMemory = free;
+    h.cb.stepFinished = NULL;
+    h.cb.componentEnvironment = &h.log;
+    if (o.input_csv) { read_table(o.input_csv, &table); h.table = &table; }
+    h.nin = o.n_in + (h.table ? h.table->ncols : 0);
+    h.invr = (fmi2ValueReference *)calloc(h.nin + 1, sizeof(fmi2ValueReference));
+    h.inbuf = (double *)calloc(h.nin + 1, sizeof(double));
+    if (!h.invr || !h.inbuf) die("out of memory");
+    {
+        size_t j, n = 0;
+        for (j = 0; j < o.n_in; j++) h.invr[n++] = o.in_vr[j];
+        if (h.table) for (j = 0; j < h.table->ncols; j++) h.invr[n++] = h.table->vr[j];
+    }
+
+    load_api(&o, &api);
+
+    if (!strcmp(o.mode, "badstep")) {
+        double defaults[2];
+        const double *steps = o.bad_steps;
+        size_t k, nb = o.n_bad;
+        if (nb == 0) { defaults[0] = 0.0; defaults[1] = -fabs(o.step); steps = defaults; nb = 2; }
+        for (k = 0; k < nb; k++) {
+            fmi2Status s;
+            char name[64];
+            instantiate(&h);
+            initialize(&h);
+            h.log.n_messages = 0;
+            h.log.worst_status = 0;
+            h.log.last_message[0] = '\0';
+            apply_inputs(&h, o.start, "fmi2SetReal(inputs)");
+            s = api.DoStep(h.c, o.start, steps[k], fmi2True);
+            snprintf(name, sizeof name, "badstep[%.17g]", steps[k]);
+            /* rejected: anything but fmi2OK/fmi2Warning, with a message logged */
+            ok &= report(name, s != fmi2OK && s != fmi2Warning && s != fmi2Pending && h.log.n_messages > 0,
+                         "status=%s messages=%d worst_logged=%s last=\"%s\"", status_name((int)s),
+                         h.log.n_messages, status_name(h.log.worst_status), h.log.last_message);
+            api.FreeInstance(h.c);
+            h.c = NULL;
+        }
+        host_exit(ok ? 0 : 3);
+    }
+
+    npoints = grid_size(&o);
+    instantiate(&h);
+    initialize(&h);
+
+    if (!strcmp(o.mode, "simulate")) {
+        int n;
+        size_t j;
+        double *row = alloc_rows(1, nout);
+        fprintf(out, "time");
+        for (j = 0; j < nout; j++) fprintf(out, ",%u", o.out_vr[j]);
+        fprintf(out, "\n");
+        get_outputs(&h, o.start, row);
+        fprintf(out, "%.17g", o.start);
+        for (j = 0; j < nout; j++) fprintf(out, ",%.17g", row[j]);
+        fprintf(out, "\n");
+        for (n = 0; n < npoints; n++) {
+            double tn = grid_time(&o, n + 1, npoints);
+            run_steps(&h, n, n + 1, npoints, row);
+            fprintf(out, "%.17g", tn);
+            for (j = 0; j < nout; j++) fprintf(out, ",%.17g", row[j]);
+            fprintf(out, "\n");
+        }
+        check(api.Terminate(h.c), "fmi2Terminate", o.stop);
+        api.FreeInstance(h.c);
+        host_exit(0);
+    } else if (!strcmp(o.mode, "state") || !strcmp(o.mode, "serialize")) {
+        int serialize = !strcmp(o.mode, "serialize");
+        int k = (o.split >= 0 && o.split <= npoints) ? o.split : npoints / 2;
+        size_t nrest = (size_t)(npoints - k), d;
+        double *a = alloc_rows(nrest, nout), *b = alloc_rows(nrest, nout);
+        double *at_k = alloc_rows(1, nout), *restored = alloc_rows(1, nout);
+        fmi2FMUstate st = NULL;
+        fmi2Byte *bytes = NULL, *bytes2 = NULL;
+        size_t size = 0, size2 = 0;
+        double tk = grid_time(&o, k, npoints);
+
+        require_state_api(&api, serialize);
+        run_steps(&h, 0, k, npoints, NULL);
+        get_outputs(&h, tk, at_k);
+        check(api.GetFMUstate(h.c, &st), "fmi2GetFMUstate", tk);
+        if (serialize) {
+            check(api.SerializedFMUstateSize(h.c, st, &size), "fmi2SerializedFMUstateSize", tk);
+            bytes = (fmi2Byte *)calloc(size + 1, 1);
+            if (!bytes) die("out of memory");
+            check(api.SerializeFMUstate(h.c, st, bytes, size), "fmi2SerializeFMUstate", tk);
+            check(api.FreeFMUstate(h.c, &st), "fmi2FreeFMUstate", tk);
+            st = NULL;
+        }
+        run_steps(&h, k, npoints, npoints, a);           /* first pass */
+        if (serialize) {
+            check(api.DeSerializeFMUstate(h.c, bytes, size, &st), "fmi2DeSerializeFMUstate", o.stop);
+            check(api.SerializedFMUstateSize(h.c, st, &size2), "fmi2SerializedFMUstateSize", o.stop);
+            bytes2 = (fmi2Byte *)calloc(size2 + 1, 1);
+            if (!bytes2) die("out of memory");
+            check(api.SerializeFMUstate(h.c, st, bytes2, size2), "fmi2SerializeFMUstate", o.stop);
+            ok &= report("reserialize", size == size2 && memcmp(bytes, bytes2, size) == 0,
+                         "size=%zu size_again=%zu", size, size2);
+        }
+        check(api.SetFMUstate(h.c, st), "fmi2SetFMUstate", tk);
+        get_outputs(&h, tk, restored);
+        d = first_difference(at_k, restored, nout);
+        ok &= report("restored_outputs", d == nout, "t=%.17g first_difference=%zd", tk,
+                     d == nout ? (ssize_t)-1 : (ssize_t)d);
+        run_steps(&h, k, npoints, npoints, b);           /* second pass */
+        d = first_difference(a, b, nrest * nout);
+        ok &= report(serialize ? "serialize_roundtrip" : "state_roundtrip", d == nrest * nout,
+                     "split=%d steps_after=%zu values=%zu first_difference=%zd bytes=%zu", k, nrest,
+                     nrest * nout, d == nrest * nout ? (ssize_t)-1 : (ssize_t)d, size);
+        check(api.FreeFMUstate(h.c, &st), "fmi2FreeFMUstate", o.stop);
+        check(api.Terminate(h.c), "fmi2Terminate", o.stop);
+        api.FreeInstance(h.c);
+        host_exit(ok ? 0 : 3);
+    } else if (!strcmp(o.mode, "reset")) {
+        size_t nrows = (size_t)npoints + 1, d;
+        double *a = alloc_rows(nrows, nout), *b = alloc_rows(nrows, nout);
+        get_outputs(&h, o.start, a);
+        run_steps(&h, 0, npoints, npoints, a + nout);
+        check(api.Terminate(h.c), "fmi2Terminate", o.stop);
+        check(api.Reset(h.c), "fmi2Reset", o.stop);
+        initialize(&h);
+        get_outputs(&h, o.start, b);
+        run_steps(&h, 0, npoints, npoints, b + nout);
+        d = first_difference(a, b, nrows * nout);
+        ok &= report("reset_rerun", d == nrows * nout, "points=%zu values=%zu first_difference=%zd",
+                     nrows, nrows * nout, d == nrows * nout ? (ssize_t)-1 : (ssize_t)d);
+        check(api.Terminate(h.c), "fmi2Terminate", o.stop);
+        api.FreeInstance(h.c);
+        host_exit(ok ? 0 : 3);
+    }
+    die("unknown mode '%s'", o.mode);
+    return 1;
+}
