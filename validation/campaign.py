@@ -231,19 +231,22 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
            "phase error (nu h)^2/12 per radian plus the stiff modes' start-up, tolerance 2e-4")
     h_f = 1e-4
     n_f = int(round(t_end / h_f))
-    tf = np.arange(n_f + 1) * h_f
+    # The FMU holds Mc constant over each step (ZOH): the held sine's fundamental is the sine
+    # delayed by h/2 and scaled by sinc(nu h/2), its other harmonics lie at 2 pi/h +- nu, far above
+    # every mode.  The closed form with that correction is the reference, and the FMU starts on it.
+    x = NU * h_f / 2
+    gain, delay = np.sinc(x / np.pi), h_f / 2
+    th0z = he.amplitude * gain * np.sin(-NU * delay + he.phase)
+    thd0z = he.amplitude * gain * NU * np.cos(-NU * delay + he.phase)
     fr = _run_fixed(fmus, ph, stop=n_f * h_f, h=h_f, eps=lambda t: 0 * t, Mc=lambda t: i12 * M31 * np.sin(NU * t),
-                    theta0=th0, dtheta0=thd0)
+                    theta0=th0z, dtheta0=thd0z)
     if fr is not None:
         th_f = np.column_stack([fr.outputs[f"theta{s}"] for s in (1, 2, 3)])
-        # the FMU holds Mc constant over each step (ZOH): its fundamental is the sine delayed by
-        # h/2 and scaled by sinc(nu h/2); the closed form with that correction is the reference
-        x = NU * h_f / 2
-        ref_zoh = he.amplitude * np.sinc(x / np.pi) * np.sin(NU * (fr.time[:, None] - h_f / 2) + he.phase)
+        ref_zoh = he.amplitude * gain * np.sin(NU * (fr.time[:, None] - delay) + he.phase)
         _check(res, "steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "fmu", th_f - ref_zoh,
-               ref_zoh, 5e-3, f"FMU with zero-order-hold input at h = {h_f:g} s vs eq 24 corrected for the "
-               "hold (delay h/2, gain sinc(nu h/2)); the remaining error is the hold's harmonics and the "
-               "start-up from the continuous steady state, O(nu h)")
+               ref_zoh, 1e-4, f"FMU with zero-order-hold input at h = {h_f:g} s, started on eq 24 corrected "
+               "for the hold (delay h/2, gain sinc(nu h/2)); what remains is the response to the hold's "
+               "harmonics at 2 pi/h +- nu, above all modes (tolerance 1e-4)")
     prog("steady-state harmonic")
 
     # --- run-up and braking transient (Fig. 4) ---------------------------------------------------
