@@ -280,10 +280,12 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     stride = int(round(h_f / h_ex))
     th_ex_s = th_ex[::stride][: tt.size]
     res.series["exudyn"] = th_ex_s
-    tol = 3 * k1 * t_stop * (k1 * h_ex) ** 2 / 12 + 2e-5
+    t_life = min(t_stop, 1.0 / N1)   # an excited first-mode oscillation lives about 1/n1
+    tol = 3 * k1 * t_life * (k1 * h_ex) ** 2 / 12 + 2e-5
     _check(res, "run-up and braking transient theta_s(t) (Fig. 4)", "exudyn", th_ex_s - tr_cf.theta,
-           tr_cf.theta, tol, f"trapezoidal rule h = {h_ex:g} s: first-mode phase error k1 t (k1 h)^2/12 "
-           f"accumulates over {t_stop:g} s; tolerance 3x that + 2e-5 for the stiff modes")
+           tr_cf.theta, tol, f"trapezoidal rule h = {h_ex:g} s: the first-mode phase error k1 t (k1 h)^2/12 "
+           f"accumulates over the life of each excited oscillation, t = min(run, 1/n1) = {t_life:g} s; "
+           "tolerance 3x that + 2e-5 for the stiff modes")
     prog("run-up and braking transient")
 
     # --- Exudyn error vs solver and step ----------------------------------------------------------
