@@ -1,0 +1,716 @@
+"""The runtime model behind the two FMUs, free of pythonfmu (numpy and the bundled core only).
+
+:class:`TorqueModel` (FMU ``GearTrainTorque``) is the free, torque-driven chain of
+eq 11; :class:`FixedEndModel` (FMU ``GearTrainFixedEnd``) is the chain with a
+prescribed rotor motion, eq 13.  Both are stepped with
+:class:`torsionchain.stepper.ExactStepper` under a zero-order hold: the input
+values set before ``doStep(t, h)`` are held over ``[t, t+h]`` and the state at
+``t+h`` is exact (matrix exponential) for any ``h``.  Piecewise-constant inputs
+that switch on the communication grid are therefore reproduced exactly.
+
+State coordinates
+-----------------
+* Torque model: ``y = (phi0, theta1..3, w0, dtheta1..3)`` with ``theta_s = phi_s - phi0``
+  (motor axis).  Stepping the deformations directly, instead of the absolute
+  angles ``phi_s``, keeps their full relative precision after the rotor has
+  turned through many radians (``phi_s - phi0`` of two large numbers would not).
+* Fixed-end model: ``x = (theta1..3, dtheta1..3)`` (eq 13).
+
+Each model keeps *all* of its state in plain attributes (parameters, held inputs,
+lifecycle phase, time, state vector and the step sizes of the discretization
+cache); :meth:`snapshot` / :meth:`restore` and :meth:`to_bytes` /
+:meth:`from_bytes` round-trip it bit for bit (floats as ``float.hex``).
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..chain import Chain
+from ..params import GearTrain, ParameterError, check_finite
+from ..presets import PAPER_PHYSICAL
+from ..stepper import ExactStepper
+
+__all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel", "MODELS",
+           "RUNTIME_ID", "dependencies"]
+
+#: smallest positive normal double: the inclusive ``min`` of strictly positive parameters
+TINY = 2.2250738585072014e-308
+
+#: relative tolerance for reusing a cached discretization (masters' step sizes differ in the last bits)
+STEP_RTOL = 1e-10
+
+_root = importlib.import_module(__name__.split(".")[0])
+#: identity of the code that runs: the bundled runtime's content hash ("dev" outside an FMU)
+RUNTIME_ID = str(getattr(_root, "RUNTIME_HASH", "dev"))
+
+_DEG = 180.0 / math.pi
+#: unit name -> (SI base-unit exponents, ((display unit, factor), ...)); display = factor * value
+UNITS = {
+    "rad": ({"rad": 1}, (("deg", _DEG),)),
+    "rad/s": ({"rad": 1, "s": -1}, (("rev/min", 30.0 / math.pi), ("deg/s", _DEG))),
+    "rad/s2": ({"rad": 1, "s": -2}, (("deg/s2", _DEG),)),
+    "N.m": ({"kg": 1, "m": 2, "s": -2}, ()),
+    "N": ({"kg": 1, "m": 1, "s": -2}, ()),
+    "kg.m2": ({"kg": 1, "m": 2}, ()),
+    "N.m/rad": ({"kg": 1, "m": 2, "s": -2, "rad": -1}, ()),
+    "N/m": ({"kg": 1, "s": -2}, ()),
+    "N.m.s/rad": ({"kg": 1, "m": 2, "s": -1, "rad": -1}, ()),
+    "N.s/m": ({"kg": 1, "s": -1}, ()),
+    "m": ({"m": 1}, (("mm", 1000.0),)),
+}
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable (all are Real)."""
+
+    name: str
+    causality: str            # "parameter" | "input" | "output"
+    unit: str
+    quantity: str
+    description: str
+    start: float | None = None
+    min: float | None = None
+    max: float | None = None
+    display_unit: str | None = None
+
+
+class StateError(ValueError):
+    """A serialized or restored FMU state that does not belong to this model."""
+
+
+# --------------------------------------------------------------------------- variables
+_P = PAPER_PHYSICAL
+_BODY = {0: "the engine rotor (body 0)", 1: "gear 1, the driving gear (body 1)",
+         2: "gear 2, the driven gear (body 2)", 3: "the actuating element (body 3)"}
+
+TRAIN_PARAMETERS = (
+    Var("J0", "parameter", "kg.m2", "MomentOfInertia",
+        "Moment of inertia of the engine rotor (body 0) about its axis; must be > 0", _P["J0"], TINY),
+    Var("J1", "parameter", "kg.m2", "MomentOfInertia",
+        "Moment of inertia of gear 1 (driving gear, on the motor axis); must be > 0", _P["J1"], TINY),
+    Var("J2", "parameter", "kg.m2", "MomentOfInertia",
+        "Moment of inertia of gear 2 (driven gear) about its own axis; must be > 0", _P["J2"], TINY),
+    Var("J3", "parameter", "kg.m2", "MomentOfInertia",
+        "Moment of inertia of the actuating element about its own axis; must be > 0", _P["J3"], TINY),
+    Var("c01", "parameter", "N.m/rad", "RotationalSpringConstant",
+        "Torsional stiffness of the shaft rotor - gear 1 (link 0-1); must be > 0", _P["c01"], TINY),
+    Var("c12", "parameter", "N/m", "TranslationalSpringConstant",
+        "Mesh stiffness of the gear pair 1-2 along the line of action (link 1-2); must be > 0",
+        _P["c12"], TINY),
+    Var("c23", "parameter", "N.m/rad", "RotationalSpringConstant",
+        "Torsional stiffness of the shaft gear 2 - actuating element (link 2-3); must be > 0",
+        _P["c23"], TINY),
+    Var("b01", "parameter", "N.m.s/rad", "RotationalDampingConstant",
+        "Viscous damping of the shaft rotor - gear 1 (link 0-1); must be >= 0", _P["b01"], 0.0),
+    Var("b12", "parameter", "N.s/m", "TranslationalDampingConstant",
+        "Viscous mesh damping of the gear pair 1-2 along the line of action; must be >= 0",
+        _P["b12"], 0.0),
+    Var("b23", "parameter", "N.m.s/rad", "RotationalDampingConstant",
+        "Viscous damping of the shaft gear 2 - actuating element (link 2-3); must be >= 0",
+        _P["b23"], 0.0),
+    Var("rb1", "parameter", "m", "Length",
+        "Base-circle radius of gear 1 (driving); gear ratio i12 = rb2/rb1; must be > 0", _P["rb1"], TINY),
+    Var("rb2", "parameter", "m", "Length",
+        "Base-circle radius of gear 2 (driven); gear ratio i12 = rb2/rb1; must be > 0", _P["rb2"], TINY),
+)
+TRAIN_NAMES = tuple(v.name for v in TRAIN_PARAMETERS)
+
+
+def _deformation_starts():
+    out = []
+    for s in (1, 2, 3):
+        out.append(Var(f"theta{s}_start", "parameter", "rad", "Angle",
+                       f"Initial deformation theta{s} = phi{s} - phi0 of {_BODY[s]} relative to the "
+                       "rotor, on the motor axis", 0.0))
+    for s in (1, 2, 3):
+        out.append(Var(f"dtheta{s}_start", "parameter", "rad/s", "AngularVelocity",
+                       f"Initial deformation rate d(theta{s})/dt on the motor axis", 0.0))
+    return tuple(out)
+
+
+_MC = Var("Mc", "input", "N.m", "Torque",
+          "External torque on the actuating element (body 3) in its own axis; positive along positive "
+          "q3 (virtual work, eq 9), so a drag on a forward-turning element is negative; generalized "
+          "torque on the motor axis M3 = Mc/i12. Held constant over each communication step", 0.0)
+
+_ABS_ANGLES = tuple(
+    Var(f"q{s}", "output", "rad", "Angle",
+        f"Absolute rotation angle of {_BODY[s]} in its own axis (q{s} = phi{s}/i_0{s})",
+        display_unit="deg") for s in range(4))
+_DEFORMATIONS = tuple(
+    Var(f"theta{s}", "output", "rad", "Angle",
+        f"Deformation coordinate theta{s} = phi{s} - phi0 of {_BODY[s]}, on the motor axis (eq 12)")
+    for s in (1, 2, 3))
+_DEFORMATION_RATES = tuple(
+    Var(f"dtheta{s}", "output", "rad/s", "AngularVelocity",
+        f"Deformation rate d(theta{s})/dt on the motor axis") for s in (1, 2, 3))
+_LINK_LOADS = (
+    Var("T01", "output", "N.m", "Torque",
+        "Load of the shaft rotor - gear 1 (elastic + damping), T01 = c01 (q1 - q0) + b01 (w1 - w0), "
+        "i.e. stiffness times the deformation theta01 of eq 2; negative while the rotor drives "
+        "the train forward"),
+    Var("F12", "output", "N", "Force",
+        "Mesh force of the gear pair 1-2 along the line of action (elastic + damping), "
+        "F12 = c12 (rb2 q2 - rb1 q1) + b12 (rb2 w2 - rb1 w1) (deformation theta12 of eq 2); "
+        "negative while gear 1 drives gear 2 forward"),
+    Var("T23", "output", "N.m", "Torque",
+        "Load of the shaft gear 2 - actuating element (elastic + damping), "
+        "T23 = c23 (q3 - q2) + b23 (w3 - w2) (deformation theta23 of eq 2); in static equilibrium "
+        "T23 = Mc"),
+)
+_ERRORS = (
+    Var("err3", "output", "rad", "Angle",
+        "Dynamic error of the actuating element against its program motion, in its own axis: "
+        "err3 = q3 - q0/i12 (= theta3/i12)"),
+    Var("err3_motor", "output", "rad", "Angle",
+        "Dynamic error of the actuating element on the motor axis: err3_motor = theta3 = phi3 - phi0"),
+)
+
+
+# --------------------------------------------------------------------------- models
+class _FreeDeformationSystem:
+    """The free chain (eq 11) in the coordinates ``(phi0, theta1..3)``, ``theta_s = phi_s - phi0``.
+
+    With ``eps0 = phi0'' = (M0 + c1 theta1 + b1 theta1')/J0`` the deformations obey the fixed-end
+    equations (eq 13), so ``A`` is assembled from the core's fixed-end matrices; the rotor angle and
+    speed enter nothing (exact zero columns), so rounding in a large ``phi0`` never leaks into theta.
+    """
+
+    def __init__(self, chain: Chain):
+        fx = chain.fixed_end()
+        n = fx.n_dof
+        J0, c1, b1 = chain.J[0], chain.c[0], chain.b[0]
+        minv = 1.0 / np.diag(fx.M)
+        e1 = np.zeros(n)
+        e1[0] = 1.0
+        N = n + 1
+        A = np.zeros((2 * N, 2 * N))
+        A[:N, N:] = np.eye(N)
+        # rotor: w0' = (c1 theta1 + b1 theta1' + M0)/J0
+        A[N, 1:N] = c1 / J0 * e1
+        A[N, N + 1:] = b1 / J0 * e1
+        # deformations: theta'' = M^-1(-K theta - B theta' + e_N M3) - 1 * w0'
+        A[N + 1:, 1:N] = -minv[:, None] * fx.K - np.outer(np.ones(n), c1 / J0 * e1)
+        A[N + 1:, N + 1:] = -minv[:, None] * fx.B - np.outer(np.ones(n), b1 / J0 * e1)
+        Bu = np.zeros((2 * N, 2))
+        Bu[N, 0] = 1.0 / J0
+        Bu[N + 1:, 0] = -1.0 / J0
+        Bu[N + 1:, 1] = minv * fx.F[:, 1]
+        self.A, self.Bu = A, Bu
+        self.n_dof = N
+
+    def state_space(self):
+        return self.A, self.Bu
+
+
+def _cache_keys(stepper) -> list:
+    """The step sizes an ExactStepper has cached, in insertion order (which decides future reuse)."""
+    public = getattr(stepper, "cache_keys", None)
+    keys = public() if callable(public) else stepper._cache.keys()  # noqa: SLF001
+    return [float(k) for k in keys]
+
+
+class _Model:
+    """Common machinery; subclasses define the variables, the system and the outputs."""
+
+    kind = ""
+    N_STATE = 0
+    STARTS: tuple = ()
+    INPUTS: tuple = ()
+    OUTPUTS: tuple = ()
+
+    @classmethod
+    def parameters(cls) -> tuple:
+        return TRAIN_PARAMETERS + cls.STARTS
+
+    @classmethod
+    def variables(cls) -> tuple:
+        """All variables in value-reference order: inputs, outputs, parameters."""
+        return cls.INPUTS + cls.OUTPUTS + cls.parameters()
+
+    @classmethod
+    def settable_names(cls) -> tuple:
+        return tuple(v.name for v in cls.INPUTS + cls.parameters())
+
+    def __init__(self):
+        self.values = {v.name: float(v.start) for v in self.INPUTS + self.parameters()}
+        self._kind_of = {v.name: v.causality for v in self.variables()}
+        self._input_names = tuple(v.name for v in self.INPUTS)
+        self.phase = "instantiated"   # -> initialization -> step | error -> terminated
+        self.start_time = 0.0
+        self.time = 0.0
+        self.x = np.zeros(self.N_STATE)
+        self.init_error = None
+        self._chain = None
+        self._stepper = None
+        self._provisional = None      # (chain, x0) from the current parameters, before initialization
+        self._out = None              # cached outputs
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def _build(cls, values):
+        """Validate the parameters; return ``(chain, system, x0)``.  Raises ParameterError."""
+        train = GearTrain.four_mass(**{k: values[k] for k in TRAIN_NAMES})
+        chain = Chain.from_train(train)
+        for v in cls.STARTS:
+            check_finite(v.name, values[v.name])
+        system = cls._system(chain)
+        A, Bu = system.state_space()
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(Bu))):
+            raise ParameterError("J0..J3, c01..c23, b01..b23", dict(J=chain.J.tolist(), c=chain.c.tolist()),
+                                 "the reduced chain has non-finite coefficients (stiffness/inertia overflow)")
+        return chain, system, cls._initial_state(values)
+
+    def _ensure_provisional(self):
+        if self._provisional is None:
+            try:
+                chain, _, x0 = self._build(self.values)
+                self._provisional = (chain, x0)
+            except Exception:
+                self._provisional = (None, None)
+        return self._provisional
+
+    def _current(self):
+        """``(chain, x)`` used for the outputs now (start values before initialization)."""
+        if self.phase in ("instantiated", "initialization"):
+            return self._ensure_provisional()
+        if self._chain is None:
+            return None, None
+        return self._chain, self.x
+
+    # ------------------------------------------------------------------ variable access
+    def get(self, name: str) -> float:
+        if name in self.values:
+            return self.values[name]
+        return self.outputs()[name]
+
+    def set(self, name: str, value) -> list:
+        """Set a variable; return ``[(level, message), ...]`` (level "warning" or "error")."""
+        kind = self._kind_of.get(name)
+        value = float(value)
+        if kind == "input":
+            self.values[name] = value
+            self._out = None
+            if not math.isfinite(value):
+                return [("warning", f"input {name} = {value!r} is not finite; the next doStep will be "
+                                    "discarded unless it is set to a finite value")]
+            return []
+        if kind == "parameter":
+            if self.phase not in ("instantiated", "initialization"):
+                return [("error", f"parameter {name} is fixed after initialization; "
+                                  f"fmi2SetReal({name} = {value!r}) ignored")]
+            self.values[name] = value
+            self._provisional = None
+            self._out = None
+            return []
+        if kind == "output":
+            return [("error", f"{name} is an output and cannot be set; fmi2SetReal ignored")]
+        return [("error", f"unknown variable {name!r}")]
+
+    # ------------------------------------------------------------------ lifecycle
+    def setup(self, start_time: float):
+        self.start_time = float(start_time)
+        self.time = self.start_time
+
+    def enter_initialization(self) -> list:
+        if self.phase != "instantiated":
+            return [("error", f"fmi2EnterInitializationMode called in phase {self.phase!r}; ignored")]
+        self.phase = "initialization"
+        return []
+
+    def exit_initialization(self) -> list:
+        """Validate and build; raises :class:`ParameterError` (phase becomes "error")."""
+        if self.phase in ("step", "terminated"):
+            return [("error", f"fmi2ExitInitializationMode called in phase {self.phase!r}; ignored")]
+        try:
+            check_finite("startTime", self.start_time)
+            chain, system, x0 = self._build(self.values)
+        except ParameterError as e:
+            self.phase = "error"
+            self.init_error = str(e)
+            raise
+        self._install(chain, system, ())
+        self.x = x0
+        self.time = self.start_time
+        self.phase = "step"
+        self.init_error = None
+        self._out = None
+        return []
+
+    def _install(self, chain, system, cache_keys):
+        self._chain = chain
+        self._stepper = ExactStepper(system, hold="zoh", rtol=STEP_RTOL)
+        for h in cache_keys:           # same keys, same order: the same discretizations
+            self._stepper.discretization(h)
+
+    def terminate(self):
+        self.phase = "terminated"
+
+    def step(self, t: float, h: float) -> tuple:
+        """One communication step; returns ``(ok, [(level, message), ...])``."""
+        t, h = float(t), float(h)
+        if self.phase != "step":
+            why = {"error": f"initialization failed ({self.init_error})",
+                   "terminated": "the instance is terminated"}.get(
+                self.phase, "fmi2ExitInitializationMode has not been called")
+            return False, [("error", f"fmi2DoStep refused: {why}")]
+        if not (math.isfinite(h) and h > 0.0):
+            return False, [("error", f"communication step size must be > 0 and finite, got {h!r} "
+                                     f"at t={t!r}; step discarded, state unchanged")]
+        if not math.isfinite(t):
+            return False, [("error", f"currentCommunicationPoint = {t!r} is not finite; step discarded")]
+        bad = [f"{n} = {self.values[n]!r}" for n in self._input_names
+               if not math.isfinite(self.values[n])]
+        if bad:
+            return False, [("error", f"non-finite input ({', '.join(bad)}) at t={t!r}; "
+                                     "step discarded, state unchanged")]
+        msgs = []
+        if abs(t - self.time) > 1e-9 * max(1.0, abs(t), abs(self.time)):
+            msgs.append(("warning", f"currentCommunicationPoint {t!r} differs from the end of the last "
+                                    f"step {self.time!r}; continuing from the current state"))
+        u = self._input_vector()
+        x = self._stepper.step(self.x, u, u, h)
+        if not np.all(np.isfinite(x)):
+            msgs.append(("error", f"the step t={t!r}, h={h!r} gave a non-finite state; "
+                                  "step discarded, state unchanged"))
+            return False, msgs
+        self.x = x
+        self.time = t + h
+        self._out = None
+        return True, msgs
+
+    # ------------------------------------------------------------------ outputs
+    def outputs(self) -> dict:
+        if self._out is None:
+            chain, x = self._current()
+            if chain is None:
+                self._out = {v.name: float("nan") for v in self.OUTPUTS}
+            else:
+                with np.errstate(all="ignore"):
+                    self._out = {k: float(v) for k, v in self._outputs(chain, x).items()}
+        return self._out
+
+    @staticmethod
+    def _link_outputs(chain, th, dth) -> dict:
+        zero = np.zeros(1)
+        loads = chain.link_forces(np.concatenate([zero, th]), np.concatenate([zero, dth]))
+        i03 = chain.ratio[3]
+        out = {f"theta{s}": th[s - 1] for s in (1, 2, 3)}
+        out.update({f"dtheta{s}": dth[s - 1] for s in (1, 2, 3)})
+        out.update(T01=loads[0], F12=loads[1], T23=loads[2], err3=th[2] / i03, err3_motor=th[2])
+        return out
+
+    # ------------------------------------------------------------------ state
+    def snapshot(self) -> dict:
+        """A deep copy of everything that determines the future of this instance."""
+        keys = _cache_keys(self._stepper) if self._stepper is not None else []
+        return {
+            "format": "torsionchain-fmu-state",
+            "version": 1,
+            "model": self.kind,
+            "runtime": RUNTIME_ID,
+            "phase": self.phase,
+            "start_time": float(self.start_time),
+            "time": float(self.time),
+            "x": [float(v) for v in self.x],
+            "values": {k: float(v) for k, v in self.values.items()},
+            "h_cache": keys,
+            "init_error": self.init_error,
+        }
+
+    @classmethod
+    def check_snapshot(cls, s) -> dict:
+        """Raise :class:`StateError` unless ``s`` is a complete state of this model and runtime."""
+        if not isinstance(s, dict):
+            raise StateError(f"not an FMU state of {cls.kind} (got {type(s).__name__})")
+        expected = {"format", "version", "model", "runtime", "phase", "start_time", "time", "x",
+                    "values", "h_cache", "init_error"}
+        if set(s) != expected:
+            raise StateError(f"state has keys {sorted(s)}, expected {sorted(expected)}")
+        if s["format"] != "torsionchain-fmu-state" or s["version"] != 1:
+            raise StateError(f"unknown state format {s['format']!r} version {s['version']!r}")
+        if s["model"] != cls.kind:
+            raise StateError(f"state belongs to {s['model']!r}, not {cls.kind!r}")
+        if s["runtime"] != RUNTIME_ID:
+            raise StateError(f"state was made by runtime {s['runtime']!r}; this FMU runs {RUNTIME_ID!r}")
+        if s["phase"] not in ("instantiated", "initialization", "step", "error", "terminated"):
+            raise StateError(f"unknown phase {s['phase']!r}")
+        names = set(cls.settable_names())
+        if not isinstance(s["values"], dict) or set(s["values"]) != names:
+            raise StateError("state does not hold exactly this model's parameters and inputs")
+        if not isinstance(s["x"], list) or len(s["x"]) != cls.N_STATE:
+            raise StateError(f"state vector must have {cls.N_STATE} entries")
+        if not isinstance(s["h_cache"], list):
+            raise StateError("bad step-size cache")
+        floats = [s["start_time"], s["time"], *s["x"], *s["values"].values(), *s["h_cache"]]
+        if not all(isinstance(v, float) for v in floats):
+            raise StateError("state holds non-float numbers")
+        if not all(math.isfinite(v) and v > 0 for v in s["h_cache"]):
+            raise StateError("bad step-size cache")
+        if s["init_error"] is not None and not isinstance(s["init_error"], str):
+            raise StateError("bad init_error")
+        return s
+
+    def restore(self, s) -> None:
+        """Make this instance continue exactly as the one the snapshot was taken from."""
+        s = self.check_snapshot(s)
+        values = {k: float(v) for k, v in s["values"].items()}
+        chain = stepper_system = None
+        if s["phase"] in ("step", "terminated"):
+            try:
+                chain, stepper_system, _ = self._build(values)
+            except ParameterError as e:
+                raise StateError(f"state holds invalid parameters: {e}") from None
+        self.values = values
+        self.phase = s["phase"]
+        self.start_time = s["start_time"]
+        self.time = s["time"]
+        self.x = np.array(s["x"], dtype=float)
+        self.init_error = s["init_error"]
+        self._provisional = None
+        self._out = None
+        if chain is not None:
+            self._install(chain, stepper_system, s["h_cache"])
+        else:
+            self._chain = self._stepper = None
+
+    MAGIC = b"TCFMUST1"
+
+    @classmethod
+    def to_bytes(cls, s) -> bytes:
+        """Deterministic serialization: magic, SHA-256 of the payload, JSON payload (floats as hex)."""
+        s = cls.check_snapshot(s)
+        enc = dict(s)
+        enc["start_time"] = s["start_time"].hex()
+        enc["time"] = s["time"].hex()
+        enc["x"] = [v.hex() for v in s["x"]]
+        enc["values"] = {k: v.hex() for k, v in s["values"].items()}
+        enc["h_cache"] = [v.hex() for v in s["h_cache"]]
+        payload = json.dumps(enc, sort_keys=True, separators=(",", ":"), ensure_ascii=True).encode("ascii")
+        return cls.MAGIC + hashlib.sha256(payload).digest() + payload
+
+    @classmethod
+    def from_bytes(cls, data) -> dict:
+        """Inverse of :meth:`to_bytes`; raises :class:`StateError` for anything corrupted."""
+        if not isinstance(data, (bytes, bytearray)):
+            raise StateError(f"serialized state must be bytes, got {type(data).__name__}")
+        data = bytes(data)
+        head = len(cls.MAGIC) + 32
+        if len(data) <= head or not data.startswith(cls.MAGIC):
+            raise StateError(f"not a serialized {cls.kind} state ({len(data)} bytes, bad header)")
+        digest, payload = data[len(cls.MAGIC):head], data[head:]
+        if hashlib.sha256(payload).digest() != digest:
+            raise StateError(f"serialized {cls.kind} state is corrupted (checksum mismatch)")
+        try:
+            enc = json.loads(payload.decode("ascii"))
+            s = dict(enc)
+            s["start_time"] = float.fromhex(enc["start_time"])
+            s["time"] = float.fromhex(enc["time"])
+            s["x"] = [float.fromhex(v) for v in enc["x"]]
+            s["values"] = {k: float.fromhex(v) for k, v in enc["values"].items()}
+            s["h_cache"] = [float.fromhex(v) for v in enc["h_cache"]]
+        except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as e:
+            raise StateError(f"serialized {cls.kind} state is malformed: {e}") from None
+        return cls.check_snapshot(s)
+
+    # ------------------------------------------------------------------ to implement
+    @staticmethod
+    def _system(chain):
+        raise NotImplementedError
+
+    @classmethod
+    def _initial_state(cls, values):
+        raise NotImplementedError
+
+    def _input_vector(self):
+        raise NotImplementedError
+
+    def _outputs(self, chain, x) -> dict:
+        raise NotImplementedError
+
+    def summary(self) -> str:
+        ch = self._chain
+        if ch is None:
+            return f"{self.kind}: not initialized"
+        f = lambda a: "[" + ", ".join(f"{v:.6g}" for v in a) + "]"  # noqa: E731
+        return (f"reduced chain J* = {f(ch.J)} kg.m2, c* = {f(ch.c)} N.m/rad, "
+                f"b* = {f(ch.b)} N.m.s/rad, i12 = {ch.ratio[3]:.6g}; zero-order hold, exact steps")
+
+
+class TorqueModel(_Model):
+    """Free chain, torque-driven (eq 11).  Inputs ``M0``, ``Mc``; no direct feedthrough."""
+
+    kind = "GearTrainTorque"
+    N_STATE = 8
+    STARTS = (
+        Var("q0_start", "parameter", "rad", "Angle", "Initial rotor angle q0 = phi0", 0.0),
+        Var("w0_start", "parameter", "rad/s", "AngularVelocity", "Initial rotor speed w0", 0.0),
+    ) + _deformation_starts()
+    INPUTS = (
+        Var("M0", "input", "N.m", "Torque",
+            "Drive torque on the engine rotor (body 0), positive along positive q0. Held constant over "
+            "each communication step", 0.0),
+        _MC,
+    )
+    OUTPUTS = (
+        _ABS_ANGLES
+        + tuple(Var(f"w{s}", "output", "rad/s", "AngularVelocity",
+                    f"Absolute angular speed of {_BODY[s]} in its own axis", display_unit="rev/min")
+                for s in range(4))
+        + tuple(Var(f"phi{s}", "output", "rad", "Angle",
+                    f"Rotation angle of {_BODY[s]} reduced to the motor axis, phi{s} = i_0{s} q{s} (eq 1)")
+                for s in range(4))
+        + _DEFORMATIONS + _DEFORMATION_RATES + _LINK_LOADS + _ERRORS
+    )
+
+    @staticmethod
+    def _system(chain):
+        return _FreeDeformationSystem(chain)
+
+    @classmethod
+    def _initial_state(cls, v):
+        return np.array([v["q0_start"], v["theta1_start"], v["theta2_start"], v["theta3_start"],
+                         v["w0_start"], v["dtheta1_start"], v["dtheta2_start"], v["dtheta3_start"]])
+
+    def _input_vector(self):
+        return np.array([self.values["M0"], self.values["Mc"] / self._chain.ratio[3]])
+
+    def _outputs(self, chain, y) -> dict:
+        phi0, th, w0, dth = y[0], y[1:4], y[4], y[5:8]
+        phi = np.concatenate([[phi0], phi0 + th])
+        phid = np.concatenate([[w0], w0 + dth])
+        q, w = phi / chain.ratio, phid / chain.ratio
+        out = {f"q{s}": q[s] for s in range(4)}
+        out.update({f"w{s}": w[s] for s in range(4)})
+        out.update({f"phi{s}": phi[s] for s in range(4)})
+        out.update(self._link_outputs(chain, th, dth))
+        return out
+
+
+class FixedEndModel(_Model):
+    """Chain with prescribed rotor motion (eq 13).  Inputs ``phi0, w0, eps0, Mc``.
+
+    The deformations are driven by ``eps0`` and ``Mc`` only; ``phi0`` and ``w0`` enter the absolute
+    outputs (direct feedthrough), ``eps0`` also the drive torque ``M0`` (eq 13, second line).
+    """
+
+    kind = "GearTrainFixedEnd"
+    N_STATE = 6
+    STARTS = _deformation_starts()
+    INPUTS = (
+        Var("phi0", "input", "rad", "Angle",
+            "Prescribed rotor angle phi0(t) = q0(t); enters only the absolute outputs (q, phi)", 0.0),
+        Var("w0", "input", "rad/s", "AngularVelocity",
+            "Prescribed rotor speed d(phi0)/dt; enters only the absolute speed outputs w1..w3", 0.0),
+        Var("eps0", "input", "rad/s2", "AngularAcceleration",
+            "Prescribed rotor acceleration d2(phi0)/dt2; drives the deformations (eq 13) and M0. Held "
+            "constant over each communication step", 0.0),
+        _MC,
+    )
+    OUTPUTS = (
+        _DEFORMATIONS + _DEFORMATION_RATES
+        + tuple(Var(f"phi{s}", "output", "rad", "Angle",
+                    f"Rotation angle of {_BODY[s]} reduced to the motor axis, phi{s} = phi0 + theta{s}")
+                for s in (1, 2, 3))
+        + _ABS_ANGLES
+        + tuple(Var(f"w{s}", "output", "rad/s", "AngularVelocity",
+                    f"Absolute angular speed of {_BODY[s]} in its own axis, (w0 + dtheta{s})/i_0{s} "
+                    "(the rotor speed w0 is the input)", display_unit="rev/min")
+                for s in (1, 2, 3))
+        + _LINK_LOADS
+        + (Var("M0", "output", "N.m", "Torque",
+               "Drive torque the prescribed motion needs, M0 = J0 eps0 - b1 dtheta1 - c1 theta1 "
+               "(eq 13, second line); direct feedthrough from eps0"),)
+        + _ERRORS
+    )
+
+    @staticmethod
+    def _system(chain):
+        return chain.fixed_end()
+
+    @classmethod
+    def _initial_state(cls, v):
+        return np.array([v["theta1_start"], v["theta2_start"], v["theta3_start"],
+                         v["dtheta1_start"], v["dtheta2_start"], v["dtheta3_start"]])
+
+    def _input_vector(self):
+        return np.array([self.values["eps0"], self.values["Mc"] / self._chain.ratio[3]])
+
+    def _outputs(self, chain, x) -> dict:
+        th, dth = x[:3], x[3:]
+        phi0, w0, eps0 = self.values["phi0"], self.values["w0"], self.values["eps0"]
+        phi = np.concatenate([[phi0], phi0 + th])
+        q = phi / chain.ratio
+        w = (w0 + dth) / chain.ratio[1:]
+        out = {f"phi{s}": phi[s] for s in (1, 2, 3)}
+        out.update({f"q{s}": q[s] for s in range(4)})
+        out.update({f"w{s}": w[s - 1] for s in (1, 2, 3)})
+        out.update(self._link_outputs(chain, th, dth))
+        out["M0"] = chain.J[0] * eps0 - chain.b[0] * dth[0] - chain.c[0] * th[0]   # eq 13
+        return out
+
+
+MODELS = {m.kind: m for m in (TorqueModel, FixedEndModel)}
+
+
+def dependencies(model_cls, seed: int = 20200117):
+    """Structural dependencies of the outputs, found by perturbation at a random valid point.
+
+    Returns ``(step, initial)``: ``step[out]`` lists the inputs ``out`` depends on directly in step
+    mode (ModelStructure/Outputs); ``initial[out]`` lists the inputs and parameters its initial
+    value depends on (ModelStructure/InitialUnknowns).  A quantity a variable does not use gives a
+    bit-identical result, so the test is exact; the random base point avoids accidental zeros.
+    """
+    rng = np.random.default_rng(seed)
+    rng_state = rng.uniform(-1.0, 1.0, model_cls.N_STATE)
+    base = {}
+    for v in model_cls.INPUTS + model_cls.parameters():
+        if v.name in TRAIN_NAMES:
+            base[v.name] = (v.start if v.start else 1.0) * float(rng.uniform(0.5, 2.0))
+        else:
+            base[v.name] = float(rng.uniform(0.1, 1.0)) * (1 if rng.random() < 0.5 else -1)
+    for k in ("b01", "b12", "b23"):     # damping enters the link loads; make it nonzero
+        base[k] = float(rng.uniform(0.5, 2.0)) * {"b01": 10.0, "b12": 1e4, "b23": 50.0}[k]
+
+    def initial_outputs(vals):
+        m = model_cls()
+        for k, v in vals.items():
+            m.set(k, v)
+        m.enter_initialization()
+        return m.outputs()
+
+    def step_outputs(vals):
+        m = model_cls()
+        for k, v in vals.items():
+            m.set(k, v)
+        m.enter_initialization()
+        m.exit_initialization()
+        m.x = m.x + rng_state                 # a generic state
+        m._out = None
+        return m.outputs()
+
+    out_names = [v.name for v in model_cls.OUTPUTS]
+    ref_init = initial_outputs(base)
+    ref_step = step_outputs(base)
+    initial = {n: [] for n in out_names}
+    step = {n: [] for n in out_names}
+    for v in model_cls.INPUTS + model_cls.parameters():
+        pert = dict(base)
+        pert[v.name] = base[v.name] * 1.001 + 1e-3
+        o = initial_outputs(pert)
+        for n in out_names:
+            if o[n] != ref_init[n]:
+                initial[n].append(v.name)
+        if v.causality == "input":
+            o = step_outputs(pert)
+            for n in out_names:
+                if o[n] != ref_step[n]:
+                    step[n].append(v.name)
+    return step, initial

@@ -1,0 +1,328 @@
+"""Run the torsionchain FMUs with fmpy in fresh subprocesses.
+
+pythonfmu 0.7.0 can corrupt the heap at interpreter exit after an FMU was loaded,
+FMUs rebuilt in one process silently run the old code, and all FMUs of a process
+share one interpreter.  So every FMU run of the tests happens in a fresh process:
+the test calls :func:`run_job`, which runs this file as a script; the script loads
+the FMU(s) with fmpy's low-level ``FMU2Slave``, does the job, pickles the result,
+flushes and ends with ``os._exit``.  The runner side imports only the standard
+library, numpy and fmpy -- never torsionchain -- so it also runs where torsionchain
+is not importable (``isolated=True``: ``python -S`` with only site-packages on
+PYTHONPATH, no ``.pth`` processing, hence no editable torsionchain).
+
+Jobs (``job["kind"]``):
+
+``simulate``  fixed grid ``t``; inputs ``U[name][k]`` are set at ``t[k]`` (after an event: the value
+              the next step holds), outputs are read after that; returns ``out[name]`` over ``t``.
+``state``     simulate to ``t[split]``, fmi2GetFMUstate + serialize, run on (A), fmi2SetFMUstate,
+              run on again (B), deserialize the bytes and set them, run on (C).
+``restore``   fresh instance: deserialize ``bytes``, set, run on from ``t[split]`` (D).
+``lockstep``  several instances (any FMUs) stepped interleaved on one grid.
+``actions``   a list of single FMI calls, each with its status (for error handling).
+``fmpy``      ``fmpy.simulate_fmu`` itself, optionally with an input CSV.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+# ============================================================================ test side
+def run_job(job: dict, timeout: float = 240, isolated: bool = False) -> dict:
+    """Run ``job`` in a fresh Python process; return its result dict (raises on failure)."""
+    import sysconfig  # noqa: PLC0415
+
+    with tempfile.TemporaryDirectory(prefix="tc-fmu-job-") as d:
+        jf, rf = Path(d) / "job.pkl", Path(d) / "result.pkl"
+        jf.write_bytes(pickle.dumps(job))
+        cmd = [sys.executable]
+        env = dict(os.environ)
+        if isolated:
+            cmd.append("-S")
+            env["PYTHONPATH"] = sysconfig.get_paths()["purelib"]
+            env["PYTHONNOUSERSITE"] = "1"
+        cmd += [str(Path(__file__).resolve()), str(jf), str(rf)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=d)
+        if proc.returncode != 0 or not rf.exists():
+            raise RuntimeError(f"FMU job {job.get('kind')} failed (exit {proc.returncode})\n"
+                               f"--- stdout ---\n{proc.stdout[-3000:]}\n--- stderr ---\n{proc.stderr[-6000:]}")
+        res = pickle.loads(rf.read_bytes())
+        res["stdout"], res["stderr"] = proc.stdout, proc.stderr
+        return res
+
+
+# ============================================================================ runner side
+class Instance:
+    """One FMU instance through fmpy's FMU2Slave, with a logger that records every message."""
+
+    _extracted: dict = {}
+
+    def __init__(self, fmu: str, name: str = "inst", logging: bool = True, categories=None):
+        from ctypes import c_void_p  # noqa: PLC0415
+
+        from fmpy import extract, read_model_description  # noqa: PLC0415
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE  # noqa: PLC0415
+        from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE  # noqa: PLC0415
+        from fmpy import calloc, free  # noqa: PLC0415
+
+        self.md = read_model_description(fmu)
+        if fmu not in Instance._extracted:
+            Instance._extracted[fmu] = extract(fmu)
+        self.dir = Instance._extracted[fmu]
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.name = name
+        self.logs = []
+
+        def logger(env, inst, status, category, message):
+            self.logs.append((inst.decode() if inst else "", int(status),
+                              category.decode() if category else "", message.decode()))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.componentEnvironment = c_void_p(None)
+        self._cb = cb
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=logging)
+        if categories is not None:
+            self.fmu.setDebugLogging(True, list(categories))
+
+    def call(self, fn: str, *args):
+        """``(status, value)``; status 0 unless fmpy raised FMICallException."""
+        from fmpy.fmi1 import FMICallException  # noqa: PLC0415
+
+        try:
+            return 0, getattr(self.fmu, fn)(*args)
+        except FMICallException as e:
+            return int(e.status), None
+
+    def set(self, values: dict) -> int:
+        if not values:
+            return 0
+        names = list(values)
+        return self.call("setReal", [self.vr[n] for n in names], [float(values[n]) for n in names])[0]
+
+    def get(self, names) -> list:
+        st, val = self.call("getReal", [self.vr[n] for n in names])
+        if st:
+            raise RuntimeError(f"getReal failed with status {st}")
+        return list(val)
+
+    def init(self, params=None, inputs=None, start: float = 0.0) -> int:
+        self.fmu.setupExperiment(startTime=start)
+        self.set(params or {})
+        self.fmu.enterInitializationMode()
+        self.set(inputs or {})
+        return self.call("exitInitializationMode")[0]
+
+    def outputs(self):
+        return [v.name for v in self.md.modelVariables if v.causality == "output"]
+
+
+def _row(U: dict, k: int) -> dict:
+    return {n: U[n][k] for n in U}
+
+
+def _sim(inst: Instance, t, U, names, k0: int, k1: int, out: dict):
+    """Steps k0 -> k1 (inputs of row k set before stepping from t[k]); append outputs after each."""
+    import numpy as np  # noqa: PLC0415
+
+    statuses = []
+    for k in range(k0, k1):
+        st, _ = inst.call("doStep", float(t[k]), float(t[k + 1] - t[k]))
+        statuses.append(st)
+        if st:
+            break
+        inst.set(_row(U, k + 1))
+        for n, v in zip(names, inst.get(names)):
+            out.setdefault(n, []).append(v)
+    return {n: np.array(v) for n, v in out.items()}, statuses
+
+
+def job_simulate(job):
+    import numpy as np  # noqa: PLC0415
+
+    inst = Instance(job["fmu"], logging=job.get("logging", True))
+    t, U = np.asarray(job["t"], float), job.get("inputs", {})
+    names = job.get("outputs") or inst.outputs()
+    st = inst.init(job.get("params"), _row(U, 0), start=float(t[0]))
+    out = {n: [v] for n, v in zip(names, inst.get(names))}
+    res, statuses = _sim(inst, t, U, names, 0, t.size - 1, out)
+    inst.fmu.terminate()
+    inst.fmu.freeInstance()
+    return {"init_status": st, "out": res, "statuses": statuses, "logs": inst.logs}
+
+
+def job_state(job):
+    import numpy as np  # noqa: PLC0415
+
+    inst = Instance(job["fmu"])
+    t, U = np.asarray(job["t"], float), job.get("inputs", {})
+    names = job.get("outputs") or inst.outputs()
+    k = int(job["split"])
+    inst.init(job.get("params"), _row(U, 0), start=float(t[0]))
+    _sim(inst, t, U, names, 0, k, {})
+    at_k = inst.get(names)
+    state = inst.fmu.getFMUstate()
+    data = inst.fmu.serializeFMUstate(state)
+    A, _ = _sim(inst, t, U, names, k, t.size - 1, {})
+    inst.fmu.setFMUstate(state)
+    restored = inst.get(names)          # held inputs are part of the state
+    B, _ = _sim(inst, t, U, names, k, t.size - 1, {})
+    state2 = inst.fmu.deSerializeFMUstate(data)
+    data2 = inst.fmu.serializeFMUstate(state2)
+    inst.fmu.setFMUstate(state2)
+    C, _ = _sim(inst, t, U, names, k, t.size - 1, {})
+    inst.fmu.freeFMUstate(state)
+    inst.fmu.freeFMUstate(state2)
+    inst.fmu.terminate()
+    inst.fmu.freeInstance()
+    return {"at_k": at_k, "restored": restored, "A": A, "B": B, "C": C, "bytes": data,
+            "bytes_again": data2, "logs": inst.logs}
+
+
+def job_restore(job):
+    import numpy as np  # noqa: PLC0415
+
+    inst = Instance(job["fmu"])
+    t, U = np.asarray(job["t"], float), job.get("inputs", {})
+    names = job.get("outputs") or inst.outputs()
+    k = int(job["split"])
+    inst.init(None, _row(U, 0), start=float(t[0]))     # default parameters: the state brings its own
+    state = inst.fmu.deSerializeFMUstate(job["bytes"])
+    inst.fmu.setFMUstate(state)
+    restored = inst.get(names)
+    D, _ = _sim(inst, t, U, names, k, t.size - 1, {})
+    inst.fmu.freeFMUstate(state)
+    inst.fmu.freeInstance()
+    return {"restored": restored, "D": D, "logs": inst.logs}
+
+
+def job_lockstep(job):
+    import numpy as np  # noqa: PLC0415
+
+    t = np.asarray(job["t"], float)
+    insts, outs, names = [], [], []
+    for i, spec in enumerate(job["instances"]):
+        inst = Instance(spec["fmu"], name=f"i{i}")
+        U = spec.get("inputs", {})
+        nm = spec.get("outputs") or inst.outputs()
+        inst.init(spec.get("params"), _row(U, 0), start=float(t[0]))
+        insts.append((inst, U))
+        names.append(nm)
+        outs.append({n: [v] for n, v in zip(nm, inst.get(nm))})
+    for k in range(t.size - 1):
+        for (inst, U), nm, out in zip(insts, names, outs):
+            st, _ = inst.call("doStep", float(t[k]), float(t[k + 1] - t[k]))
+            assert st == 0, st
+            inst.set(_row(U, k + 1))
+            for n, v in zip(nm, inst.get(nm)):
+                out[n].append(v)
+    res = [{n: np.array(v) for n, v in out.items()} for out in outs]
+    for inst, _ in insts:
+        inst.fmu.freeInstance()
+    return {"out": res}
+
+
+def job_actions(job):
+    """``job["cases"]``: lists of actions on a fresh instance each; every action's status is recorded.
+
+    Actions: ``["init", params, inputs]``, ``["set", {name: value}]``, ``["get", [names]]``,
+    ``["step", t, h]``, ``["getvr", [vr...]]``, ``["setvr", [vr...], [values]]``,
+    ``["serialize"]`` (keeps the bytes), ``["deserialize", bytes]``, ``["deserialize_set", bytes]``,
+    ``["getstate_set"]``, ``["terminate"]``.
+    """
+    results = []
+    for case in job["cases"]:
+        inst = Instance(case["fmu"], name=case.get("name", "inst"), logging=case.get("logging", True),
+                        categories=case.get("categories"))
+        rec = []
+        for a in case["actions"]:
+            op = a[0]
+            if op == "init":
+                st = inst.init(a[1], a[2])
+                val = None
+            elif op == "set":
+                st, val = inst.set(a[1]), None
+            elif op == "get":
+                st, val = inst.call("getReal", [inst.vr[n] for n in a[1]])
+                val = list(val) if val is not None else None
+            elif op == "getvr":
+                st, val = inst.call("getReal", list(a[1]))
+            elif op == "setvr":
+                st, val = inst.call("setReal", list(a[1]), list(a[2]))
+            elif op == "step":
+                st, val = inst.call("doStep", float(a[1]), float(a[2]))
+            elif op == "serialize":
+                st, s = inst.call("getFMUstate")
+                st, val = inst.call("serializeFMUstate", s)
+            elif op == "deserialize":
+                st, val = inst.call("deSerializeFMUstate", a[1])
+                val = None
+            elif op == "deserialize_set":
+                st, s = inst.call("deSerializeFMUstate", a[1])
+                if st == 0:
+                    st, _ = inst.call("setFMUstate", s)
+                val = None
+            elif op == "terminate":
+                st, val = inst.call("terminate")
+            else:
+                raise ValueError(op)
+            rec.append((op, st, val))
+        inst.fmu.freeInstance()
+        results.append({"actions": rec, "logs": inst.logs})
+    return {"cases": results}
+
+
+def job_fmpy(job):
+    """``fmpy.simulate_fmu`` with the FMU's own reference input CSV (if any), output_interval = step."""
+    import numpy as np  # noqa: PLC0415
+    from fmpy import simulate_fmu  # noqa: PLC0415
+    from fmpy.util import read_csv  # noqa: PLC0415
+
+    inp = read_csv(job["input_csv"]) if job.get("input_csv") else None
+    r = simulate_fmu(job["fmu"], start_time=job["start"], stop_time=job["stop"],
+                     output_interval=job["step"], input=inp, output=job.get("outputs"))
+    return {"out": {n: np.array(r[n]) for n in r.dtype.names}}
+
+
+def _runtime_modules() -> dict:
+    return {n: getattr(m, "__file__", None) for n, m in list(sys.modules.items())
+            if n.startswith(("_tc_rt_", "geartrain", "torsionchain"))}
+
+
+def main(argv) -> None:
+    job_file, result_file = argv[1], argv[2]
+    try:
+        import importlib  # noqa: PLC0415
+        import importlib.util  # noqa: PLC0415
+
+        job = pickle.loads(Path(job_file).read_bytes())
+        for name in job.get("preimport", ()):      # e.g. a torsionchain the host already uses
+            importlib.import_module(name)
+        res = {"simulate": job_simulate, "state": job_state, "restore": job_restore,
+               "lockstep": job_lockstep, "actions": job_actions, "fmpy": job_fmpy}[job["kind"]](job)
+        res["modules"] = _runtime_modules()
+        res["torsionchain_importable"] = importlib.util.find_spec("torsionchain") is not None
+        Path(result_file).write_bytes(pickle.dumps(res))
+        code = 0
+    except BaseException:  # noqa: BLE001
+        import traceback  # noqa: PLC0415
+
+        traceback.print_exc()
+        code = 1
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+if __name__ == "__main__":
+    main(sys.argv)
