@@ -201,15 +201,14 @@ def cmd_build(args) -> int:
 
 
 def cmd_fmu_env(args) -> int:
-    from .fmu.env import fmu_env
+    from .fmu.env import fmu_env, format_exports
 
     env = fmu_env()
     if args.json:
         _print_json(env)
     else:
-        for k, v in env.items():
-            if isinstance(v, str):
-                print(f"export {k}={v}")
+        print("# what a non-Python FMI host (C/C++ master, libcosim, Ecos proxy) needs for these FMUs:")
+        print(format_exports(env), end="")
     return 0
 
 
