@@ -300,6 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--plot", help="PNG of the residual against tp, c and J")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=cmd_sweep)
+    from .design import register as register_design  # noqa: PLC0415
+
+    register_design(sub)
     return p
 
 
