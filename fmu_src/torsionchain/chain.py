@@ -96,12 +96,12 @@ class Chain:
         J = as_array("J", J)
         c = as_array("c", c)
         if len(J) < 2:
-            raise ParameterError("J", list(J), "need at least 2 bodies")
+            raise ParameterError("J", J.tolist(), "need at least 2 bodies")
         if len(c) != len(J) - 1:
-            raise ParameterError("c", list(c), f"need len(J) - 1 = {len(J) - 1} stiffnesses")
+            raise ParameterError("c", c.tolist(), f"need len(J) - 1 = {len(J) - 1} stiffnesses")
         b = np.zeros_like(c) if b is None else as_array("b", b, positive=False)
         if len(b) != len(c):
-            raise ParameterError("b", list(b), f"need {len(c)} dampings, one per link")
+            raise ParameterError("b", b.tolist(), f"need {len(c)} dampings, one per link")
         n = len(J)
         return cls(J, c, b, np.ones(n), np.ones(n - 1), ("reduced",) * (n - 1), None)
 
@@ -114,7 +114,7 @@ class Chain:
     def with_b(self, b) -> "Chain":
         b = as_array("b", b, positive=False)
         if len(b) != len(self.c):
-            raise ParameterError("b", list(b), f"need {len(self.c)} dampings")
+            raise ParameterError("b", b.tolist(), f"need {len(self.c)} dampings")
         return replace(self, b=b)
 
     # ------------------------------------------------------------------ properties

@@ -132,7 +132,9 @@ def chain_from_mapping(d: dict) -> Chain:
         try:
             chain = Chain.from_train(GearTrain(tuple(J), tuple(links)))
         except ParameterError as e:
-            raise ParameterError(f"train.{e.field}", e.value, e.reason) from None
+            # GearTrain names its links "links[i]"; the file calls them [[train.link]]
+            field = "link" + e.field[len("links"):] if e.field.startswith("links") else e.field
+            raise ParameterError(f"train.{field}", e.value, e.reason) from None
     if "damping" in d:
         chain = chain.with_damping(damping_from_mapping(_table(d, "damping")))
     return chain

@@ -117,7 +117,10 @@ def _eigh_generalized(K: np.ndarray, M_diag: np.ndarray):
     r = 1.0 / np.sqrt(M_diag)
     S = r[:, None] * K * r[None, :]
     S = 0.5 * (S + S.T)
-    lam, W = np.linalg.eigh(S)
+    _, W = np.linalg.eigh(S)
+    # the eigenvalues-only driver (root-free QR) is markedly more accurate for the low modes of
+    # graded chains (stiffnesses/inertias spanning many decades) than the one that also returns vectors
+    lam = np.linalg.eigvalsh(S)
     V = r[:, None] * W  # mass-normalized: V^T M V = I
     return lam, V
 
@@ -127,10 +130,25 @@ def modal_analysis(system) -> ModalModel:
     Md = np.diag(system.M).copy()
     K, B = system.K, system.B
     lam, V = _eigh_generalized(K, Md)
-    scale = np.abs(lam).max()
-    lam = np.where(np.abs(lam) < 1e-12 * scale, 0.0, lam)  # rigid-body mode of the free chain
-    if np.any(lam < 0):
-        raise ValueError(f"stiffness matrix is not positive semi-definite: eigenvalue {lam.min():.3e}")
+    # A connected free chain (all c > 0) has exactly one rigid-body mode, the smallest eigenvalue;
+    # a fixed-end chain has none.  (A relative threshold would zero genuine low modes of stiff,
+    # widely spread chains, e.g. stiffness ratio 1e12.)
+    n_rigid = 1 if getattr(system, "kind", None) == "free" else 0
+    lam = lam.copy()
+    lam[:n_rigid] = 0.0
+    if n_rigid:
+        V = V.copy()
+        V[:, 0] = 1.0 / np.sqrt(Md.sum())  # the rigid rotation, exactly (mass-normalized)
+    if np.any(lam[n_rigid:] <= 0):
+        raise ValueError(f"eigenvalue {lam[n_rigid:].min():.3e} <= 0 of the {getattr(system, 'kind', '')} "
+                         f"system: the stiffnesses/inertias span too many decades for double precision "
+                         f"(eigenvalue spread {np.abs(lam).max() / max(np.abs(lam[n_rigid:]).min(), 1e-300):.1e})")
+    # backward-stable eigensolvers (and assembling C) err by ~eps * lam_max in each eigenvalue
+    spread = lam[-1] / lam[n_rigid] if lam.size > n_rigid else 1.0
+    k_bound = 5.0 * lam.size * np.finfo(float).eps * spread  # relative error bound of k_m
+    if k_bound > 1e-6:
+        warnings.warn(f"eigenvalue spread {spread:.1e}: the lowest natural frequencies may be in error "
+                      f"by up to {k_bound:.0e} (relative)", RuntimeWarning, stacklevel=2)
     k = np.sqrt(lam)
     # paper normalization: first component 1
     first = V[0, :]
@@ -148,10 +166,21 @@ def modal_analysis(system) -> ModalModel:
     off = lambda X: np.abs(X - np.diag(np.diag(X))).max() / max(np.abs(np.diag(X)).max(), 1e-300)
     ortho = max(off(Mm), off(Km))
     beta = H.T @ B @ H
-    db = np.sqrt(np.abs(np.outer(np.diag(beta), np.diag(beta))))
-    offb = np.abs(beta - np.diag(np.diag(beta)))
-    bmax = np.abs(beta).max()
-    coupling = float(offb.max() / max(db.max(), 1e-300)) if bmax > 0 else 0.0
+    # coupling of each pair of elastic modes, |beta_ms| / sqrt(beta_mm beta_ss) (<= 1, beta is PSD);
+    # normalizing by the largest diagonal term instead would hide the coupling of the low modes
+    # behind a heavily damped high mode.  Rigid modes are left out: link dampers give B 1 = 0.
+    el = lam > 0
+    be = beta[np.ix_(el, el)]
+    bd = np.abs(np.diag(be))
+    offb = np.abs(be - np.diag(np.diag(be)))
+    bmax = np.abs(be).max() if be.size else 0.0
+    if bmax > 0:
+        den = np.sqrt(np.outer(bd, bd))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pair = np.where(offb > 0, offb / np.where(den > 0, den, 1e-300 * bmax), 0.0)
+        coupling = float(pair.max()) if pair.size else 0.0
+    else:
+        coupling = 0.0
     decoupled = bool(bmax == 0 or coupling <= DECOUPLING_RTOL)
     g = Md @ H  # (J 1)^T h_m
     A, _ = system.state_space()

@@ -74,7 +74,7 @@ def check_nonnegative(field: str, value) -> float:
     """Finite and >= 0."""
     v = check_finite(field, value)
     if v < 0.0:
-        raise ParameterError(field, value, "must be >= 0 (damping cannot be negative)")
+        raise ParameterError(field, value, "must be >= 0")
     return v
 
 
