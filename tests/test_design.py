@@ -337,15 +337,19 @@ def test_design_targets_paper(paper_design):
     late = transient_error(res.chain.fixed_end(), base.profile.piecewise_constant(), t).theta[:, 1]
     assert 0.99 * r0 < np.max(np.abs(late)) <= r0
     rec = res.recommendation
-    assert rec.name == "zvd" and rec.rank == 1
+    assert rec.name == "zvd-T1" and rec.rank == 1
     # target 1: residual theta_2 reduced >= 100x (measured 5904x: 8.215e-9 rad, mode 2 dominates)
     assert rec.reduction >= 100
     assert rec.reduction == pytest.approx(5904, rel=1e-3)
-    # target 2: move longer by one damped period T_d1 = 1.0000038 T1 (17.2326 ms): within T1 only
-    # if T1 is read as the damped free-vibration period; 65 ns over 2 pi/k1
-    assert rec.extension == pytest.approx(res.T1_damped, rel=1e-9)
-    assert rec.extension / res.T1 == pytest.approx(1.0000038, abs=1e-7)
-    assert rec.meets["move_extension_damped_period"] and not rec.meets["move_extension"]
+    # target 2: the ZVD timed on T1 = 2 pi/k1 makes the move exactly T1 longer
+    assert rec.extension == pytest.approx(res.T1, rel=1e-9)
+    assert rec.meets["move_extension"]
+    # the ZVD timed on the damped period T_d1 = 1.0000038 T1 is 65 ns over 2 pi/k1, same residual
+    zd = by["zvd"]
+    assert zd.extension == pytest.approx(res.T1_damped, rel=1e-9)
+    assert zd.extension / res.T1 == pytest.approx(1.0000038, abs=1e-7)
+    assert zd.meets["move_extension_damped_period"] and not zd.meets["move_extension"]
+    assert zd.reduction == pytest.approx(rec.reduction, rel=1e-5)
     # target 3: at k1 +-10 %, residual <= 5 % of the trapezoid's (measured 2.44 %; 3.56 % of the
     # nominal trapezoid's)
     assert rec.robust_max <= 0.05 and rec.robust_max == pytest.approx(0.0244, abs=5e-4)
@@ -398,7 +402,7 @@ def test_cli_design_json_and_plot(capsys, tmp_path):
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert JSON_KEYS <= set(doc)
-    assert doc["recommendation"] == "zvd" and doc["baseline"] == "trapezoid"
+    assert doc["recommendation"] == "zvd-T1" and doc["baseline"] == "trapezoid"
     assert {"angle_rad", "vmax_rad_s", "amax_rad_s2", "n1_1_s", "body"} <= set(doc["move"])
     assert {"natural_frequencies_rad_s", "T1_s", "T1_damped_s", "damping_ratio"} <= set(doc["chain"])
     assert {"tp_s", "residual_rad", "residual_undamped_rad", "zeros_undamped_s", "minima_damped_s"} <= set(

@@ -874,6 +874,10 @@ def _candidates(chain_d: Chain, modal: ModalModel, angle, vmax, amax, vtol):
     s_zv, s_zvd, s_ei = zv(k1, zeta1), zvd(k1, zeta1), ei(k1, zeta1, vtol)
     out.append((base.shaped(s_zv, "zv"), "trapezoid shaped by ZV on mode 1"))
     out.append((base.shaped(s_zvd, "zvd"), "trapezoid shaped by ZVD on mode 1"))
+    # ZVD timed on the undamped period T1 = 2 pi/k1 (impulses at 0, T1/2, T1): the damped period is
+    # longer by a factor 1/sqrt(1 - zeta1^2) only, so the mistuning costs ~zeta1^2/2 of the reduction
+    s_zvd1 = zvd(k1 / math.sqrt(1.0 - zeta1**2), zeta1)
+    out.append((base.shaped(s_zvd1, "zvd-T1"), "trapezoid shaped by ZVD on mode 1, timed on T1 = 2 pi/k1"))
     out.append((base.shaped(s_ei, "ei"), f"trapezoid shaped by EI (V = {vtol:g}) on mode 1"))
     if modal.n_modes >= 2:
         k2 = float(modal.k[1])
@@ -958,7 +962,7 @@ def design(chain: Chain, angle: float = 90.0, vmax: float = 30.0, amax: float = 
             "speed_limit": bool(c.peaks["peak_speed_rad_s"] <= vmax * (1 + 1e-9)),
             "acceleration_limit": bool(c.peaks["peak_acceleration_rad_s2"] <= amax * (1 + 1e-9)),
         }
-        c.meets["all"] = bool(c.meets["residual_reduction"] and c.meets["move_extension_damped_period"]
+        c.meets["all"] = bool(c.meets["residual_reduction"] and c.meets["move_extension"]
                               and c.meets["robustness"])
 
     def key(c):
