@@ -1,0 +1,134 @@
+"""FMU step cost against the wrapper's floor (``torsionchain bench``, item 3).
+
+The floor is an FMU built by the same pythonfmu from the same slave class, with the same
+variables, whose ``do_step`` does nothing.  Both are driven the way a master drives them: set
+the inputs, ``doStep``, get the outputs, once per step.  Each measurement runs in a fresh process
+(pythonfmu FMUs share one interpreter per process; the process ends with ``os._exit``).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = ["build_null_fmu", "bench_fmu_step"]
+
+_NULL_ENTRY = '''"""Floor FMU for benchmarks: GearTrainTorque's variables, a do_step that does nothing."""
+from {pkg}.fmu.slave import GearTrainTorqueBase as _Base
+
+_DICT_PINS = [globals()] * 4
+
+
+class GearTrainTorqueNull(_Base):
+    """GearTrainTorque with an empty do_step (the wrapper's floor)."""
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+_CHILD = r"""
+import json, os, sys, time
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+path, n = sys.argv[1], int(sys.argv[2])
+md = read_model_description(path)
+d = extract(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="bench")
+fmu.instantiate()
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.exitInitializationMode()
+vin = [vr["M0"], vr["Mc"]]
+vout = [vr[k] for k in ("q0", "q1", "q2", "q3", "w0", "theta1", "theta2", "theta3", "T01", "F12", "T23", "err3")]
+h = 1e-4
+t = 0.0
+for k in range(200):   # warm-up: caches, first discretization
+    fmu.setReal(vin, [100.0, -30.0]); fmu.doStep(t, h); fmu.getReal(vout); t += h
+t0 = time.perf_counter()
+for k in range(n):
+    fmu.setReal(vin, [100.0, -30.0])
+    fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+    fmu.getReal(vout)
+    t += h
+wall = time.perf_counter() - t0
+print(json.dumps({"per_step_s": wall / n, "steps": n}))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def build_null_fmu(out_dir) -> Path:
+    """Build ``GearTrainTorqueNull.fmu`` (same variables, empty ``do_step``) into ``out_dir``."""
+    from pythonfmu import FmuBuilder  # noqa: PLC0415
+
+    from .build import REQUIREMENTS, _write_runtime, runtime_hash, runtime_sources  # noqa: PLC0415
+
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".tc-null-", dir=out))
+    try:
+        sources = runtime_sources()
+        digest = runtime_hash(sources)
+        src = staging / "src"
+        src.mkdir()
+        pkg = _write_runtime(src, sources, digest)
+        (src / "requirements.txt").write_text(REQUIREMENTS)
+        script = src / f"geartraintorquenull_{digest}.py"
+        script.write_text(_NULL_ENTRY.format(pkg=pkg.name))
+        raw = FmuBuilder.build_FMU(script, dest=staging / "GearTrainTorqueNull.fmu",
+                                   project_files=[pkg, src / "requirements.txt"], needsExecutionTool=False,
+                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        dest = out / "GearTrainTorqueNull.fmu"
+        os.replace(raw, dest)
+        return dest
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _per_step_fmpy(fmu: Path, n: int) -> float:
+    p = subprocess.run([sys.executable, "-c", _CHILD, str(fmu), str(n)], capture_output=True, text=True,
+                       timeout=600)
+    if p.returncode != 0:
+        raise RuntimeError(f"fmpy bench of {fmu.name} failed: {p.stderr[-1000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])["per_step_s"]
+
+
+def _per_step_libcosim(fmu: Path, n: int) -> float:
+    """Per-step cost in libcosim: the difference of two run lengths (load time cancels)."""
+    from ..hosts import run_libcosim  # noqa: PLC0415
+
+    def wall(steps):
+        import time  # noqa: PLC0415
+
+        t0 = time.perf_counter()
+        run_libcosim(fmu, inputs={"M0": 100.0, "Mc": -30.0}, outputs=["q0", "theta2"],
+                     stop_time=steps * 1e-4, step_size=1e-4)
+        return time.perf_counter() - t0
+
+    short, long_ = wall(n // 10), wall(n)
+    return (long_ - short) / (n - n // 10)
+
+
+def bench_fmu_step(quick: bool = False, log=print) -> dict:
+    """Per-step cost of GearTrainTorque vs the null FMU through fmpy and libcosim; ratios."""
+    from .build import build_all  # noqa: PLC0415
+
+    n = 5000 if quick else 50000
+    with tempfile.TemporaryDirectory(prefix="tc_bench_") as tmp:
+        real = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainTorque"]
+        null = build_null_fmu(tmp)
+        out = {"steps": n}
+        for host, f in (("fmpy", _per_step_fmpy), ("libcosim", _per_step_libcosim)):
+            try:
+                r, z = f(real, n), f(null, n)
+                out[host] = {"per_step_s": r, "floor_per_step_s": z, "ratio": r / z, "target_ratio": 1.5}
+                log(f"fmu step via {host}: {r * 1e6:.1f} us vs floor {z * 1e6:.1f} us, ratio {r / z:.2f}")
+            except Exception as exc:  # noqa: BLE001 - an unavailable host is a result
+                out[host] = {"error": str(exc)[:300]}
+    return out
