@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from .chain import Chain
+from .linalg import phi1 as _phi1, phi2 as _phi2
 from .modal import ModalModel, modal_analysis
 from .params import Damping, GearTrain, ParameterError, check_finite, check_nonnegative, check_positive
 
@@ -64,40 +65,6 @@ TWO_PI = 2.0 * math.pi
 
 
 # ============================================================================ small helpers
-def _phi1(z):
-    """``(e^z - 1)/z``, accurate near 0 (complex arrays)."""
-    z = np.asarray(z, complex)
-    out = np.empty_like(z)
-    small = np.abs(z) < 0.5
-    zs = z[small]
-    acc = np.zeros_like(zs)
-    term = np.ones_like(zs)
-    for k in range(1, 26):
-        acc += term
-        term = term * zs / (k + 1)
-    out[small] = acc
-    zb = z[~small]
-    out[~small] = np.expm1(zb) / zb
-    return out
-
-
-def _phi2(z):
-    """``(e^z - 1 - z)/z^2``, accurate near 0."""
-    z = np.asarray(z, complex)
-    out = np.empty_like(z)
-    small = np.abs(z) < 0.5
-    zs = z[small]
-    acc = np.zeros_like(zs)
-    term = np.full_like(zs, 0.5)
-    for k in range(2, 27):
-        acc += term
-        term = term * zs / (k + 1)
-    out[small] = acc
-    zb = z[~small]
-    out[~small] = (np.expm1(zb) - zb) / zb**2
-    return out
-
-
 def _exp_conv(p, q, t):
     """``int_0^t e^{p (t - u)} e^{q u} du`` for ``t >= 0`` (broadcast), without overflow or cancellation."""
     p, q, t = np.broadcast_arrays(np.asarray(p, complex), np.asarray(q, complex), np.asarray(t, float))

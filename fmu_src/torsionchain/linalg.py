@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["expm"]
+__all__ = ["expm", "phi1", "phi2"]
 
 # Higham 2005, Table 2.1 (theta_m for double precision)
 _THETA = {3: 1.495585217958292e-2, 5: 2.539398330063230e-1, 7: 9.504178996162932e-1,
@@ -66,3 +66,37 @@ def expm(A) -> np.ndarray:
     for _ in range(s):
         X = X @ X
     return X
+
+
+def phi1(z) -> np.ndarray:
+    """``(e^z - 1)/z`` for complex arrays, accurate near 0 (series for ``|z| < 0.5``)."""
+    z = np.asarray(z, complex)
+    out = np.empty_like(z)
+    small = np.abs(z) < 0.5
+    zs = z[small]
+    acc = np.zeros_like(zs)
+    term = np.ones_like(zs)
+    for k in range(1, 26):
+        acc += term
+        term = term * zs / (k + 1)
+    out[small] = acc
+    zb = z[~small]
+    out[~small] = np.expm1(zb) / zb
+    return out
+
+
+def phi2(z) -> np.ndarray:
+    """``(e^z - 1 - z)/z^2`` for complex arrays, accurate near 0."""
+    z = np.asarray(z, complex)
+    out = np.empty_like(z)
+    small = np.abs(z) < 0.5
+    zs = z[small]
+    acc = np.zeros_like(zs)
+    term = np.full_like(zs, 0.5)
+    for k in range(2, 27):
+        acc += term
+        term = term * zs / (k + 1)
+    out[small] = acc
+    zb = z[~small]
+    out[~small] = (np.expm1(zb) - zb) / zb**2
+    return out

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .linalg import phi1 as _phi1, phi2 as _phi2
 from .modal import ModalModel, modal_analysis
 from .params import Load
 from .profiles import PiecewiseConstantAcceleration
@@ -255,40 +256,6 @@ def pole_form(system, modal: ModalModel | None = None) -> PoleForm:
         j += 1
         g += 1
     return PoleForm(lam, b, V[:n, :], V[n:, :], group, "complex-modes")
-
-
-def _phi1(z):
-    """``(e^z - 1)/z`` for complex arrays, accurate near 0."""
-    z = np.asarray(z, complex)
-    out = np.empty_like(z)
-    small = np.abs(z) < 0.5
-    zs = z[small]
-    acc = np.zeros_like(zs)
-    term = np.ones_like(zs)
-    for k in range(1, 25):
-        acc += term
-        term = term * zs / (k + 1)
-    out[small] = acc
-    zb = z[~small]
-    out[~small] = np.expm1(zb) / zb
-    return out
-
-
-def _phi2(z):
-    """``(e^z - 1 - z)/z^2``, accurate near 0."""
-    z = np.asarray(z, complex)
-    out = np.empty_like(z)
-    small = np.abs(z) < 0.5
-    zs = z[small]
-    acc = np.zeros_like(zs)
-    term = np.full_like(zs, 0.5)
-    for k in range(2, 26):
-        acc += term
-        term = term * zs / (k + 1)
-    out[small] = acc
-    zb = z[~small]
-    out[~small] = (np.expm1(zb) - zb) / zb**2
-    return out
 
 
 # ----------------------------------------------------------------------------- transient
