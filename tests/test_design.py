@@ -23,6 +23,7 @@ from scipy.optimize import brentq
 from hypothesis import given, settings, strategies as st
 
 from torsionchain import design as D
+from torsionchain.cli import main as cli_main
 from torsionchain.modal import modal_analysis
 from torsionchain.presets import PAPER_PHYSICAL, preset_chain
 from torsionchain.response import duhamel, transient_error
@@ -398,7 +399,7 @@ CAND_KEYS = {"rank", "name", "kind", "move_time_s", "extension_s", "extension_ov
 
 def test_cli_design_json_and_plot(capsys, tmp_path):
     png = tmp_path / "design.png"
-    rc = D.main(["design", "--json", "--plot", str(png)])
+    rc = cli_main(["design", "--json", "--plot", str(png)])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert JSON_KEYS <= set(doc)
@@ -415,7 +416,7 @@ def test_cli_design_json_and_plot(capsys, tmp_path):
 
 
 def test_cli_design_text(capsys):
-    assert D.main(["design", "--angle", "1", "--chain-damping"]) == 0
+    assert cli_main(["design", "--angle", "1", "--chain-damping"]) == 0
     out = capsys.readouterr().out
     assert "recommendation:" in out and "zvd" in out and "trapezoid" in out
 
@@ -425,19 +426,15 @@ def test_cli_design_text(capsys):
     ["--params", "/nonexistent/chain.toml"], ["--preset", "nope"], ["--freq-error", "0.7"],
 ])
 def test_cli_design_bad_input_exit_2(argv, capsys):
-    rc = D.main(["design", "--json"] + argv)
+    rc = cli_main(["design", "--json"] + argv)
     assert rc == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "Traceback" not in err
 
 
-def test_cli_integration_if_registered(capsys):
+def test_cli_integration(capsys):
     from torsionchain import cli
 
-    parser = cli.build_parser()
-    sub = [a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction"][0]
-    if "design" not in sub.choices:
-        pytest.skip("cli.py does not register the design command yet (lead's one-line change)")
     assert cli.main(["design", "--angle", "-1"]) == 2
     assert cli.main(["design", "--angle", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["move"]["angle_rad"] == 1.0
@@ -512,7 +509,7 @@ def test_verify_paper_move_both_backends(paper_design):
 
 @pytest.mark.slow
 def test_cli_design_verify(capsys):
-    assert D.main(["design", "--angle", "0.5", "--verify", "--json"]) == 0
+    assert cli_main(["design", "--angle", "0.5", "--verify", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     v = doc["verification"]
     assert set(v) == {doc["recommendation"], "trapezoid"}

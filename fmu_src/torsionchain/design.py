@@ -58,7 +58,7 @@ __all__ = [
     "Residual", "residual_from_state", "residual", "residual_closed_form", "residual_piecewise_constant",
     "pulse_pair_residual", "pulse_pair_minima", "theta_response", "with_frequency_scale",
     "damped_chain", "Candidate", "DesignResult", "design", "physical_params", "fit_free_vibration",
-    "verify_with_backends", "plot_design", "design_dict", "register", "cmd_design", "main",
+    "verify_with_backends", "plot_design", "design_dict", "register", "cmd_design",
 ]
 
 TWO_PI = 2.0 * math.pi
@@ -1365,30 +1365,3 @@ def cmd_design(args) -> int:
                 else:
                     print(f"  {name:12s} {be:7s} unavailable: {d.get('reason')}")
     return 0
-
-
-def main(argv=None) -> int:
-    """Standalone entry (``python -m torsionchain.design design ...``), same exit codes as the CLI."""
-    import argparse
-    import os
-
-    from .cli import CLIError, EXIT_BAD_INPUT
-
-    parser = argparse.ArgumentParser(prog="torsionchain")
-    sub = parser.add_subparsers(dest="command", required=True)
-    register(sub)
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ParameterError, CLIError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except (ValueError, OSError) as exc:
-        if os.environ.get("TORSIONCHAIN_DEBUG"):
-            raise
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
