@@ -193,7 +193,7 @@ def cmd_paper(args) -> int:
 
 # ---------------------------------------------------------------------------------- fmu
 def cmd_build(args) -> int:
-    from .fmu.build import build_all
+    from .fmu.motor_build import build_all_with_motors as build_all
 
     for p in build_all(args.out):
         print(p)
@@ -271,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", action="store_true")
     sp.add_argument("--plot", metavar="FILE", help="write Fig. 4 as PNG")
     sp.set_defaults(func=cmd_paper)
-    sp = sub.add_parser("build", help="build the FMUs into build/")
+    sp = sub.add_parser("build", help="build the FMUs (gear train and motors) into build/")
     sp.add_argument("--out", default="build")
     sp.set_defaults(func=cmd_build)
     sp = sub.add_parser("fmu-env", help="environment a non-Python FMI host needs for the FMUs")
@@ -303,6 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .design import register as register_design  # noqa: PLC0415
 
     register_design(sub)
+    from .cosim import register as register_cosim  # noqa: PLC0415
+
+    register_cosim(sub)
     return p
 
 
