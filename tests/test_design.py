@@ -491,10 +491,11 @@ def test_verify_reports_fmu_unavailable(paper_damped, monkeypatch):
 
 @pytest.mark.slow
 def test_verify_paper_move_both_backends(paper_design):
-    """The recommendation (ZVD) and the paper's trapezoid on the fixed-end FMU and Exudyn."""
+    """The recommendation (ZVD timed on T1) and the paper's trapezoid on the fixed-end FMU and Exudyn."""
     res = paper_design
     out = {c.name: D.verify_with_backends(res.chain, c.profile) for c in (res.recommendation, res.baseline)}
-    ex_red = out["trapezoid"]["exudyn"]["residual_fit_rad"] / out["zvd"]["exudyn"]["residual_fit_rad"]
+    rec = res.recommendation.name
+    ex_red = out["trapezoid"]["exudyn"]["residual_fit_rad"] / out[rec]["exudyn"]["residual_fit_rad"]
     assert ex_red >= 100
     for name, r in out.items():
         assert r["exudyn"]["rel_diff_vs_exact"] < 5e-3
@@ -503,8 +504,8 @@ def test_verify_paper_move_both_backends(paper_design):
             assert "not importable" in f["reason"] or "failed" in f["reason"]
             continue
         assert f["rel_diff_vs_core_same_input"] < 1e-8
-    if out["zvd"]["fmu"]["available"]:
-        assert out["trapezoid"]["fmu"]["residual_fit_rad"] / out["zvd"]["fmu"]["residual_fit_rad"] >= 100
+    if out[rec]["fmu"]["available"]:
+        assert out["trapezoid"]["fmu"]["residual_fit_rad"] / out[rec]["fmu"]["residual_fit_rad"] >= 100
 
 
 @pytest.mark.slow
