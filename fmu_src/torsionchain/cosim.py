@@ -821,11 +821,12 @@ def _child_ecos(spec: dict, workdir: str) -> tuple:
 
 
 def _child_libcosim(spec: dict, workdir: str) -> tuple:
-    from libcosimpy.CosimEnums import CosimVariableType  # noqa: PLC0415
     from libcosimpy.CosimExecution import CosimExecution  # noqa: PLC0415
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: PLC0415
     from libcosimpy.CosimObserver import CosimObserver  # noqa: PLC0415
     from libcosimpy._internal import get_last_error_message  # noqa: PLC0415
+
+    from .hosts import _libcosim_check_end, _libcosim_observe, _libcosim_samples  # noqa: PLC0415
 
     log_output_level(CosimLogLevel.WARNING)
     n = int(spec["n_steps"])
@@ -839,27 +840,17 @@ def _child_libcosim(spec: dict, workdir: str) -> tuple:
         idx = execution.slave_index_from_instance_name(inst)
         vr = {v.name.decode(): v.reference for v in execution.slave_variables(idx)}
         refs[inst] = (idx, vr)
-    for inst, name in wanted:
-        idx, vr = refs[inst]
-        if not observer.start_time_series(idx, vr[name], CosimVariableType.REAL):
-            raise CosimError(f"observe {inst}.{name}: {get_last_error_message()}")
+    _libcosim_observe(observer, [(f"{inst}.{name}", refs[inst][0], refs[inst][1][name])
+                                 for inst, name in wanted], CosimError)
     if not execution.simulate_until(target_time=n * step_ns):
         raise CosimError(f"libcosim simulate_until failed: {get_last_error_message()}")
-    status = execution.status()
-    if status.error_code != 0 or status.current_time != n * step_ns:
-        raise CosimError(f"libcosim ended at {status.current_time} ns, error {status.error_code}: "
-                         f"{get_last_error_message()}")
+    _libcosim_check_end(execution, n * step_ns, CosimError)
     cols, times_ns = [], None
     for inst, name in wanted:
         idx, vr = refs[inst]
-        # libcosimpy 0.0.6 drops the last sample of a range that includes step 0
-        t0, s0, v0 = observer.time_series_real_samples(idx, vr[name], from_step=0, sample_count=2)
-        t1, s1, v1 = observer.time_series_real_samples(idx, vr[name], from_step=1, sample_count=n)
-        steps = list(s0[:1]) + list(s1)
-        if steps != list(range(n + 1)):
-            raise CosimError(f"{inst}.{name}: observer returned steps {steps[:3]}...{steps[-3:]} for 0..{n}")
-        cols.append(list(v0[:1]) + list(v1))
-        times_ns = list(t0[:1]) + list(t1)
+        # steps 0 and 1..n fetched apart (libcosimpy 0.0.6 quirk, see hosts._libcosim_samples)
+        times_ns, values = _libcosim_samples(observer, idx, vr[name], n, f"{inst}.{name}", CosimError)
+        cols.append(values)
     info = {"step_ns": step_ns}
     return np.array(times_ns, dtype=float) / 1e9, np.array(cols).T, info
 
@@ -1187,17 +1178,8 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "_child":
         # a process that loaded an FMU ends with os._exit after flushing
-        code = 1
-        try:
-            code = _child_main(sys.argv[2:])
-        except BaseException:  # noqa: BLE001
-            import traceback  # noqa: PLC0415
+        from .hosts import _run_child_main  # noqa: PLC0415
 
-            traceback.print_exc()
-            code = 1
-        finally:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(code)
+        _run_child_main(_child_main, sys.argv[2:])
     else:
         sys.exit(main())

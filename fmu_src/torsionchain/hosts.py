@@ -483,7 +483,6 @@ def _child_fmpy(spec: dict) -> np.ndarray:
 
 
 def _child_libcosim(spec: dict) -> np.ndarray:
-    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimManipulator import CosimManipulator
@@ -537,9 +536,7 @@ def _child_libcosim(spec: dict) -> np.ndarray:
             raise RuntimeError(f"override {names}: {get_last_error_message()}")
     observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)
     execution.add_observer(observer=observer)
-    for name in spec["outputs"]:
-        if not observer.start_time_series(idx, vr[name], CosimVariableType.REAL):
-            raise RuntimeError(f"observe {name}: {get_last_error_message()}")
+    _libcosim_observe(observer, [(name, idx, vr[name]) for name in spec["outputs"]])
 
     if tnames:
         tvrs = [vr[n] for n in tnames]
@@ -550,24 +547,12 @@ def _child_libcosim(spec: dict) -> np.ndarray:
                 raise RuntimeError(f"step {k} failed: {get_last_error_message()}")
     elif not execution.simulate_until(target_time=n_steps * step_ns):
         raise RuntimeError(f"simulate_until failed: {get_last_error_message()}")
-    status = execution.status()
-    if status.error_code != 0 or status.current_time != n_steps * step_ns:
-        raise RuntimeError(f"execution ended at {status.current_time} ns with error "
-                           f"{status.error_code}: {get_last_error_message()}")
+    _libcosim_check_end(execution, n_steps * step_ns)
 
     out = np.zeros(n_steps + 1, dtype=[("time", np.float64)] + [(n, np.float64) for n in spec["outputs"]])
     times_ns = None
     for name in spec["outputs"]:
-        # libcosimpy 0.0.6 trims its arrays by counting zero step numbers, which
-        # also drops the sample of step 0: fetch step 0 and steps 1..N apart.
-        t0, s0, v0 = observer.time_series_real_samples(idx, vr[name], from_step=0, sample_count=2)
-        t1, s1, v1 = observer.time_series_real_samples(idx, vr[name], from_step=1, sample_count=n_steps)
-        steps = list(s0[:1]) + list(s1)
-        if steps != list(range(n_steps + 1)):
-            raise RuntimeError(f"{name}: observer returned steps {steps[:5]}...{steps[-3:]} "
-                               f"for 0..{n_steps}")
-        out[name] = list(v0[:1]) + list(v1)
-        tn = list(t0[:1]) + list(t1)
+        tn, out[name] = _libcosim_samples(observer, idx, vr[name], n_steps, name)
         if times_ns is not None and tn != times_ns:
             raise RuntimeError("observer time points differ between variables")
         times_ns = tn
@@ -575,6 +560,44 @@ def _child_libcosim(spec: dict) -> np.ndarray:
         times_ns = [k * step_ns for k in range(n_steps + 1)]
     out["time"] = np.array(times_ns, dtype=np.float64) / 1e9   # libcosim's to_double_time_point
     return out
+
+
+def _libcosim_observe(observer, series, error: type = RuntimeError) -> None:
+    """Start a time series on ``observer`` for each real ``(label, slave index, reference)``
+    of ``series``; raise ``error`` if libcosim refuses one.  Also used by :mod:`torsionchain.cosim`."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy._internal import get_last_error_message
+
+    for label, idx, ref in series:
+        if not observer.start_time_series(idx, ref, CosimVariableType.REAL):
+            raise error(f"observe {label}: {get_last_error_message()}")
+
+
+def _libcosim_check_end(execution, end_ns: int, error: type = RuntimeError) -> None:
+    """Raise ``error`` unless ``execution`` ended without error at ``end_ns`` (ns)."""
+    from libcosimpy._internal import get_last_error_message
+
+    status = execution.status()
+    if status.error_code != 0 or status.current_time != end_ns:
+        raise error(f"execution ended at {status.current_time} ns with error "
+                    f"{status.error_code}: {get_last_error_message()}")
+
+
+def _libcosim_samples(observer, idx: int, ref: int, n_steps: int, label: str,
+                      error: type = RuntimeError) -> tuple[list, list]:
+    """``(times_ns, values)`` of one real recorded by a libcosim time-series observer, steps 0..n_steps.
+
+    Raises ``error`` (its message starting with ``label``) when the observer's steps are not
+    0..n_steps.  Also used by :mod:`torsionchain.cosim`.
+    """
+    # libcosimpy 0.0.6 trims its arrays by counting zero step numbers, which
+    # also drops the sample of step 0: fetch step 0 and steps 1..N apart.
+    t0, s0, v0 = observer.time_series_real_samples(idx, ref, from_step=0, sample_count=2)
+    t1, s1, v1 = observer.time_series_real_samples(idx, ref, from_step=1, sample_count=n_steps)
+    steps = list(s0[:1]) + list(s1)
+    if steps != list(range(n_steps + 1)):
+        raise error(f"{label}: observer returned steps {steps[:5]}...{steps[-3:]} for 0..{n_steps}")
+    return list(t0[:1]) + list(t1), list(v0[:1]) + list(v1)
 
 
 def _child_main(argv: Sequence[str]) -> int:
@@ -590,11 +613,16 @@ def _child_main(argv: Sequence[str]) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    # A process that loaded an FMU ends with os._exit after flushing.
+def _run_child_main(child_main, argv: Sequence[str]):
+    """Run ``child_main(argv)`` and end the process with ``os._exit`` (its status; 1 and the
+    traceback on stderr if it raises).  Also the child entry of :mod:`torsionchain.cosim`.
+
+    A process that loaded an FMU ends with os._exit after flushing: pythonfmu finalizes its
+    interpreter at process exit, which can abort (glibc, signal 6) after the results are complete.
+    """
     code = 1
     try:
-        code = _child_main(sys.argv[1:])
+        code = child_main(argv)
     except BaseException:
         import traceback
         traceback.print_exc()
@@ -603,3 +631,7 @@ if __name__ == "__main__":
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+
+
+if __name__ == "__main__":
+    _run_child_main(_child_main, sys.argv[1:])

@@ -14,6 +14,10 @@ writes the whole description instead:
   from :func:`torsionchain.fmu.model.dependencies`;
 * DefaultExperiment: the paper's run-up and braking, 0..8 s, step 1 ms
   (aligned with the switching times 3 s and 6 s).
+
+:func:`write_description` and its parts (:func:`unit_definitions`, :func:`model_variables`,
+:func:`model_structure`) take the units, dependencies and experiment as arguments; the motor
+FMUs' :mod:`torsionchain.fmu.motor_description` uses them too.
 """
 from __future__ import annotations
 
@@ -24,7 +28,8 @@ from xml.etree.ElementTree import Element, SubElement
 from .. import __version__
 from .model import RUNTIME_ID, UNITS, dependencies
 
-__all__ = ["model_description", "guid_of", "CO_SIMULATION", "DEFAULT_EXPERIMENT"]
+__all__ = ["model_description", "write_description", "unit_definitions", "model_variables",
+           "model_structure", "guid_of", "CO_SIMULATION", "DEFAULT_EXPERIMENT"]
 
 #: capability flags (the builder is called with the same values)
 CO_SIMULATION = {
@@ -47,18 +52,65 @@ _NAMESPACE = uuid.UUID("6c1f0a52-58a4-4b8e-9d0e-2f3c6a1b7d90")
 
 def guid_of(model_name: str) -> str:
     """Deterministic GUID: changes exactly when the bundled runtime code changes."""
-    return "{" + str(uuid.uuid5(_NAMESPACE, f"{model_name}/{RUNTIME_ID}")) + "}"
+    return _guid(_NAMESPACE, model_name, RUNTIME_ID)
+
+
+def _guid(namespace: uuid.UUID, model_name: str, runtime_id: str) -> str:
+    return "{" + str(uuid.uuid5(namespace, f"{model_name}/{runtime_id}")) + "}"
 
 
 def _num(v: float) -> str:
     return repr(float(v))
 
 
+def _int(v: float) -> str:
+    return str(int(v))
+
+
 def model_description(slave) -> Element:
+    """The gear-train FMUs' description (see :func:`write_description`)."""
+    return write_description(slave, guid=guid_of(slave.modelName), runtime_id=RUNTIME_ID,
+                             units=UNITS, dependencies=dependencies, experiment=DEFAULT_EXPERIMENT)
+
+
+def write_description(slave, *, guid: str, runtime_id: str, units: dict, dependencies,
+                      experiment: dict) -> Element:
+    """The complete ``fmiModelDescription`` element of a torsionchain slave.
+
+    Parameters
+    ----------
+    slave : Fmi2Slave
+        Its ``model`` lists the variables (``variables()``, ``OUTPUTS``).
+    guid : str
+        The FMU's GUID.
+    runtime_id : str
+        The bundled runtime's content hash, named in ``generationTool``.
+    units : dict
+        Unit name -> (SI base-unit exponents, ((display unit, factor), ...)).
+    dependencies : callable
+        ``f(model class) -> (step, initial)``, each output name -> the names it depends on.
+    experiment : dict
+        The DefaultExperiment attributes.
+    """
     cls = type(slave)
     model = slave.model
-    name = slave.modelName
     meta = {v.name: v for v in model.variables()}
+    root = _description_root(slave, guid, runtime_id)
+    unit_definitions(root, meta.values(), units)
+    cats = SubElement(root, "LogCategories")
+    for cname, text in cls.log_categories.items():
+        SubElement(cats, "Category", name=cname, description=text)
+    SubElement(root, "DefaultExperiment", experiment)
+    index = model_variables(root, slave.vars, meta)
+    step, initial = dependencies(type(model))
+    model_structure(root, model.OUTPUTS, index, step, initial)
+    return root
+
+
+def _description_root(slave, guid: str, runtime_id: str) -> Element:
+    """``fmiModelDescription`` with its attributes and the CoSimulation element."""
+    cls = type(slave)
+    name = slave.modelName
     try:
         from pythonfmu import __version__ as pfmu  # noqa: PLC0415
     except Exception:  # noqa: BLE001
@@ -66,66 +118,81 @@ def model_description(slave) -> Element:
     root = Element("fmiModelDescription", dict(
         fmiVersion="2.0",
         modelName=name,
-        guid=guid_of(name),
+        guid=guid,
         description=cls.description,
         author=cls.author,
         version=cls.version,
         license=cls.license,
-        generationTool=f"torsionchain {__version__} (runtime {RUNTIME_ID}) with PythonFMU {pfmu}",
+        generationTool=f"torsionchain {__version__} (runtime {runtime_id}) with PythonFMU {pfmu}",
         generationDateAndTime=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         variableNamingConvention="structured",
         numberOfEventIndicators="0",
     ))
     SubElement(root, "CoSimulation", dict(modelIdentifier=name, **CO_SIMULATION))
+    return root
 
-    used = {v.unit for v in meta.values()}
-    units = SubElement(root, "UnitDefinitions")
-    for uname, (base, displays) in UNITS.items():
+
+def unit_definitions(root: Element, variables, units: dict) -> Element:
+    """UnitDefinitions: those of ``units`` (in its order) that a Real of ``variables`` uses."""
+    used = {v.unit for v in variables if getattr(v, "type", "Real") == "Real" and v.unit}
+    el = SubElement(root, "UnitDefinitions")
+    for uname, (base, displays) in units.items():
         if uname not in used:
             continue
-        u = SubElement(units, "Unit", name=uname)
+        u = SubElement(el, "Unit", name=uname)
         SubElement(u, "BaseUnit", {k: str(e) for k, e in base.items()})
         for dname, factor in displays:
             SubElement(u, "DisplayUnit", name=dname, factor=_num(factor))
+    return el
 
-    cats = SubElement(root, "LogCategories")
-    for cname, text in cls.log_categories.items():
-        SubElement(cats, "Category", name=cname, description=text)
 
-    SubElement(root, "DefaultExperiment", DEFAULT_EXPERIMENT)
+def model_variables(root: Element, slave_vars: dict, meta: dict) -> dict:
+    """ModelVariables in value-reference order; return name -> (1-based) index.
 
+    ``slave_vars`` is the slave's ``{value reference: ScalarVariable}``, ``meta`` name -> variable
+    (a Real, or an Integer where its ``type`` says so; no quantity or unit where they are empty).
+    """
     mv = SubElement(root, "ModelVariables")
     index = {}
-    for pos, (vr, var) in enumerate(slave.vars.items(), start=1):
+    for pos, (vr, var) in enumerate(slave_vars.items(), start=1):
         v = meta[var.name]
         index[v.name] = pos
+        integer = getattr(v, "type", "Real") == "Integer"
         attrs = dict(name=v.name, valueReference=str(vr), description=v.description,
                      causality=v.causality,
-                     variability="fixed" if v.causality == "parameter" else "continuous")
+                     variability="fixed" if v.causality == "parameter" else
+                     ("discrete" if integer else "continuous"))
         if v.causality == "parameter":
             attrs["initial"] = "exact"
         elif v.causality == "output":
             attrs["initial"] = "calculated"
         sv = SubElement(mv, "ScalarVariable", attrs)
-        real = dict(quantity=v.quantity, unit=v.unit)
-        if v.display_unit:
-            real["displayUnit"] = v.display_unit
+        fmt = _int if integer else _num
+        el = {}
+        if not integer:
+            if v.quantity:
+                el["quantity"] = v.quantity
+            if v.unit:
+                el["unit"] = v.unit
+            if v.display_unit:
+                el["displayUnit"] = v.display_unit
         if v.min is not None:
-            real["min"] = _num(v.min)
+            el["min"] = fmt(v.min)
         if v.max is not None:
-            real["max"] = _num(v.max)
+            el["max"] = fmt(v.max)
         if v.causality in ("parameter", "input"):
-            real["start"] = _num(v.start)
-        SubElement(sv, "Real", real)
+            el["start"] = fmt(v.start)
+        SubElement(sv, "Integer" if integer else "Real", el)
+    return index
 
-    step, initial = dependencies(type(model))
+
+def model_structure(root: Element, outputs, index: dict, step: dict, initial: dict) -> Element:
+    """ModelStructure: the ``outputs`` (in index order) as Outputs with their ``step``
+    dependencies and as InitialUnknowns with their ``initial`` ones (name -> names)."""
     ms = SubElement(root, "ModelStructure")
-    outs = SubElement(ms, "Outputs")
-    inits = SubElement(ms, "InitialUnknowns")
-    for v in sorted(model.OUTPUTS, key=lambda v: index[v.name]):
-        SubElement(outs, "Unknown", index=str(index[v.name]),
-                   dependencies=" ".join(str(i) for i in sorted(index[d] for d in step[v.name])))
-    for v in sorted(model.OUTPUTS, key=lambda v: index[v.name]):
-        SubElement(inits, "Unknown", index=str(index[v.name]),
-                   dependencies=" ".join(str(i) for i in sorted(index[d] for d in initial[v.name])))
-    return root
+    for tag, deps in (("Outputs", step), ("InitialUnknowns", initial)):
+        el = SubElement(ms, tag)
+        for v in sorted(outputs, key=lambda v: index[v.name]):
+            SubElement(el, "Unknown", index=str(index[v.name]),
+                       dependencies=" ".join(str(i) for i in sorted(index[d] for d in deps[v.name])))
+    return ms

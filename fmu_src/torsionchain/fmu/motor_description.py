@@ -1,6 +1,7 @@
 """The modelDescription.xml of the motor FMUs (bundled; the slave's ``to_xml`` calls it).
 
-As :mod:`torsionchain.fmu.description` for the gear-train FMUs: UnitDefinitions for the
+As :mod:`torsionchain.fmu.description` for the gear-train FMUs, written by its
+:func:`~torsionchain.fmu.description.write_description`: UnitDefinitions for the
 units used (Ohm, H, A, V, N.m/A, V.s/rad, V/rad, s, rad/s, ...) with display units, a
 description, quantity and unit on every Real, ``min``/``max`` where physics sets a bound
 (strictly positive parameters get ``min`` = the smallest positive normal double, since
@@ -13,12 +14,10 @@ with the same values).
 """
 from __future__ import annotations
 
-import datetime
 import uuid
-from xml.etree.ElementTree import Element, SubElement
+from xml.etree.ElementTree import Element
 
-from .. import __version__
-from .description import CO_SIMULATION
+from .description import _guid, write_description
 from .motor_model import MOTOR_UNITS, RUNTIME_ID, motor_dependencies
 
 __all__ = ["motor_model_description", "motor_guid", "MOTOR_EXPERIMENTS"]
@@ -34,100 +33,11 @@ _NAMESPACE = uuid.UUID("0b7f3c1e-6a2d-4f51-9e8b-5d4c3a2b1f07")
 
 def motor_guid(model_name: str) -> str:
     """Deterministic GUID: changes exactly when the bundled runtime code changes."""
-    return "{" + str(uuid.uuid5(_NAMESPACE, f"{model_name}/{RUNTIME_ID}")) + "}"
-
-
-def _num(v: float) -> str:
-    return repr(float(v))
+    return _guid(_NAMESPACE, model_name, RUNTIME_ID)
 
 
 def motor_model_description(slave) -> Element:
-    cls = type(slave)
-    model = slave.model
+    """The motor FMUs' description (see :func:`torsionchain.fmu.description.write_description`)."""
     name = slave.modelName
-    meta = {v.name: v for v in model.variables()}
-    try:
-        from pythonfmu import __version__ as pfmu  # noqa: PLC0415
-    except Exception:  # noqa: BLE001
-        pfmu = "?"
-    root = Element("fmiModelDescription", dict(
-        fmiVersion="2.0",
-        modelName=name,
-        guid=motor_guid(name),
-        description=cls.description,
-        author=cls.author,
-        version=cls.version,
-        license=cls.license,
-        generationTool=f"torsionchain {__version__} (runtime {RUNTIME_ID}) with PythonFMU {pfmu}",
-        generationDateAndTime=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        variableNamingConvention="structured",
-        numberOfEventIndicators="0",
-    ))
-    SubElement(root, "CoSimulation", dict(modelIdentifier=name, **CO_SIMULATION))
-
-    used = {v.unit for v in meta.values() if v.type == "Real" and v.unit}
-    units = SubElement(root, "UnitDefinitions")
-    for uname, (base, displays) in MOTOR_UNITS.items():
-        if uname not in used:
-            continue
-        u = SubElement(units, "Unit", name=uname)
-        SubElement(u, "BaseUnit", {k: str(e) for k, e in base.items()})
-        for dname, factor in displays:
-            SubElement(u, "DisplayUnit", name=dname, factor=_num(factor))
-
-    cats = SubElement(root, "LogCategories")
-    for cname, text in cls.log_categories.items():
-        SubElement(cats, "Category", name=cname, description=text)
-
-    SubElement(root, "DefaultExperiment", MOTOR_EXPERIMENTS[name])
-
-    mv = SubElement(root, "ModelVariables")
-    index = {}
-    for pos, (vr, var) in enumerate(slave.vars.items(), start=1):
-        v = meta[var.name]
-        index[v.name] = pos
-        attrs = dict(name=v.name, valueReference=str(vr), description=v.description,
-                     causality=v.causality,
-                     variability="fixed" if v.causality == "parameter" else
-                     ("discrete" if v.type == "Integer" else "continuous"))
-        if v.causality == "parameter":
-            attrs["initial"] = "exact"
-        elif v.causality == "output":
-            attrs["initial"] = "calculated"
-        sv = SubElement(mv, "ScalarVariable", attrs)
-        if v.type == "Integer":
-            el = {}
-            if v.min is not None:
-                el["min"] = str(int(v.min))
-            if v.max is not None:
-                el["max"] = str(int(v.max))
-            if v.causality in ("parameter", "input"):
-                el["start"] = str(int(v.start))
-            SubElement(sv, "Integer", el)
-            continue
-        real = {}
-        if v.quantity:
-            real["quantity"] = v.quantity
-        if v.unit:
-            real["unit"] = v.unit
-        if v.display_unit:
-            real["displayUnit"] = v.display_unit
-        if v.min is not None:
-            real["min"] = _num(v.min)
-        if v.max is not None:
-            real["max"] = _num(v.max)
-        if v.causality in ("parameter", "input"):
-            real["start"] = _num(v.start)
-        SubElement(sv, "Real", real)
-
-    step, initial = motor_dependencies(type(model))
-    ms = SubElement(root, "ModelStructure")
-    outs = SubElement(ms, "Outputs")
-    inits = SubElement(ms, "InitialUnknowns")
-    for v in sorted(model.OUTPUTS, key=lambda v: index[v.name]):
-        SubElement(outs, "Unknown", index=str(index[v.name]),
-                   dependencies=" ".join(str(i) for i in sorted(index[d] for d in step[v.name])))
-    for v in sorted(model.OUTPUTS, key=lambda v: index[v.name]):
-        SubElement(inits, "Unknown", index=str(index[v.name]),
-                   dependencies=" ".join(str(i) for i in sorted(index[d] for d in initial[v.name])))
-    return root
+    return write_description(slave, guid=motor_guid(name), runtime_id=RUNTIME_ID, units=MOTOR_UNITS,
+                             dependencies=motor_dependencies, experiment=MOTOR_EXPERIMENTS[name])
