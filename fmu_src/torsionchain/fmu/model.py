@@ -454,6 +454,14 @@ class _Model:
             raise StateError("state holds non-float numbers")
         if not all(math.isfinite(v) and v > 0 for v in s["h_cache"]):
             raise StateError("bad step-size cache")
+        # no reachable state has a non-finite state vector (initial values are validated, steps with a
+        # non-finite result are discarded), nor a non-finite time once initialized
+        if not all(math.isfinite(v) for v in s["x"]):
+            raise StateError(f"state vector holds non-finite values {s['x']}")
+        if s["phase"] in ("step", "terminated") and not (math.isfinite(s["time"])
+                                                         and math.isfinite(s["start_time"])):
+            raise StateError(f"non-finite time {s['time']!r} (start {s['start_time']!r}) in phase "
+                             f"{s['phase']!r}")
         if s["init_error"] is not None and not isinstance(s["init_error"], str):
             raise StateError("bad init_error")
         return s
