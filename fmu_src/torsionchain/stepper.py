@@ -114,6 +114,10 @@ class ExactStepper:
         self._cache[float(h)] = d
         return d
 
+    def cache_keys(self) -> list:
+        """The cached step sizes in insertion order (which decides future reuse; FMU state saves it)."""
+        return [float(k) for k in self._cache]
+
     def step(self, x, u0, u1, h: float) -> np.ndarray:
         """State after a step ``h`` from ``x`` with inputs ``u0`` at its start and ``u1`` at its end."""
         d = self.discretization(h)
