@@ -23,9 +23,6 @@ cache); :meth:`snapshot` / :meth:`restore` and :meth:`to_bytes` /
 """
 from __future__ import annotations
 
-import hashlib
-import importlib
-import json
 import math
 from dataclasses import dataclass
 
@@ -35,19 +32,13 @@ from ..chain import Chain
 from ..params import GearTrain, ParameterError, check_finite
 from ..presets import PAPER_PHYSICAL
 from ..stepper import ExactStepper
+from .lifecycle import RUNTIME_ID, TINY, ModelBase, StateError, probe_dependencies
 
 __all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel", "MODELS",
            "RUNTIME_ID", "dependencies"]
 
-#: smallest positive normal double: the inclusive ``min`` of strictly positive parameters
-TINY = 2.2250738585072014e-308
-
 #: relative tolerance for reusing a cached discretization (masters' step sizes differ in the last bits)
 STEP_RTOL = 1e-10
-
-_root = importlib.import_module(__name__.split(".")[0])
-#: identity of the code that runs: the bundled runtime's content hash ("dev" outside an FMU)
-RUNTIME_ID = str(getattr(_root, "RUNTIME_HASH", "dev"))
 
 _DEG = 180.0 / math.pi
 #: unit name -> (SI base-unit exponents, ((display unit, factor), ...)); display = factor * value
@@ -79,10 +70,6 @@ class Var:
     min: float | None = None
     max: float | None = None
     display_unit: str | None = None
-
-
-class StateError(ValueError):
-    """A serialized or restored FMU state that does not belong to this model."""
 
 
 # --------------------------------------------------------------------------- variables
@@ -217,41 +204,23 @@ def _cache_keys(stepper) -> list:
     return [float(k) for k in keys]
 
 
-class _Model:
-    """Common machinery; subclasses define the variables, the system and the outputs."""
+class _Model(ModelBase):
+    """The gear-train models; subclasses define the variables, the system and the outputs."""
 
-    kind = ""
-    N_STATE = 0
     STARTS: tuple = ()
-    INPUTS: tuple = ()
-    OUTPUTS: tuple = ()
+    STATE_FORMAT = "torsionchain-fmu-state"
+    MAGIC = b"TCFMUST1"
+    SET_CALL = "fmi2SetReal"
+    EXTRA_STATE_LISTS = ("h_cache",)
 
     @classmethod
     def parameters(cls) -> tuple:
         return TRAIN_PARAMETERS + cls.STARTS
 
-    @classmethod
-    def variables(cls) -> tuple:
-        """All variables in value-reference order: inputs, outputs, parameters."""
-        return cls.INPUTS + cls.OUTPUTS + cls.parameters()
-
-    @classmethod
-    def settable_names(cls) -> tuple:
-        return tuple(v.name for v in cls.INPUTS + cls.parameters())
-
     def __init__(self):
-        self.values = {v.name: float(v.start) for v in self.INPUTS + self.parameters()}
-        self._kind_of = {v.name: v.causality for v in self.variables()}
-        self._input_names = tuple(v.name for v in self.INPUTS)
-        self.phase = "instantiated"   # -> initialization -> step | error -> terminated
-        self.start_time = 0.0
-        self.time = 0.0
-        self.x = np.zeros(self.N_STATE)
-        self.init_error = None
+        super().__init__()
         self._chain = None
         self._stepper = None
-        self._provisional = None      # (chain, x0) from the current parameters, before initialization
-        self._out = None              # cached outputs
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -268,134 +237,41 @@ class _Model:
                                  "the reduced chain has non-finite coefficients (stiffness/inertia overflow)")
         return chain, system, cls._initial_state(values)
 
-    def _ensure_provisional(self):
-        if self._provisional is None:
-            try:
-                chain, _, x0 = self._build(self.values)
-                self._provisional = (chain, x0)
-            except Exception:
-                self._provisional = (None, None)
-        return self._provisional
+    @classmethod
+    def _assemble(cls, values):
+        chain, system, x0 = cls._build(values)
+        return (chain, system), x0
 
-    def _current(self):
-        """``(chain, x)`` used for the outputs now (start values before initialization)."""
-        if self.phase in ("instantiated", "initialization"):
-            return self._ensure_provisional()
-        if self._chain is None:
-            return None, None
-        return self._chain, self.x
+    @staticmethod
+    def _source(built):
+        return built[0]
 
-    # ------------------------------------------------------------------ variable access
-    def get(self, name: str) -> float:
-        if name in self.values:
-            return self.values[name]
-        return self.outputs()[name]
-
-    def set(self, name: str, value) -> list:
-        """Set a variable; return ``[(level, message), ...]`` (level "warning" or "error")."""
-        kind = self._kind_of.get(name)
-        value = float(value)
-        if kind == "input":
-            self.values[name] = value
-            self._out = None
-            if not math.isfinite(value):
-                return [("warning", f"input {name} = {value!r} is not finite; the next doStep will be "
-                                    "discarded unless it is set to a finite value")]
-            return []
-        if kind == "parameter":
-            if self.phase not in ("instantiated", "initialization"):
-                return [("error", f"parameter {name} is fixed after initialization; "
-                                  f"fmi2SetReal({name} = {value!r}) ignored")]
-            self.values[name] = value
-            self._provisional = None
-            self._out = None
-            return []
-        if kind == "output":
-            return [("error", f"{name} is an output and cannot be set; fmi2SetReal ignored")]
-        return [("error", f"unknown variable {name!r}")]
-
-    # ------------------------------------------------------------------ lifecycle
-    def setup(self, start_time: float):
-        self.start_time = float(start_time)
-        self.time = self.start_time
-
-    def enter_initialization(self) -> list:
-        if self.phase != "instantiated":
-            return [("error", f"fmi2EnterInitializationMode called in phase {self.phase!r}; ignored")]
-        self.phase = "initialization"
-        return []
-
-    def exit_initialization(self) -> list:
-        """Validate and build; raises :class:`ParameterError` (phase becomes "error")."""
-        if self.phase in ("step", "terminated"):
-            return [("error", f"fmi2ExitInitializationMode called in phase {self.phase!r}; ignored")]
-        try:
-            check_finite("startTime", self.start_time)
-            chain, system, x0 = self._build(self.values)
-        except ParameterError as e:
-            self.phase = "error"
-            self.init_error = str(e)
-            raise
-        self._install(chain, system, ())
-        self.x = x0
-        self.time = self.start_time
-        self.phase = "step"
-        self.init_error = None
-        self._out = None
-        return []
-
-    def _install(self, chain, system, cache_keys):
-        self._chain = chain
+    def _attach(self, built, s=None):
+        """Install ``(chain, system)``; a restored snapshot's step sizes are discretized again."""
+        if built is None:
+            self._chain = self._stepper = None
+            return
+        self._chain, system = built
         self._stepper = ExactStepper(system, hold="zoh", rtol=STEP_RTOL)
-        for h in cache_keys:           # same keys, same order: the same discretizations
+        for h in (s["h_cache"] if s is not None else ()):   # same keys, same order: same discretizations
             self._stepper.discretization(h)
 
-    def terminate(self):
-        self.phase = "terminated"
+    def _live(self):
+        return self._chain
 
-    def step(self, t: float, h: float) -> tuple:
-        """One communication step; returns ``(ok, [(level, message), ...])``."""
-        t, h = float(t), float(h)
-        if self.phase != "step":
-            why = {"error": f"initialization failed ({self.init_error})",
-                   "terminated": "the instance is terminated"}.get(
-                self.phase, "fmi2ExitInitializationMode has not been called")
-            return False, [("error", f"fmi2DoStep refused: {why}")]
-        if not (math.isfinite(h) and h > 0.0):
-            return False, [("error", f"communication step size must be > 0 and finite, got {h!r} "
-                                     f"at t={t!r}; step discarded, state unchanged")]
-        if not math.isfinite(t):
-            return False, [("error", f"currentCommunicationPoint = {t!r} is not finite; step discarded")]
-        bad = [f"{n} = {self.values[n]!r}" for n in self._input_names
-               if not math.isfinite(self.values[n])]
-        if bad:
-            return False, [("error", f"non-finite input ({', '.join(bad)}) at t={t!r}; "
-                                     "step discarded, state unchanged")]
-        msgs = []
-        if abs(t - self.time) > 1e-9 * max(1.0, abs(t), abs(self.time)):
-            msgs.append(("warning", f"currentCommunicationPoint {t!r} differs from the end of the last "
-                                    f"step {self.time!r}; continuing from the current state"))
+    # ------------------------------------------------------------------ variable access
+    def set(self, name: str, value) -> list:
+        """As :meth:`ModelBase.set`, the value made a float first (even for an unknown name)."""
+        return super().set(name, float(value))
+
+    # ------------------------------------------------------------------ stepping / outputs
+    def _advance(self, t, h):
         u = self._input_vector()
-        x = self._stepper.step(self.x, u, u, h)
-        if not np.all(np.isfinite(x)):
-            msgs.append(("error", f"the step t={t!r}, h={h!r} gave a non-finite state; "
-                                  "step discarded, state unchanged"))
-            return False, msgs
-        self.x = x
-        self.time = t + h
-        self._out = None
-        return True, msgs
+        return self._stepper.step(self.x, u, u, h)
 
-    # ------------------------------------------------------------------ outputs
-    def outputs(self) -> dict:
-        if self._out is None:
-            chain, x = self._current()
-            if chain is None:
-                self._out = {v.name: float("nan") for v in self.OUTPUTS}
-            else:
-                with np.errstate(all="ignore"):
-                    self._out = {k: float(v) for k, v in self._outputs(chain, x).items()}
-        return self._out
+    def _output_values(self, chain, x) -> dict:
+        with np.errstate(all="ignore"):
+            return {k: float(v) for k, v in self._outputs(chain, x).items()}
 
     @staticmethod
     def _link_outputs(chain, th, dth) -> dict:
@@ -408,125 +284,19 @@ class _Model:
         return out
 
     # ------------------------------------------------------------------ state
-    def snapshot(self) -> dict:
-        """A deep copy of everything that determines the future of this instance."""
-        keys = _cache_keys(self._stepper) if self._stepper is not None else []
-        return {
-            "format": "torsionchain-fmu-state",
-            "version": 1,
-            "model": self.kind,
-            "runtime": RUNTIME_ID,
-            "phase": self.phase,
-            "start_time": float(self.start_time),
-            "time": float(self.time),
-            "x": [float(v) for v in self.x],
-            "values": {k: float(v) for k, v in self.values.items()},
-            "h_cache": keys,
-            "init_error": self.init_error,
-        }
+    def _snapshot_extra(self) -> dict:
+        return {"h_cache": _cache_keys(self._stepper) if self._stepper is not None else []}
 
     @classmethod
-    def check_snapshot(cls, s) -> dict:
-        """Raise :class:`StateError` unless ``s`` is a complete state of this model and runtime."""
-        if not isinstance(s, dict):
-            raise StateError(f"not an FMU state of {cls.kind} (got {type(s).__name__})")
-        expected = {"format", "version", "model", "runtime", "phase", "start_time", "time", "x",
-                    "values", "h_cache", "init_error"}
-        if set(s) != expected:
-            raise StateError(f"state has keys {sorted(s)}, expected {sorted(expected)}")
-        if s["format"] != "torsionchain-fmu-state" or s["version"] != 1:
-            raise StateError(f"unknown state format {s['format']!r} version {s['version']!r}")
-        if s["model"] != cls.kind:
-            raise StateError(f"state belongs to {s['model']!r}, not {cls.kind!r}")
-        if s["runtime"] != RUNTIME_ID:
-            raise StateError(f"state was made by runtime {s['runtime']!r}; this FMU runs {RUNTIME_ID!r}")
-        if s["phase"] not in ("instantiated", "initialization", "step", "error", "terminated"):
-            raise StateError(f"unknown phase {s['phase']!r}")
-        names = set(cls.settable_names())
-        if not isinstance(s["values"], dict) or set(s["values"]) != names:
-            raise StateError("state does not hold exactly this model's parameters and inputs")
-        if not isinstance(s["x"], list) or len(s["x"]) != cls.N_STATE:
-            raise StateError(f"state vector must have {cls.N_STATE} entries")
+    def _check_extra_fields(cls, s) -> None:
         if not isinstance(s["h_cache"], list):
             raise StateError("bad step-size cache")
-        floats = [s["start_time"], s["time"], *s["x"], *s["values"].values(), *s["h_cache"]]
-        if not all(isinstance(v, float) for v in floats):
-            raise StateError("state holds non-float numbers")
+
+    @classmethod
+    def _check_state_values(cls, s) -> None:
         if not all(math.isfinite(v) and v > 0 for v in s["h_cache"]):
             raise StateError("bad step-size cache")
-        # no reachable state has a non-finite state vector (initial values are validated, steps with a
-        # non-finite result are discarded), nor a non-finite time once initialized
-        if not all(math.isfinite(v) for v in s["x"]):
-            raise StateError(f"state vector holds non-finite values {s['x']}")
-        if s["phase"] in ("step", "terminated") and not (math.isfinite(s["time"])
-                                                         and math.isfinite(s["start_time"])):
-            raise StateError(f"non-finite time {s['time']!r} (start {s['start_time']!r}) in phase "
-                             f"{s['phase']!r}")
-        if s["init_error"] is not None and not isinstance(s["init_error"], str):
-            raise StateError("bad init_error")
-        return s
-
-    def restore(self, s) -> None:
-        """Make this instance continue exactly as the one the snapshot was taken from."""
-        s = self.check_snapshot(s)
-        values = {k: float(v) for k, v in s["values"].items()}
-        chain = stepper_system = None
-        if s["phase"] in ("step", "terminated"):
-            try:
-                chain, stepper_system, _ = self._build(values)
-            except ParameterError as e:
-                raise StateError(f"state holds invalid parameters: {e}") from None
-        self.values = values
-        self.phase = s["phase"]
-        self.start_time = s["start_time"]
-        self.time = s["time"]
-        self.x = np.array(s["x"], dtype=float)
-        self.init_error = s["init_error"]
-        self._provisional = None
-        self._out = None
-        if chain is not None:
-            self._install(chain, stepper_system, s["h_cache"])
-        else:
-            self._chain = self._stepper = None
-
-    MAGIC = b"TCFMUST1"
-
-    @classmethod
-    def to_bytes(cls, s) -> bytes:
-        """Deterministic serialization: magic, SHA-256 of the payload, JSON payload (floats as hex)."""
-        s = cls.check_snapshot(s)
-        enc = dict(s)
-        enc["start_time"] = s["start_time"].hex()
-        enc["time"] = s["time"].hex()
-        enc["x"] = [v.hex() for v in s["x"]]
-        enc["values"] = {k: v.hex() for k, v in s["values"].items()}
-        enc["h_cache"] = [v.hex() for v in s["h_cache"]]
-        payload = json.dumps(enc, sort_keys=True, separators=(",", ":"), ensure_ascii=True).encode("ascii")
-        return cls.MAGIC + hashlib.sha256(payload).digest() + payload
-
-    @classmethod
-    def from_bytes(cls, data) -> dict:
-        """Inverse of :meth:`to_bytes`; raises :class:`StateError` for anything corrupted."""
-        if not isinstance(data, (bytes, bytearray)):
-            raise StateError(f"serialized state must be bytes, got {type(data).__name__}")
-        data = bytes(data)
-        head = len(cls.MAGIC) + 32
-        if len(data) <= head or not data.startswith(cls.MAGIC):
-            raise StateError(f"not a serialized {cls.kind} state ({len(data)} bytes, bad header)")
-        digest, payload = data[len(cls.MAGIC):head], data[head:]
-        if hashlib.sha256(payload).digest() != digest:
-            raise StateError(f"serialized {cls.kind} state is corrupted (checksum mismatch)")
-        try:
-            enc = json.loads(payload.decode("ascii"))
-            s = dict(enc)
-            s["start_time"] = float.fromhex(enc["start_time"])
-            s["time"] = float.fromhex(enc["time"])
-            s["x"] = [float.fromhex(v) for v in enc["x"]]
-            s["values"] = {k: float.fromhex(v) for k, v in enc["values"].items()}
-            s["h_cache"] = [float.fromhex(v) for v in enc["h_cache"]]
-        except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as e:
-            raise StateError(f"serialized {cls.kind} state is malformed: {e}") from None
-        return cls.check_snapshot(s)
+        super()._check_state_values(s)
 
     # ------------------------------------------------------------------ to implement
     @staticmethod
@@ -686,39 +456,4 @@ def dependencies(model_cls, seed: int = 20200117):
             base[v.name] = float(rng.uniform(0.1, 1.0)) * (1 if rng.random() < 0.5 else -1)
     for k in ("b01", "b12", "b23"):     # damping enters the link loads; make it nonzero
         base[k] = float(rng.uniform(0.5, 2.0)) * {"b01": 10.0, "b12": 1e4, "b23": 50.0}[k]
-
-    def initial_outputs(vals):
-        m = model_cls()
-        for k, v in vals.items():
-            m.set(k, v)
-        m.enter_initialization()
-        return m.outputs()
-
-    def step_outputs(vals):
-        m = model_cls()
-        for k, v in vals.items():
-            m.set(k, v)
-        m.enter_initialization()
-        m.exit_initialization()
-        m.x = m.x + rng_state                 # a generic state
-        m._out = None
-        return m.outputs()
-
-    out_names = [v.name for v in model_cls.OUTPUTS]
-    ref_init = initial_outputs(base)
-    ref_step = step_outputs(base)
-    initial = {n: [] for n in out_names}
-    step = {n: [] for n in out_names}
-    for v in model_cls.INPUTS + model_cls.parameters():
-        pert = dict(base)
-        pert[v.name] = base[v.name] * 1.001 + 1e-3
-        o = initial_outputs(pert)
-        for n in out_names:
-            if o[n] != ref_init[n]:
-                initial[n].append(v.name)
-        if v.causality == "input":
-            o = step_outputs(pert)
-            for n in out_names:
-                if o[n] != ref_step[n]:
-                    step[n].append(v.name)
-    return step, initial
+    return probe_dependencies(model_cls, base, rng_state)

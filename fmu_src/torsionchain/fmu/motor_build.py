@@ -32,8 +32,8 @@ MOTOR_SLAVE_BASES = {"DCServoMotor": "DCServoMotorBase", "InductionMotor": "Indu
 
 MOTOR_RUNTIME_CORE = ("params.py", "chain.py", "linalg.py", "stepper.py", "presets.py", "profiles.py",
                       "motor.py")
-MOTOR_RUNTIME_FMU = ("model.py", "slave.py", "description.py", "motor_model.py", "motor_slave.py",
-                     "motor_description.py")
+MOTOR_RUNTIME_FMU = ("lifecycle.py", "model.py", "slave.py", "description.py", "motor_model.py",
+                     "motor_slave.py", "motor_description.py")
 
 
 def motor_runtime_sources() -> dict:

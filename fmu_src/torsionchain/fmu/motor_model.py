@@ -16,26 +16,17 @@ held inputs (see :mod:`torsionchain.motor`).
 """
 from __future__ import annotations
 
-import hashlib
-import importlib
-import json
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..motor import (PROFILES, DCServoMotor, DCServoParams, InductionMotor, InductionParams)
-from ..params import ParameterError, check_finite
-from .model import StateError
+from ..params import check_finite
+from .lifecycle import RUNTIME_ID, TINY, ModelBase, StateError, probe_dependencies
 
 __all__ = ["MVar", "MOTOR_UNITS", "MotorStateError", "DCServoModel", "InductionModel", "MOTOR_MODELS",
            "RUNTIME_ID", "motor_dependencies", "TINY"]
-
-TINY = 2.2250738585072014e-308
-
-_root = importlib.import_module(__name__.split(".")[0])
-#: identity of the code that runs: the bundled runtime's content hash ("dev" outside an FMU)
-RUNTIME_ID = str(getattr(_root, "RUNTIME_HASH", "dev"))
 
 _DEG = 180.0 / math.pi
 #: unit name -> (SI base-unit exponents, ((display unit, factor), ...)); display = factor * value
@@ -155,39 +146,21 @@ IM_OUTPUTS = (
 
 
 # --------------------------------------------------------------------------- models
-class _MotorModel:
-    kind = ""
-    N_STATE = 0
+class _MotorModel(ModelBase):
     PARAMETERS: tuple = ()
-    INPUTS: tuple = ()
-    OUTPUTS: tuple = ()
     STARTS: tuple = ()          # parameter names of the initial state, in state order
+    STATE_FORMAT = "torsionchain-motor-fmu-state"
+    MAGIC = b"TCMOTST1"
+    STATE_ERROR = MotorStateError
+    SET_CALL = "fmi2Set"
 
     @classmethod
     def parameters(cls) -> tuple:
         return cls.PARAMETERS
 
-    @classmethod
-    def variables(cls) -> tuple:
-        """All variables in value-reference order: inputs, outputs, parameters."""
-        return cls.INPUTS + cls.OUTPUTS + cls.PARAMETERS
-
-    @classmethod
-    def settable_names(cls) -> tuple:
-        return tuple(v.name for v in cls.INPUTS + cls.PARAMETERS)
-
     def __init__(self):
-        self.values = {v.name: float(v.start) for v in self.INPUTS + self.PARAMETERS}
-        self._meta = {v.name: v for v in self.variables()}
-        self._input_names = tuple(v.name for v in self.INPUTS)
-        self.phase = "instantiated"
-        self.start_time = 0.0
-        self.time = 0.0
-        self.x = np.zeros(self.N_STATE)
-        self.init_error = None
+        super().__init__()
         self._motor = None
-        self._provisional = None
-        self._out = None
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -197,223 +170,35 @@ class _MotorModel:
         x0 = np.array([check_finite(n, values[n]) for n in cls.STARTS])
         return motor, x0
 
-    def _current(self):
-        if self.phase in ("instantiated", "initialization"):
-            if self._provisional is None:
-                try:
-                    self._provisional = self._build(self.values)
-                except Exception:  # noqa: BLE001
-                    self._provisional = (None, None)
-            return self._provisional
-        return self._motor, self.x
+    @classmethod
+    def _assemble(cls, values):
+        return cls._build(values)
 
-    # ------------------------------------------------------------------ variable access
-    def get(self, name: str) -> float:
-        if name in self.values:
-            v = self.values[name]
-            return int(v) if self._meta[name].type == "Integer" else v
-        return self.outputs()[name]
-
-    def set(self, name: str, value) -> list:
-        meta = self._meta.get(name)
-        if meta is None:
-            return [("error", f"unknown variable {name!r}")]
-        value = float(value)
-        if meta.causality == "input":
-            self.values[name] = value
-            self._out = None
-            if not math.isfinite(value):
-                return [("warning", f"input {name} = {value!r} is not finite; the next doStep will be "
-                                    "discarded unless it is set to a finite value")]
-            return []
-        if meta.causality == "parameter":
-            if self.phase not in ("instantiated", "initialization"):
-                return [("error", f"parameter {name} is fixed after initialization; "
-                                  f"fmi2Set({name} = {value!r}) ignored")]
-            self.values[name] = value
-            self._provisional = None
-            self._out = None
-            return []
-        return [("error", f"{name} is an output and cannot be set; fmi2Set ignored")]
-
-    # ------------------------------------------------------------------ lifecycle
-    def setup(self, start_time: float):
-        self.start_time = float(start_time)
-        self.time = self.start_time
-
-    def enter_initialization(self) -> list:
-        if self.phase != "instantiated":
-            return [("error", f"fmi2EnterInitializationMode called in phase {self.phase!r}; ignored")]
-        self.phase = "initialization"
-        return []
-
-    def exit_initialization(self) -> list:
-        if self.phase in ("step", "terminated"):
-            return [("error", f"fmi2ExitInitializationMode called in phase {self.phase!r}; ignored")]
-        try:
-            check_finite("startTime", self.start_time)
-            motor, x0 = self._build(self.values)
-        except ParameterError as e:
-            self.phase = "error"
-            self.init_error = str(e)
-            raise
+    def _attach(self, motor, s=None):
         self._motor = motor
-        self.x = x0
-        self.time = self.start_time
-        self.phase = "step"
-        self.init_error = None
-        self._out = None
-        return []
 
-    def terminate(self):
-        self.phase = "terminated"
+    def _live(self):
+        return self._motor
 
-    def step(self, t: float, h: float) -> tuple:
-        """One communication step; returns ``(ok, [(level, message), ...])``."""
-        t, h = float(t), float(h)
-        if self.phase != "step":
-            why = {"error": f"initialization failed ({self.init_error})",
-                   "terminated": "the instance is terminated"}.get(
-                self.phase, "fmi2ExitInitializationMode has not been called")
-            return False, [("error", f"fmi2DoStep refused: {why}")]
-        if not (math.isfinite(h) and h > 0.0):
-            return False, [("error", f"communication step size must be > 0 and finite, got {h!r} "
-                                     f"at t={t!r}; step discarded, state unchanged")]
-        if not math.isfinite(t):
-            return False, [("error", f"currentCommunicationPoint = {t!r} is not finite; step discarded")]
-        bad = [f"{n} = {self.values[n]!r}" for n in self._input_names if not math.isfinite(self.values[n])]
-        if bad:
-            return False, [("error", f"non-finite input ({', '.join(bad)}) at t={t!r}; "
-                                     "step discarded, state unchanged")]
-        msgs = []
-        if abs(t - self.time) > 1e-9 * max(1.0, abs(t), abs(self.time)):
-            msgs.append(("warning", f"currentCommunicationPoint {t!r} differs from the end of the last "
-                                    f"step {self.time!r}; continuing from the current state"))
+    def _rebuild(self, values):
+        pnames = [v.name for v in self.PARAMETERS]
+        if self._motor is not None and all(values[n] == self.values[n] for n in pnames):
+            return self._motor            # same parameters: keep it (and its exponential cache)
+        return self._build(values)[0]
+
+    # ------------------------------------------------------------------ stepping / outputs
+    def _advance(self, t, h):
         with np.errstate(all="ignore"):
-            x = self._motor.step(self.x, t, h, self.values["w0"], self._w_ref())
-        if not np.all(np.isfinite(x)):
-            msgs.append(("error", f"the step t={t!r}, h={h!r} gave a non-finite state; "
-                                  "step discarded, state unchanged"))
-            return False, msgs
-        self.x = x
-        self.time = t + h
-        self._out = None
-        return True, msgs
+            return self._motor.step(self.x, t, h, self.values["w0"], self._w_ref())
 
     def _w_ref(self):
         return self.values.get("w_ref")
 
-    def outputs(self) -> dict:
-        if self._out is None:
-            motor, x = self._current()
-            if motor is None:
-                self._out = {v.name: float("nan") for v in self.OUTPUTS}
-            else:
-                t = self.time if self.phase not in ("instantiated", "initialization") else self.start_time
-                with np.errstate(all="ignore"):
-                    out = motor.outputs(t, x, self.values["w0"], self._w_ref())
-                self._out = {v.name: float(out[v.name]) for v in self.OUTPUTS}
-        return self._out
-
-    # ------------------------------------------------------------------ state
-    def snapshot(self) -> dict:
-        return {
-            "format": "torsionchain-motor-fmu-state",
-            "version": 1,
-            "model": self.kind,
-            "runtime": RUNTIME_ID,
-            "phase": self.phase,
-            "start_time": float(self.start_time),
-            "time": float(self.time),
-            "x": [float(v) for v in self.x],
-            "values": {k: float(v) for k, v in self.values.items()},
-            "init_error": self.init_error,
-        }
-
-    @classmethod
-    def check_snapshot(cls, s) -> dict:
-        if not isinstance(s, dict):
-            raise MotorStateError(f"not an FMU state of {cls.kind} (got {type(s).__name__})")
-        expected = {"format", "version", "model", "runtime", "phase", "start_time", "time", "x",
-                    "values", "init_error"}
-        if set(s) != expected:
-            raise MotorStateError(f"state has keys {sorted(s)}, expected {sorted(expected)}")
-        if s["format"] != "torsionchain-motor-fmu-state" or s["version"] != 1:
-            raise MotorStateError(f"unknown state format {s['format']!r} version {s['version']!r}")
-        if s["model"] != cls.kind:
-            raise MotorStateError(f"state belongs to {s['model']!r}, not {cls.kind!r}")
-        if s["runtime"] != RUNTIME_ID:
-            raise MotorStateError(f"state was made by runtime {s['runtime']!r}; this FMU runs {RUNTIME_ID!r}")
-        if s["phase"] not in ("instantiated", "initialization", "step", "error", "terminated"):
-            raise MotorStateError(f"unknown phase {s['phase']!r}")
-        if not isinstance(s["values"], dict) or set(s["values"]) != set(cls.settable_names()):
-            raise MotorStateError("state does not hold exactly this model's parameters and inputs")
-        if not isinstance(s["x"], list) or len(s["x"]) != cls.N_STATE:
-            raise MotorStateError(f"state vector must have {cls.N_STATE} entries")
-        floats = [s["start_time"], s["time"], *s["x"], *s["values"].values()]
-        if not all(isinstance(v, float) for v in floats):
-            raise MotorStateError("state holds non-float numbers")
-        if s["init_error"] is not None and not isinstance(s["init_error"], str):
-            raise MotorStateError("bad init_error")
-        return s
-
-    def restore(self, s) -> None:
-        s = self.check_snapshot(s)
-        values = {k: float(v) for k, v in s["values"].items()}
-        motor = None
-        if s["phase"] in ("step", "terminated"):
-            pnames = [v.name for v in self.PARAMETERS]
-            if self._motor is not None and all(values[n] == self.values[n] for n in pnames):
-                motor = self._motor           # same parameters: keep it (and its exponential cache)
-            else:
-                try:
-                    motor, _ = self._build(values)
-                except ParameterError as e:
-                    raise MotorStateError(f"state holds invalid parameters: {e}") from None
-        self.values = values
-        self.phase = s["phase"]
-        self.start_time = s["start_time"]
-        self.time = s["time"]
-        self.x = np.array(s["x"], dtype=float)
-        self.init_error = s["init_error"]
-        self._provisional = None
-        self._out = None
-        self._motor = motor
-
-    MAGIC = b"TCMOTST1"
-
-    @classmethod
-    def to_bytes(cls, s) -> bytes:
-        s = cls.check_snapshot(s)
-        enc = dict(s)
-        enc["start_time"] = s["start_time"].hex()
-        enc["time"] = s["time"].hex()
-        enc["x"] = [v.hex() for v in s["x"]]
-        enc["values"] = {k: v.hex() for k, v in s["values"].items()}
-        payload = json.dumps(enc, sort_keys=True, separators=(",", ":"), ensure_ascii=True).encode("ascii")
-        return cls.MAGIC + hashlib.sha256(payload).digest() + payload
-
-    @classmethod
-    def from_bytes(cls, data) -> dict:
-        if not isinstance(data, (bytes, bytearray)):
-            raise MotorStateError(f"serialized state must be bytes, got {type(data).__name__}")
-        data = bytes(data)
-        head = len(cls.MAGIC) + 32
-        if len(data) <= head or not data.startswith(cls.MAGIC):
-            raise MotorStateError(f"not a serialized {cls.kind} state ({len(data)} bytes, bad header)")
-        digest, payload = data[len(cls.MAGIC):head], data[head:]
-        if hashlib.sha256(payload).digest() != digest:
-            raise MotorStateError(f"serialized {cls.kind} state is corrupted (checksum mismatch)")
-        try:
-            enc = json.loads(payload.decode("ascii"))
-            s = dict(enc)
-            s["start_time"] = float.fromhex(enc["start_time"])
-            s["time"] = float.fromhex(enc["time"])
-            s["x"] = [float.fromhex(v) for v in enc["x"]]
-            s["values"] = {k: float.fromhex(v) for k, v in enc["values"].items()}
-        except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as e:
-            raise MotorStateError(f"serialized {cls.kind} state is malformed: {e}") from None
-        return cls.check_snapshot(s)
+    def _output_values(self, motor, x) -> dict:
+        t = self.time if self.phase not in ("instantiated", "initialization") else self.start_time
+        with np.errstate(all="ignore"):
+            out = motor.outputs(t, x, self.values["w0"], self._w_ref())
+        return {v.name: float(out[v.name]) for v in self.OUTPUTS}
 
     # ------------------------------------------------------------------ to implement
     @classmethod
@@ -506,40 +291,11 @@ def motor_dependencies(model_cls, seed: int = 20240607):
         t0 = t0_factor * float(rng.uniform(0.8, 1.2)) * base.get("tp", 1.0)
         state = rng.uniform(-1.0, 1.0, model_cls.N_STATE)
 
-        def initial_outputs(vals):
-            m = model_cls()
-            m.setup(t0)
-            for k, v in vals.items():
-                m.set(k, v)
-            m.enter_initialization()
-            return m.outputs()
-
-        def step_outputs(vals):
-            m = model_cls()
-            m.setup(t0)
-            for k, v in vals.items():
-                m.set(k, v)
-            m.enter_initialization()
-            m.exit_initialization()
-            m.x = m.x + state
-            m._out = None
-            return m.outputs()
-
-        ref_i, ref_s = initial_outputs(base), step_outputs(base)
-        for v in model_cls.INPUTS + model_cls.PARAMETERS:
-            if v.name in choice:
-                continue
-            pert = dict(base)
-            pert[v.name] = base[v.name] * 1.001 + (1e-3 if v.name != "s_k" else 0.0)
-            o = initial_outputs(pert)
-            for n in names:
-                if o[n] != ref_i[n]:
-                    initial[n].add(v.name)
-            if v.causality == "input":
-                o = step_outputs(pert)
-                for n in names:
-                    if o[n] != ref_s[n]:
-                        step[n].add(v.name)
+        st, ini = probe_dependencies(model_cls, base, state, t0=t0, fixed=choice,
+                                     perturb=lambda n, x: x * 1.001 + (1e-3 if n != "s_k" else 0.0))
+        for n in names:
+            step[n].update(st[n])
+            initial[n].update(ini[n])
         if choice:                        # the choice itself is a parameter the outputs may use
             for n in names:
                 if initial[n] & {"eps0", "tp", "tT", "w_const", "w_ref"}:
