@@ -96,3 +96,19 @@ def test_sweep_cli_on_dask(tmp_path):
     data = np.loadtxt(out, delimiter=",", skiprows=1)
     assert data.shape == (50, 8)
     assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_fmu_sweep_matches_closed_form_sweep(tmp_path):
+    """The FMU evaluator (fixed-end FMU per worker process) against the closed-form evaluator."""
+    pytest.importorskip("pythonfmu")
+    from torsionchain.fmu.build import build_all
+    from torsionchain.sweep import run_sweep
+
+    fmu = {p.stem: p for p in build_all(tmp_path)}["GearTrainFixedEnd"]
+    grid = SweepGrid(np.array([1.0]), np.array([0.8, 1.2]), np.array([0.05, 0.1, 0.2]), np.array([0.4]))
+    _, t_fmu, _ = run_sweep(grid, "fmu", n_workers=1, fmu_path=fmu, progress=False)
+    _, t_cf, _ = run_sweep(grid, "closed-form", n_workers=1, progress=False)
+    np.testing.assert_array_equal(t_fmu[:, :4], t_cf[:, :4])
+    # FMU: first-mode amplitude from the state after braking (1 ms steps, switch on the grid);
+    # closed form: the sum over the modes (modes 2 and 3 add ~1e-3 relative)
+    np.testing.assert_allclose(t_fmu[:, 4], t_cf[:, 5], rtol=5e-3)

@@ -19,6 +19,7 @@ import platform
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -183,6 +184,37 @@ def bench_memory() -> dict:
             "target_ratio": 2.0}
 
 
+def bench_sweep(quick: bool = False, log=print) -> dict:
+    """Design-sweep throughput: closed-form points per second, and the FMU sweep's speed-up
+    from 1 to 2 worker processes (targets: >= 1e5 points/s per core, >= 1.7x)."""
+    import tempfile
+
+    from .fmu.build import build_all
+    from .sweep import SweepGrid, run_sweep
+
+    n_tp = 100 if quick else 1000
+    grid = SweepGrid(np.linspace(0.5, 2, 10), np.linspace(0.5, 2, 10), np.linspace(0.05, 3, n_tp),
+                     np.array([0.2, 0.4, 0.6]))
+    _, _, cf = run_sweep(grid, "closed-form", n_workers=1, progress=False)
+    out = {"closed_form_points": cf["points"], "closed_form_points_per_s_one_worker": cf["points_per_s"],
+           "closed_form_target_per_s": 1e5}
+    log(f"sweep closed form: {cf['points_per_s']:.3g} points/s on one worker")
+    with tempfile.TemporaryDirectory(prefix="tc_sweep_") as tmp:
+        fmu = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainFixedEnd"]
+        g = SweepGrid(np.array([0.8, 1.2]), np.array([0.8, 1.2]), np.linspace(0.3, 1.0, 16 if quick else 64),
+                      np.array([0.4]))
+        walls = {}
+        for w in (1, 2):
+            _, _, info = run_sweep(g, "fmu", n_workers=w, fmu_path=fmu, progress=False)
+            walls[w] = info["wall_time_s"]
+        out.update({"fmu_points": int(g.points().shape[0]), "fmu_wall_1_worker_s": walls[1],
+                    "fmu_wall_2_workers_s": walls[2], "fmu_speedup_2_workers": walls[1] / walls[2],
+                    "fmu_speedup_target": 1.7})
+        log(f"sweep FMU: 1 worker {walls[1]:.2f} s, 2 workers {walls[2]:.2f} s, "
+            f"speed-up {walls[1] / walls[2]:.2f}")
+    return out
+
+
 def run_bench(quick: bool = False, json_out: bool = False) -> int:
     import scipy
 
@@ -198,6 +230,10 @@ def run_bench(quick: bool = False, json_out: bool = False) -> int:
         pass
     info["peers"] = bench_peers(quick=quick, log=log)
     info["memory"] = bench_memory()
+    try:
+        info["sweep"] = bench_sweep(quick=quick, log=log)
+    except Exception as exc:  # noqa: BLE001
+        info["sweep"] = {"error": str(exc)[:300]}
     try:
         from .fmu.bench import bench_fmu_step  # noqa: PLC0415
 
@@ -220,5 +256,13 @@ def run_bench(quick: bool = False, json_out: bool = False) -> int:
     m = info["memory"]
     print(f"memory: (peak - baseline) / output = {m['ratio']:.2f} (target <= 2: "
           f"{'met' if m['ratio'] <= 2 else 'MISSED'})")
+    sw = info["sweep"]
+    if "error" not in sw:
+        print(f"sweep: closed form {sw['closed_form_points_per_s_one_worker']:.3g} points/s on one worker "
+              f"(target >= 1e5: {'met' if sw['closed_form_points_per_s_one_worker'] >= 1e5 else 'MISSED'}); "
+              f"FMU sweep speed-up on 2 workers {sw['fmu_speedup_2_workers']:.2f}x (target >= 1.7: "
+              f"{'met' if sw['fmu_speedup_2_workers'] >= 1.7 else 'MISSED'})")
+    else:
+        print(f"sweep: {sw}")
     print(f"fmu step: {info['fmu_step']}")
     return 0

@@ -213,6 +213,7 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
                                dashboard_address=None)
         client = Client(cluster)
     t0 = time.perf_counter()
+    order = np.arange(pts.shape[0])
     try:
         if evaluator == "closed-form":
             parts = [pts[i:i + chunk] for i in range(0, pts.shape[0], chunk)]
@@ -220,8 +221,12 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
         else:
             if fmu_path is None:
                 raise ParameterError("fmu", None, "an FMU sweep needs --fmu PATH (build it with torsionchain build)")
-            per = max(1, int(math.ceil(pts.shape[0] / (4 * n_workers))))
-            parts = [pts[i:i + per] for i in range(0, pts.shape[0], per)]
+            # two tasks per worker (each loads the FMU once per process; Dask's per-task overhead
+            # matters on 2 cores), the points dealt round-robin: a run's cost grows with tp, so
+            # contiguous blocks would leave one worker with the long runs at the end
+            n_parts = min(pts.shape[0], 2 * n_workers)
+            order = np.concatenate([np.arange(k, pts.shape[0], n_parts) for k in range(n_parts)])
+            parts = [pts[k::n_parts] for k in range(n_parts)]
             futs = [client.submit(_fmu_task, p, str(fmu_path), PAPER_PHYSICAL, speed, body, dt, pure=False)
                     for p in parts]
         index = {f.key: i for i, f in enumerate(futs)}
@@ -240,7 +245,9 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
         if cluster is not None:
             cluster.close()
     wall = time.perf_counter() - t0
-    table = np.hstack([pts, np.vstack(results)])
+    values = np.empty((pts.shape[0], results[0].shape[1]))
+    values[order] = np.vstack(results)          # back to the grid's order
+    table = np.hstack([pts, values])
     cols = list(COLUMNS) + (["k1_rad_s", "residual_rad", "quasi_static_rad", "harmonic_rad"]
                             if evaluator == "closed-form" else ["residual_rad"])
     info = {"points": int(pts.shape[0]), "wall_time_s": wall, "evaluator": evaluator,
