@@ -24,17 +24,15 @@ import numpy as np
 from ..motor import (PROFILES, DCServoMotor, DCServoParams, InductionMotor, InductionParams)
 from ..params import check_finite
 from .lifecycle import RUNTIME_ID, TINY, ModelBase, StateError, probe_dependencies
+from .model import UNITS
 
 __all__ = ["MVar", "MOTOR_UNITS", "MotorStateError", "DCServoModel", "InductionModel", "MOTOR_MODELS",
            "RUNTIME_ID", "motor_dependencies", "TINY"]
 
-_DEG = 180.0 / math.pi
-#: unit name -> (SI base-unit exponents, ((display unit, factor), ...)); display = factor * value
+#: unit name -> (SI base-unit exponents, ((display unit, factor), ...)); the mechanical units are
+#: the gear-train FMUs' own
 MOTOR_UNITS = {
-    "rad": ({"rad": 1}, (("deg", _DEG),)),
-    "rad/s": ({"rad": 1, "s": -1}, (("rev/min", 30.0 / math.pi), ("deg/s", _DEG))),
-    "rad/s2": ({"rad": 1, "s": -2}, (("deg/s2", _DEG),)),
-    "N.m": ({"kg": 1, "m": 2, "s": -2}, ()),
+    **{u: UNITS[u] for u in ("rad", "rad/s", "rad/s2", "N.m")},
     "s": ({"s": 1}, (("ms", 1000.0),)),
     "A": ({"A": 1}, ()),
     "V": ({"kg": 1, "m": 2, "s": -3, "A": -1}, ()),
