@@ -15,7 +15,6 @@ Every FMU run is a fresh process (``torsionchain.cosim.run``).
 """
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import subprocess
 import sys
@@ -243,14 +242,8 @@ def test_scenario_files():
 
 # ============================================================================ CLI
 def _cli_cmd():
-    """``torsionchain cosim`` once the main CLI registers it, else the module's own entry point."""
-    from torsionchain import cli
-
-    p = cli.build_parser()
-    subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]  # noqa: SLF001
-    if subs and "cosim" in subs[0].choices:
-        return [sys.executable, "-m", "torsionchain.cli", "cosim"]
-    return [sys.executable, "-m", "torsionchain.cosim", "cosim"]
+    """``torsionchain cosim`` (run as a module, so the test's interpreter is used)."""
+    return [sys.executable, "-m", "torsionchain.cli", "cosim"]
 
 
 def test_cli_cosim_writes_csv_and_plot(fmu_dir, tmp_path):

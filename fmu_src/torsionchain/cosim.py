@@ -1095,6 +1095,7 @@ def register(subparsers) -> None:
                     help="also solve the monolithic ODE (solve_ivp, rtol 1e-10) and report the errors")
     sp.add_argument("--json", action="store_true", help="print the summary as JSON")
     sp.set_defaults(func=cmd_cosim)
+    _add_study(subparsers)
 
 
 def cmd_cosim(args) -> int:
@@ -1126,8 +1127,8 @@ def cmd_cosim(args) -> int:
     return 0
 
 
-def _add_study(subparsers) -> None:
-    sp = subparsers.add_parser("study", help="error against the communication step, per master")
+def _add_study(subparsers, name: str = "cosim-study") -> None:
+    sp = subparsers.add_parser(name, help="co-simulation error against the communication step, per master")
     sp.add_argument("scenario", metavar="SCENARIO.toml")
     sp.add_argument("--steps", default="1e-3,5e-4,2.5e-4,1.25e-4", help="communication steps [s]")
     sp.add_argument("--engines", default="fmpy-jacobi,fmpy-gauss-seidel,fmpy-iterative")
@@ -1155,25 +1156,14 @@ def cmd_study(args) -> int:
 
 
 def main(argv=None) -> int:
-    """``python -m torsionchain.cosim cosim|study ...``: the CLI commands without the main CLI,
-    with its error handling (bad input: ``error: <field> = <value>: <reason>``, exit 2)."""
-    import argparse  # noqa: PLC0415
+    """``python -m torsionchain.cosim cosim|study ...``: the same as ``torsionchain cosim`` and
+    ``torsionchain cosim-study`` (one CLI, one error handling)."""
+    from .cli import main as cli_main  # noqa: PLC0415
 
-    p = argparse.ArgumentParser(prog="python -m torsionchain.cosim",
-                                description="co-simulation of a motor FMU with the gear-train FMU")
-    sub = p.add_subparsers(dest="command", required=True)
-    register(sub)
-    _add_study(sub)
-    args = p.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ParameterError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except CosimError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "study":
+        argv[0] = "cosim-study"
+    return cli_main(argv)
 
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "_child":
