@@ -499,21 +499,28 @@ def write_report(res: CampaignResult, out_dir) -> list:
     if "time" in res.series:
         plt = _plt()
         t = res.series["time"]
-        fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+        fig, axes = plt.subplots(3, 1, figsize=(9, 9))
         styles = {"closed form": "-", "fmu": "--", "exudyn": ":"}
+        # a window of a few first-mode periods after the first switching time, where the
+        # three curves can be told apart
+        t_sw = TP if t[-1] > TP else 0.0
+        win = (t >= t_sw - 0.01) & (t <= t_sw + 0.05)
         for name, st in styles.items():
             if name in res.series:
                 th = res.series[name]
                 for s in range(th.shape[1]):
                     axes[0].plot(t, th[:, s] * 1e6, st, lw=0.8, label=f"{name}, theta{s + 1}")
+                    axes[1].plot(t[win], th[win, s] * 1e6, st, lw=1.0, label=f"{name}, theta{s + 1}")
         for name in ("fmu", "exudyn"):
             if name in res.series:
                 d = res.series[name] - res.series["closed form"]
                 for s in range(d.shape[1]):
-                    axes[1].plot(t, d[:, s] * 1e6, lw=0.7, label=f"{name} - closed form, theta{s + 1}")
+                    axes[2].plot(t, d[:, s] * 1e6, lw=0.7, label=f"{name} - closed form, theta{s + 1}")
         axes[0].set_ylabel(r"$\theta_s$ [$\mu$rad]")
-        axes[1].set_ylabel(r"difference [$\mu$rad]")
-        axes[1].set_xlabel("t [s]")
+        axes[1].set_ylabel(r"$\theta_s$ [$\mu$rad], zoom")
+        axes[2].set_ylabel(r"difference [$\mu$rad]")
+        for a in axes:
+            a.set_xlabel("t [s]")
         axes[0].set_title("run-up and braking: closed form vs FMU vs Exudyn")
         for a in axes:
             a.grid(alpha=0.3)
