@@ -30,7 +30,7 @@ def test_batch_equals_exact_stepper(hold):
     assert np.abs(thd - ref.xdot).max() <= 1e-9 * np.abs(ref.xdot).max()
 
 
-def test_batch_nonproportional_uses_complex_modes():
+def test_batch_nonproportional_damping():
     ch = preset_chain("paper").with_b([10.0, 50.0, 1.0])
     t = np.arange(5001) * 1e-5
     eps = np.where(t < 0.02, 10.0, -10.0)
@@ -112,3 +112,13 @@ def test_fmu_sweep_matches_closed_form_sweep(tmp_path):
     # FMU: first-mode amplitude from the state after braking (1 ms steps, switch on the grid);
     # closed form: the sum over the modes (modes 2 and 3 add ~1e-3 relative)
     np.testing.assert_allclose(t_fmu[:, 4], t_cf[:, 5], rtol=5e-3)
+
+
+def test_batch_undamped_chain_vs_closed_form():
+    """No damping at all (no decaying recursion): the batch path still equals eq 26."""
+    fx = preset_chain("paper").fixed_end()
+    t = np.arange(400001) * 1e-5
+    prof = trapezoid(10.0, 1.0)
+    th = batch_response(fx, t, prof.eps(t), hold="zoh")
+    ref = transient_error(fx, prof, t[::97]).theta
+    assert np.abs(th[::97] - ref).max() <= 1e-9 * np.abs(ref).max()

@@ -22,7 +22,7 @@ from torsionchain.linalg import expm
 from torsionchain.params import Load
 from torsionchain.presets import preset_chain
 from torsionchain.response import harmonic_error, static_error
-from torsionchain.stepper import ExactStepper, discretize, simulate
+from torsionchain.stepper import Discretization, ExactStepper, discretize, propagate, simulate
 
 pytestmark = [pytest.mark.filterwarnings("ignore:eigenvalue spread:RuntimeWarning"),
               pytest.mark.filterwarnings("ignore:a mode has a first component:RuntimeWarning")]
@@ -370,3 +370,51 @@ def test_simulate_validation_and_initial_state():
     # inputs may be given transposed (m, n)
     r2 = simulate(one, tt, np.zeros((2, tt.size)), x0=[0.3])
     np.testing.assert_allclose(r2.x, r.x, rtol=1e-15)
+
+
+def _loop(d, u, x0):
+    """The recursion x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}, one step at a time."""
+    x, out = np.array(x0, float), []
+    for k in range(u.shape[0]):
+        out.append(x.copy())
+        if k + 1 < u.shape[0]:
+            x = d.Phi @ x + d.G0 @ u[k] + d.G1 @ u[k + 1]
+    return np.array(out)
+
+
+@settings(max_examples=40, deadline=None)
+@given(n2=st.integers(1, 8), m=st.integers(1, 3), N=st.integers(1, 6000), block=st.integers(2, 24),
+       inner=st.integers(2, 16), chunk=st.integers(1, 300), foh=st.booleans(), seed=st.integers(0, 2**31))
+def test_propagate_blocks_equal_the_plain_recursion(n2, m, N, block, inner, chunk, foh, seed):
+    """Any block sizes, partial last blocks, several levels, an initial state, both holds."""
+    rng = np.random.default_rng(seed)
+    Phi = rng.standard_normal((n2, n2))
+    Phi *= rng.uniform(0.5, 1.0) / max(np.abs(np.linalg.eigvals(Phi)).max(), 1e-12)  # stable, up to 1
+    d = Discretization(1.0, "foh" if foh else "zoh", Phi, rng.standard_normal((n2, m)),
+                       rng.standard_normal((n2, m)) if foh else np.zeros((n2, m)))
+    u = rng.standard_normal((N, m))
+    x0 = rng.standard_normal(n2)
+    C = rng.standard_normal((rng.integers(1, 4), n2))
+    ref = _loop(d, u, x0) @ C.T
+    y = propagate(d, u, C, x0=x0, block=block, inner_block=inner, chunk=chunk)
+    assert y.shape == ref.shape
+    assert np.abs(y - ref).max() <= 1e-11 * max(np.abs(ref).max(), 1.0)
+
+
+@pytest.mark.parametrize("hold", ["zoh", "foh"])
+def test_propagate_paper_chain_stiff_mesh_mode(hold):
+    """The paper's chain at dt = 1e-5 (mesh mode 29 000 rad/s), undamped: the same states as the loop."""
+    fx = preset_chain("paper").fixed_end()
+    A, Bu = fx.state_space()
+    d = discretize(A, Bu, 1e-5, hold)
+    t = np.arange(30001) * 1e-5
+    u = np.c_[10 * np.sign(np.sin(7 * t)), -3 + np.cos(500 * t)]
+    ref = _loop(d, u, np.zeros(A.shape[0]))
+    y = propagate(d, u)
+    assert np.abs(y - ref).max() <= 1e-10 * np.abs(ref).max()
+
+
+def test_propagate_bad_shape():
+    d = discretize(*preset_chain("paper").fixed_end().state_space(), 1e-3)
+    with pytest.raises(ValueError, match=r"u: shape \(5, 3\)"):
+        propagate(d, np.zeros((5, 3)))

@@ -67,7 +67,7 @@ def bench_peers(quick: bool = False, log=print) -> dict:
     eps = prof.eps(t)
     ref = transient_error(fx, prof, t).theta            # exact closed form (eq 26)
     batch_response(fx, t[:1000], eps[:1000], hold="zoh")  # imports, warm-up
-    t_core, th = _best_of(lambda: batch_response(fx, t, eps, hold="zoh"))
+    t_core, th = _best_of(lambda: batch_response(fx, t, eps, hold="zoh"), n=5)
     out = {"samples": int(t.size), "t_end_s": t_end, "dt_s": DT,
            "core_batch": {"wall_time_s": t_core, "max_rel_error": _relerr(th, ref)}}
     log(f"core batch: {t_core:.4f} s, error {out['core_batch']['max_rel_error']:.1e}")
@@ -196,9 +196,18 @@ def bench_sweep(quick: bool = False, log=print) -> dict:
     grid = SweepGrid(np.linspace(0.5, 2, 10), np.linspace(0.5, 2, 10), np.linspace(0.05, 3, n_tp),
                      np.array([0.2, 0.4, 0.6]))
     _, _, cf = run_sweep(grid, "closed-form", n_workers=1, progress=False)
+    # the evaluator itself on this one core, in process (no scheduler, no transfers)
+    from .presets import preset_chain
+    from .sweep import closed_form_points
+
+    base = preset_chain("paper")
+    pts = grid.points()
+    t_kernel, _ = _best_of(lambda: closed_form_points(pts, base.J, base.c))
     out = {"closed_form_points": cf["points"], "closed_form_points_per_s_one_worker": cf["points_per_s"],
+           "closed_form_points_per_s_one_core_in_process": pts.shape[0] / t_kernel,
            "closed_form_target_per_s": 1e5}
-    log(f"sweep closed form: {cf['points_per_s']:.3g} points/s on one worker")
+    log(f"sweep closed form: {cf['points_per_s']:.3g} points/s on one Dask worker, "
+        f"{pts.shape[0] / t_kernel:.3g} points/s in process on one core")
     with tempfile.TemporaryDirectory(prefix="tc_sweep_") as tmp:
         fmu = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainFixedEnd"]
         g = SweepGrid(np.array([0.8, 1.2]), np.array([0.8, 1.2]), np.linspace(0.3, 1.0, 16 if quick else 64),
@@ -258,8 +267,9 @@ def run_bench(quick: bool = False, json_out: bool = False) -> int:
           f"{'met' if m['ratio'] <= 2 else 'MISSED'})")
     sw = info["sweep"]
     if "error" not in sw:
-        print(f"sweep: closed form {sw['closed_form_points_per_s_one_worker']:.3g} points/s on one worker "
-              f"(target >= 1e5: {'met' if sw['closed_form_points_per_s_one_worker'] >= 1e5 else 'MISSED'}); "
+        print(f"sweep: closed form {sw['closed_form_points_per_s_one_worker']:.3g} points/s on one Dask worker "
+              f"(target >= 1e5: {'met' if sw['closed_form_points_per_s_one_worker'] >= 1e5 else 'MISSED'}), "
+              f"{sw['closed_form_points_per_s_one_core_in_process']:.3g} points/s in process; "
               f"FMU sweep speed-up on 2 workers {sw['fmu_speedup_2_workers']:.2f}x (target >= 1.7: "
               f"{'met' if sw['fmu_speedup_2_workers'] >= 1.7 else 'MISSED'})")
     else:

@@ -339,101 +339,44 @@ def _real_combine(C, keep, weight, q, mask=None):
     return q.real @ Ck.real.T - q.imag @ Ck.imag.T
 
 
-def _modal_sos(modal: ModalModel, h: float, rate: bool = False, hold: str = "foh"):
-    """Real second-order recursions of each decoupled mode, exact for a linear input over a step.
-
-    Mode m: ``alpha z'' + beta z' + gamma z = f``, poles ``p1, p2``;
-    ``z = sum_i c_i q_i`` with ``c_1 = -c_2 = 1/(alpha (p1 - p2))`` (``c_i p_i`` for ``z'``).
-    Returns per mode ``(b, a, c, a0, a1)`` with the real filter ``b/a`` in ``z^-1``.
-    """
-    out = []
-    for m in range(modal.n_modes):
-        a_, bt, g = modal.alpha[m], modal.beta[m, m], modal.gamma[m]
-        disc = np.sqrt(complex(bt * bt - 4 * a_ * g))
-        p1, p2 = (-bt + disc) / (2 * a_), (-bt - disc) / (2 * a_)
-        if abs(p1 - p2) < 1e-7 * abs(p1):
-            p1, p2 = p1 * (1 + 1e-7), p2 * (1 - 1e-7)
-        P = np.array([p1, p2])
-        zz = P * h
-        E = np.exp(zz)
-        if hold == "foh":
-            a1 = h * _phi2(zz)
-            a0 = h * _phi1(zz) - a1
-        else:  # input held over the step
-            a1 = np.zeros(2, complex)
-            a0 = h * _phi1(zz)
-        c = np.array([1.0, -1.0]) / (a_ * (p1 - p2))
-        if rate:
-            c = c * P
-        b0 = c[0] * a1[0] + c[1] * a1[1]
-        b1 = c[0] * (a0[0] - a1[0] * E[1]) + c[1] * (a0[1] - a1[1] * E[0])
-        b2 = -(c[0] * a0[0] * E[1] + c[1] * a0[1] * E[0])
-        den = np.array([1.0, -(E[0] + E[1]).real, (E[0] * E[1]).real])
-        out.append((np.array([b0, b1, b2]).real, den, c, a0, a1))
-    return out
-
-
 def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str = "foh"):
     """The fast batch path: ``theta(t)`` (and ``theta'(t)`` if ``rates``) of a fixed-end system.
 
     Inputs are sampled on a uniform grid and interpolated linearly (``hold="foh"``) or held over
-    each step (``"zoh"``; exact for piecewise-constant inputs switching on the grid), starting at rest.  With decoupled damping each mode is one real second-order recursion
-    (``scipy.signal.lfilter``, no Python loop over steps); otherwise the complex modes are used.
+    each step (``"zoh"``; exact for piecewise-constant inputs switching on the grid), starting at
+    rest.  It is the exact discretization of :mod:`torsionchain.stepper` (one matrix
+    exponential, any damping), run by :func:`torsionchain.stepper.propagate`: blocks of steps
+    as matrix products, no Python loop over steps.
+
+    Returns
+    -------
+    theta : ndarray (n, dof) [rad], and ``theta'`` [rad/s] if ``rates``.
     """
-    from scipy.signal import lfilter, lfiltic  # noqa: PLC0415
+    from .stepper import discretize, propagate  # noqa: PLC0415
 
     t = np.asarray(time, float)
-    modal = modal_analysis(system)
-    if hold not in ("foh", "zoh"):
-        raise ValueError(f"hold = {hold!r}: must be 'foh' or 'zoh'")
-    if not modal.decoupled or np.any(modal.gamma <= 0) or t.size < 3:
-        u = np.zeros((t.size, 2))
-        u[:, 0] = eps
-        if M_N is not None:
-            u[:, 1] = M_N
-        pf = pole_form(system, modal)
-        keep, weight, q = _filter_poles(pf, t, u, hold)
-        th = _real_combine(pf.Cx, keep, weight, q)
-        return (th, _real_combine(pf.Cv, keep, weight, q)) if rates else th
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError(f"time: needs a 1-D grid of at least 2 samples, got shape {t.shape}")
     h = float(t[1] - t[0])
-    if abs((t[-1] - t[0]) - h * (t.size - 1)) > 1e-9 * abs(t[-1] - t[0]) or h <= 0:
-        raise ValueError("time: must be a uniform grid")
-    eps = np.broadcast_to(np.asarray(eps, float), t.shape)
-    F = system.F
-    H = modal.H
+    if not h > 0 or abs((t[-1] - t[0]) - h * (t.size - 1)) > 1e-9 * abs(t[-1] - t[0]):
+        raise ValueError("time: must be a uniform, increasing grid")
     n = system.n_dof
-    th = np.zeros((n, t.size))        # one contiguous row per mass; returned transposed
-    thd = np.zeros((n, t.size)) if rates else None
-    kinds = [(False, th)] + ([(True, thd)] if rates else [])
-    sos = {rate: _modal_sos(modal, h, rate, hold) for rate, _ in kinds}
-    MN = None if M_N is None else np.broadcast_to(np.asarray(M_N, float), t.shape)
-    peak = float(np.max(np.abs(eps))) + (0.0 if MN is None else float(np.max(np.abs(MN))))
-    # keep the decaying recursions out of the subnormal range (10-100x slower arithmetic):
-    # an input offset of 1e-250 of the peak changes the result by a relative 1e-250
-    offset = 1e-250 * max(peak, 1e-300)
-    chunk = 1 << 16                                 # bounded working memory for long runs
-    for m in range(modal.n_modes):
-        Fm = H[:, m] @ F                            # Z_m = h_m^T F u (eq 17)
-
-        def forcing(i0, i1):
-            f = Fm[0] * eps[i0:i1]
-            if MN is not None:
-                f += Fm[1] * MN[i0:i1]
-            f += offset
-            return f
-
-        f01 = forcing(0, 2)
-        for rate, dest in kinds:
-            b, a, c, a0, a1 = sos[rate][m]
-            y1 = float(np.real(np.sum(c * (a1 * f01[1] + a0 * f01[0]))))   # from rest: y0 = 0
-            dest[:, 1] += H[:, m] * y1
-            zi = lfiltic(b, a, y=[y1, 0.0], x=[f01[1], f01[0]])
-            for i0 in range(2, t.size, chunk):
-                i1 = min(i0 + chunk, t.size)
-                y, zi = lfilter(b, a, forcing(i0, i1), zi=zi)
-                for s_ in range(n):                 # theta = sum_m h_m z_m (eq 15)
-                    dest[s_, i0:i1] += H[s_, m] * y
-    return (th.T, thd.T) if rates else th.T
+    cols = [np.broadcast_to(np.asarray(v, float), t.shape) for v in ((eps,) if M_N is None else (eps, M_N))]
+    m = len(cols)
+    u = np.empty((t.size, m))
+    # keep decaying states out of the subnormal range (10-100x slower arithmetic): an input
+    # offset of 1e-250 of the peak changes the result by a relative 1e-250
+    peaks = [max(float(c.max()), -float(c.min())) for c in cols]      # NaN propagates
+    for name, pk in zip(("eps", "M_N"), peaks):
+        if not np.isfinite(pk):
+            raise ValueError(f"{name}: inputs must be finite (peak {pk!r})")
+    offset = 1e-250 * max(max(peaks), 1e-300)
+    for j, c in enumerate(cols):
+        np.add(c, offset, out=u[:, j])
+    A, Bu = system.state_space()
+    d = discretize(A, Bu[:, :m], h, hold)
+    y = propagate(d, u, np.eye(2 * n)[: (2 * n if rates else n)])
+    return (y[:, :n], y[:, n:]) if rates else y
 
 
 def duhamel(system, time, eps, M_N=None) -> TransientError:

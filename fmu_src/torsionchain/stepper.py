@@ -121,6 +121,8 @@ class ExactStepper:
     def step(self, x, u0, u1, h: float) -> np.ndarray:
         """State after a step ``h`` from ``x`` with inputs ``u0`` at its start and ``u1`` at its end."""
         d = self.discretization(h)
+        if self.hold == "zoh":                 # G1 = 0
+            return d.Phi @ x + d.G0 @ np.asarray(u0, float)
         return d.Phi @ x + d.G0 @ np.asarray(u0, float) + d.G1 @ np.asarray(u1, float)
 
 
@@ -187,3 +189,107 @@ def simulate(system, time, inputs, x0=None, v0=None, hold: str = "foh") -> TimeR
             x = stepper.step(x, u[k], u[k + 1], h)
             out[k + 1] = x
     return TimeResponse(t, out[:, :n], out[:, n:], u, system)
+
+
+def _block_maps(d: Discretization, C: np.ndarray, L: int):
+    """Maps of one block of ``L`` steps (see :func:`propagate`).
+
+    With ``s = x_{jL}`` and the block's inputs ``U = [u_{jL}, ..., u_{jL+L-1}]`` (row-major),
+    the block's outputs are ``[s | U] @ W`` and the next block's start is
+    ``Phi^L s + U @ Gs + G1 u_{(j+1)L}``.
+    """
+    n2, m = d.G0.shape
+    p = C.shape[0]
+    P = np.empty((L + 1, n2, n2))
+    P[0] = np.eye(n2)
+    for i in range(L):
+        P[i + 1] = d.Phi @ P[i]
+    K0 = P[:L] @ d.G0                 # K0[k] = Phi^k G0
+    K1 = P[:L] @ d.G1                 # K1[k] = Phi^k G1
+    i = np.arange(L + 1)[:, None]
+    l_ = np.arange(L)[None, :]
+    dl = i - l_
+    # x_{jL+i} = Phi^i s + sum_l M[i, l] u_{jL+l}; M[i, l] = Phi^{i-1-l} G0 [l < i] + Phi^{i-l} G1 [1 <= l <= i]
+    # (the G1 u_{jL} term of the step into the block belongs to s)
+    M = np.where((dl >= 1)[..., None, None], K0[np.clip(dl - 1, 0, L - 1)], 0.0)
+    M = M + np.where(((dl >= 0) & (l_ >= 1))[..., None, None], K1[np.clip(dl, 0, L - 1)], 0.0)
+    CM = C @ M[:L]                                                  # (i, l, p, m)
+    W = np.empty((n2 + L * m, L * p))
+    W[:n2] = (C @ P[:L]).transpose(2, 0, 1).reshape(n2, L * p)      # free response C Phi^i
+    W[n2:] = CM.transpose(1, 3, 0, 2).reshape(L * m, L * p)         # forced response
+    Gs = M[L].transpose(0, 2, 1).reshape(L * m, n2)
+    return P[L], W, Gs
+
+
+def propagate(d: Discretization, u, C=None, x0=None, block: int = 16, chunk: int = 1024,
+              inner_block: int = 16) -> np.ndarray:
+    """Outputs ``y_k = C x_k`` (k = 0..N-1) of ``x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}``.
+
+    The same recursion as stepping ``d``, without a Python loop over steps: the steps are
+    grouped into blocks of ``block``; inside a block the outputs are one matrix product of
+    the block's start state and inputs (a block-Toeplitz map of the powers of ``Phi``), and
+    the block start states obey the same kind of recursion with ``Phi^block``, solved the
+    same way, level by level, until a few hundred steps are left for a plain loop.
+
+    Parameters
+    ----------
+    d : Discretization
+    u : array (N, m)
+        Input samples.
+    C : array (p, 2n), optional
+        Output map; the full state by default.
+    x0 : array (2n,), optional
+        Initial state; rest by default.
+    block, chunk : int
+        Steps per block; blocks per matrix product (bounds the working memory).
+
+    Returns
+    -------
+    ndarray (N, p)
+    """
+    u = np.ascontiguousarray(u, dtype=float)
+    if u.ndim != 2 or u.shape[1] != d.G0.shape[1]:
+        raise ValueError(f"u: shape {u.shape}, expected (N, {d.G0.shape[1]})")
+    n2 = d.Phi.shape[0]
+    C = np.eye(n2) if C is None else np.asarray(C, dtype=float)
+    x = np.zeros(n2) if x0 is None else np.asarray(x0, dtype=float).copy()
+    N, m = u.shape
+    p = C.shape[0]
+    y = np.empty((N, p))
+    L = int(block)
+    if N <= 16 * L:
+        forced = u[:-1] @ d.G0.T + u[1:] @ d.G1.T
+        for k in range(N):
+            y[k] = C @ x
+            if k < N - 1:
+                x = d.Phi @ x + forced[k]
+        return y
+    nb, rem = divmod(N, L)
+    PL, W, Gs = _block_maps(d, C, L)
+    U = u[: nb * L].reshape(nb, L * m)                  # a view: block j is row j
+    foh = bool(np.any(d.G1))
+    g = np.empty((nb, n2))                              # block start states: s_{j+1} = PL s_j + g_j
+    for j0 in range(0, nb, chunk):                      # chunks stay in cache
+        j1 = min(j0 + chunk, nb)
+        np.matmul(U[j0:j1], Gs, out=g[j0:j1])
+    if foh:
+        g[:-1] += u[L: nb * L: L] @ d.G1.T
+        if rem:
+            g[-1] += d.G1 @ u[nb * L]
+    S = propagate(Discretization(d.h * L, d.hold, PL, np.eye(n2), np.zeros((n2, n2))), g, x0=x,
+                  block=inner_block, chunk=chunk)
+    Y = y[: nb * L].reshape(nb, L * p)                  # a view of the result
+    Z = np.empty((min(chunk, nb), n2 + L * m))
+    for j0 in range(0, nb, chunk):
+        j1 = min(j0 + chunk, nb)
+        z = Z[: j1 - j0]
+        z[:, :n2] = S[j0:j1]
+        z[:, n2:] = U[j0:j1]
+        np.matmul(z, W, out=Y[j0:j1])
+    if rem:                                             # the last, partial block
+        s_end = PL @ S[-1] + g[-1]
+        z = np.zeros(n2 + L * m)
+        z[:n2] = s_end
+        z[n2:n2 + rem * m] = u[nb * L:].reshape(-1)     # later inputs do not reach earlier outputs
+        y[nb * L:] = (z @ W)[: rem * p].reshape(rem, p)
+    return y

@@ -238,13 +238,13 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
             if progress:
                 bar = "#" * int(30 * done / len(futs))
                 print(f"\r[{bar:<30s}] {done}/{len(futs)} chunks", end="", file=sys.stderr, flush=True)
+        wall = time.perf_counter() - t0         # the sweep itself, not the cluster's shutdown
         if progress:
             print(file=sys.stderr)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-    wall = time.perf_counter() - t0
     values = np.empty((pts.shape[0], results[0].shape[1]))
     values[order] = np.vstack(results)          # back to the grid's order
     table = np.hstack([pts, values])

@@ -239,7 +239,7 @@ class ModelBase:
             msgs.append(("warning", f"currentCommunicationPoint {t!r} differs from the end of the last "
                                     f"step {self.time!r}; continuing from the current state"))
         x = self._advance(t, h)
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             msgs.append(("error", f"the step t={t!r}, h={h!r} gave a non-finite state; "
                                   "step discarded, state unchanged"))
             return False, msgs

@@ -217,10 +217,14 @@ class _Model(ModelBase):
     def parameters(cls) -> tuple:
         return TRAIN_PARAMETERS + cls.STARTS
 
+    #: the inputs the outputs depend on directly (besides the state), in the order ``_outputs`` takes them
+    OUTPUT_INPUTS: tuple = ()
+
     def __init__(self):
         super().__init__()
         self._chain = None
         self._stepper = None
+        self._output_map = None
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -270,8 +274,26 @@ class _Model(ModelBase):
         return self._stepper.step(self.x, u, u, h)
 
     def _output_values(self, chain, x) -> dict:
+        u = [self.values[n] for n in self.OUTPUT_INPUTS]
+        if all(math.isfinite(v) for v in u):
+            # every output is linear in the state and the inputs it uses: one matrix product
+            # (a non-finite input would spread through the zero entries; it takes the direct path)
+            if self._output_map is None or self._output_map[0] is not chain:
+                self._output_map = (chain,) + self._linear_output_map(chain)
+            _, names, O = self._output_map
+            return dict(zip(names, (O @ np.concatenate([x, u])).tolist()))
         with np.errstate(all="ignore"):
-            return {k: float(v) for k, v in self._outputs(chain, x).items()}
+            return {k: float(v) for k, v in self._outputs(chain, x, u).items()}
+
+    def _linear_output_map(self, chain):
+        """``(names, O)`` with outputs = ``O @ [x, u]``: the columns are :meth:`_outputs` of unit vectors."""
+        n_x, n_u = self.N_STATE, len(self.OUTPUT_INPUTS)
+        cols, names = [], None
+        for e in np.eye(n_x + n_u):
+            out = self._outputs(chain, e[:n_x], list(e[n_x:]))
+            names = names or list(out)
+            cols.append([float(out[k]) for k in names])
+        return names, np.array(cols).T
 
     @staticmethod
     def _link_outputs(chain, th, dth) -> dict:
@@ -310,7 +332,8 @@ class _Model(ModelBase):
     def _input_vector(self):
         raise NotImplementedError
 
-    def _outputs(self, chain, x) -> dict:
+    def _outputs(self, chain, x, u) -> dict:
+        """``{name: value}`` of every output from the state ``x`` and the inputs ``u`` (OUTPUT_INPUTS)."""
         raise NotImplementedError
 
     def summary(self) -> str:
@@ -360,7 +383,7 @@ class TorqueModel(_Model):
     def _input_vector(self):
         return np.array([self.values["M0"], self.values["Mc"] / self._chain.ratio[3]])
 
-    def _outputs(self, chain, y) -> dict:
+    def _outputs(self, chain, y, u) -> dict:
         phi0, th, w0, dth = y[0], y[1:4], y[4], y[5:8]
         phi = np.concatenate([[phi0], phi0 + th])
         phid = np.concatenate([[w0], w0 + dth])
@@ -421,9 +444,11 @@ class FixedEndModel(_Model):
     def _input_vector(self):
         return np.array([self.values["eps0"], self.values["Mc"] / self._chain.ratio[3]])
 
-    def _outputs(self, chain, x) -> dict:
+    OUTPUT_INPUTS = ("phi0", "w0", "eps0")
+
+    def _outputs(self, chain, x, u) -> dict:
         th, dth = x[:3], x[3:]
-        phi0, w0, eps0 = self.values["phi0"], self.values["w0"], self.values["eps0"]
+        phi0, w0, eps0 = u
         phi = np.concatenate([[phi0], phi0 + th])
         q = phi / chain.ratio
         w = (w0 + dth) / chain.ratio[1:]
