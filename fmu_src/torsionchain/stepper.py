@@ -103,15 +103,20 @@ class ExactStepper:
         self.rtol = float(rtol)
         self.max_cache = int(max_cache)
         self._cache: dict = {}
+        self._last = (None, None)              # (h, its discretization) of the last lookup
 
     def discretization(self, h: float) -> Discretization:
+        if h == self._last[0]:                 # the usual case: the same step again
+            return self._last[1]
         for key, d in self._cache.items():
             if abs(key - h) <= self.rtol * max(abs(h), abs(key)):
+                self._last = (h, d)
                 return d
         d = discretize(self.A, self.Bu, h, self.hold)
         if len(self._cache) >= self.max_cache:
             self._cache.pop(next(iter(self._cache)))
         self._cache[float(h)] = d
+        self._last = (h, d)                    # no earlier key matched h, so this is its first match
         return d
 
     def cache_keys(self) -> list:
@@ -122,7 +127,7 @@ class ExactStepper:
         """State after a step ``h`` from ``x`` with inputs ``u0`` at its start and ``u1`` at its end."""
         d = self.discretization(h)
         if self.hold == "zoh":                 # G1 = 0
-            return d.Phi @ x + d.G0 @ np.asarray(u0, float)
+            return d.Phi @ x + d.G0 @ u0
         return d.Phi @ x + d.G0 @ np.asarray(u0, float) + d.G1 @ np.asarray(u1, float)
 
 

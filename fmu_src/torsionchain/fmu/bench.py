@@ -116,17 +116,23 @@ def _per_step_libcosim(fmu: Path, n: int) -> float:
 
 
 def bench_fmu_step(quick: bool = False, log=print) -> dict:
-    """Per-step cost of GearTrainTorque vs the null FMU through fmpy and libcosim; ratios."""
+    """Per-step cost of GearTrainTorque vs the null FMU through fmpy and libcosim; ratios.
+
+    Each host runs the two FMUs alternately (three times each unless ``quick``), best of each.
+    """
     from .build import build_all  # noqa: PLC0415
 
     n = 5000 if quick else 50000
+    repeats = 1 if quick else 3
     with tempfile.TemporaryDirectory(prefix="tc_bench_") as tmp:
         real = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainTorque"]
         null = build_null_fmu(tmp)
         out = {"steps": n}
         for host, f in (("fmpy", _per_step_fmpy), ("libcosim", _per_step_libcosim)):
             try:
-                r, z = f(real, n), f(null, n)
+                # alternating runs, the best of each: the two are measured under the same conditions
+                runs = [(f(real, n), f(null, n)) for _ in range(repeats)]
+                r, z = min(a for a, _ in runs), min(b for _, b in runs)
                 out[host] = {"per_step_s": r, "floor_per_step_s": z, "ratio": r / z, "target_ratio": 1.5}
                 log(f"fmu step via {host}: {r * 1e6:.1f} us vs floor {z * 1e6:.1f} us, ratio {r / z:.2f}")
             except Exception as exc:  # noqa: BLE001 - an unavailable host is a result
