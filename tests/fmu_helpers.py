@@ -79,6 +79,8 @@ class Instance:
         self.name = name
         self.logs = []
 
+        # fmpy callbacks written out here, not torsionchain.hosts.fmi2_callbacks: this runner
+        # also runs where torsionchain is not importable (the bundled-runtime test)
         def logger(env, inst, status, category, message):
             self.logs.append((inst.decode() if inst else "", int(status),
                               category.decode() if category else "", message.decode()))

@@ -629,11 +629,10 @@ class _Slave:
     _extracted: dict = {}
 
     def __init__(self, path: str, name: str, workdir: str):
-        from ctypes import c_void_p  # noqa: PLC0415
+        from fmpy import extract, read_model_description  # noqa: PLC0415
+        from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
 
-        from fmpy import calloc, extract, free, read_model_description  # noqa: PLC0415
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: PLC0415
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from .hosts import fmi2_callbacks  # noqa: PLC0415
 
         self.md = read_model_description(path)
         self.name = name
@@ -646,15 +645,8 @@ class _Slave:
         self.type = {v.name: v.type for v in self.md.modelVariables}
         self.messages = []
 
-        def logger(env, inst, status, category, message):
-            self.messages.append(f"[{name} status {int(status)}] {message.decode(errors='replace')}")
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        cb.componentEnvironment = c_void_p(None)
-        self._cb = cb
+        self._cb = cb = fmi2_callbacks(
+            lambda inst, status, category, message: self.messages.append(f"[{name} status {status}] {message}"))
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=cb, loggingOn=True)

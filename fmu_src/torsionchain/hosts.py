@@ -77,6 +77,31 @@ class HostResult:
         return self.time if name == "time" else self.outputs[name]
 
 
+def fmi2_callbacks(log):
+    """fmpy ``fmi2CallbackFunctions`` whose logger calls ``log(instance, status, category, message)``.
+
+    The strings are decoded (``instance`` and ``category`` may be empty).  Keep the returned
+    object alive as long as the instance (ctypes does not hold it).
+    """
+    from ctypes import c_void_p  # noqa: PLC0415
+
+    from fmpy import calloc, free  # noqa: PLC0415
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: PLC0415
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    def logger(env, inst, status, category, message):
+        log(inst.decode(errors="replace") if inst else "", int(status),
+            category.decode(errors="replace") if category else "",
+            message.decode(errors="replace") if message else "")
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.componentEnvironment = c_void_p(None)
+    return cb
+
+
 # ------------------------------------------------------------ environment --
 def libpython_path() -> Path:
     """The shared libpython of the running interpreter (sysconfig LIBDIR/LDLIBRARY)."""
