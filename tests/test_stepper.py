@@ -418,3 +418,22 @@ def test_propagate_bad_shape():
     d = discretize(*preset_chain("paper").fixed_end().state_space(), 1e-3)
     with pytest.raises(ValueError, match=r"u: shape \(5, 3\)"):
         propagate(d, np.zeros((5, 3)))
+
+
+def test_adopt_reuses_only_the_same_system():
+    """adopt() takes another stepper's discretizations only for the same system and key."""
+    fx = preset_chain("paper").fixed_end()
+    other = ExactStepper(preset_chain("paper").with_b([10.0, 50.0, 1.0]).fixed_end(), hold="zoh")
+    same = ExactStepper(fx, hold="zoh")
+    for h in (1e-4, 3e-4):
+        other.discretization(h)
+        same.discretization(h)
+    a = ExactStepper(fx, hold="zoh")
+    a.adopt(same, [3e-4, 1e-4, 2e-4])
+    assert a.cache_keys() == [3e-4, 1e-4, 2e-4]
+    assert a.discretization(3e-4) is same.discretization(3e-4)
+    b = ExactStepper(fx, hold="zoh")
+    b.adopt(other, [1e-4])                      # another system: recomputed, not copied
+    ref = discretize(*fx.state_space(), 1e-4, "zoh")
+    assert b.discretization(1e-4) is not other.discretization(1e-4)
+    assert np.array_equal(b.discretization(1e-4).Phi, ref.Phi)

@@ -119,6 +119,21 @@ class ExactStepper:
         self._last = (h, d)                    # no earlier key matched h, so this is its first match
         return d
 
+    def adopt(self, other: "ExactStepper", keys) -> None:
+        """Cache the step sizes ``keys`` in this order, taking ``other``'s discretizations where it
+        has the same system, hold and key (they would be recomputed bit for bit), computing the rest."""
+        same = (other is not None and other.hold == self.hold and np.array_equal(other.A, self.A)
+                and np.array_equal(other.Bu, self.Bu))
+        for h in keys:
+            d = other._cache.get(float(h)) if same else None   # noqa: SLF001
+            if d is None:
+                self.discretization(float(h))
+            else:
+                if len(self._cache) >= self.max_cache:
+                    self._cache.pop(next(iter(self._cache)))
+                self._cache[float(h)] = d
+        self._last = (None, None)
+
     def cache_keys(self) -> list:
         """The cached step sizes in insertion order (which decides future reuse; FMU state saves it)."""
         return [float(k) for k in self._cache]

@@ -256,9 +256,10 @@ class _Model(ModelBase):
             self._chain = self._stepper = None
             return
         self._chain, system = built
-        self._stepper = ExactStepper(system, hold="zoh", rtol=STEP_RTOL)
-        for h in (s["h_cache"] if s is not None else ()):   # same keys, same order: same discretizations
-            self._stepper.discretization(h)
+        old, self._stepper = self._stepper, ExactStepper(system, hold="zoh", rtol=STEP_RTOL)
+        # a restored snapshot: the same keys in the same order give the same discretizations
+        # (the live ones are reused where the system is the same: a rollback costs no expm)
+        self._stepper.adopt(old, s["h_cache"] if s is not None else ())
 
     def _live(self):
         return self._chain
