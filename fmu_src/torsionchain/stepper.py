@@ -18,7 +18,7 @@ exponential, so the matrix is balanced even for the stiff mesh mode
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -38,6 +38,11 @@ class Discretization:
     Phi: np.ndarray
     G0: np.ndarray
     G1: np.ndarray
+    #: ``[Phi | G0]``: a zero-order-hold step is one product with ``[x, u]``
+    PhiG0: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "PhiG0", np.hstack([self.Phi, self.G0]))
 
 
 def _velocity_scale(A: np.ndarray) -> float:
@@ -142,7 +147,7 @@ class ExactStepper:
         """State after a step ``h`` from ``x`` with inputs ``u0`` at its start and ``u1`` at its end."""
         d = self.discretization(h)
         if self.hold == "zoh":                 # G1 = 0
-            return d.Phi @ x + d.G0 @ u0
+            return d.PhiG0 @ np.concatenate((x, u0))
         return d.Phi @ x + d.G0 @ np.asarray(u0, float) + d.G1 @ np.asarray(u1, float)
 
 
