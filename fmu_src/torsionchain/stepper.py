@@ -118,11 +118,15 @@ class ExactStepper:
                 self._last = (h, d)
                 return d
         d = discretize(self.A, self.Bu, h, self.hold)
+        self._store(h, d)
+        self._last = (h, d)                    # no earlier key matched h, so this is its first match
+        return d
+
+    def _store(self, h: float, d: Discretization) -> None:
+        """Append ``h`` to the cache, dropping the oldest entry beyond ``max_cache``."""
         if len(self._cache) >= self.max_cache:
             self._cache.pop(next(iter(self._cache)))
         self._cache[float(h)] = d
-        self._last = (h, d)                    # no earlier key matched h, so this is its first match
-        return d
 
     def adopt(self, other: "ExactStepper", keys) -> None:
         """Cache the step sizes ``keys`` in this order, taking ``other``'s discretizations where it
@@ -134,9 +138,7 @@ class ExactStepper:
             if d is None:
                 self.discretization(float(h))
             else:
-                if len(self._cache) >= self.max_cache:
-                    self._cache.pop(next(iter(self._cache)))
-                self._cache[float(h)] = d
+                self._store(h, d)
         self._last = (None, None)
 
     def cache_keys(self) -> list:
@@ -267,6 +269,8 @@ def propagate(d: Discretization, u, C=None, x0=None, block: int = 16, chunk: int
         Initial state; rest by default.
     block, chunk : int
         Steps per block; blocks per matrix product (bounds the working memory).
+    inner_block : int
+        Steps per block in the levels that solve for the block start states.
 
     Returns
     -------

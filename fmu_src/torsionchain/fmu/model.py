@@ -204,6 +204,11 @@ def _cache_keys(stepper) -> list:
     return [float(k) for k in keys]
 
 
+def _same_chain(a, b) -> bool:
+    """Two chains with bit-identical coefficients (everything the outputs and the stepper use)."""
+    return all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("J", "c", "b", "ratio", "link_factor"))
+
+
 class _Model(ModelBase):
     """The gear-train models; subclasses define the variables, the system and the outputs."""
 
@@ -255,8 +260,12 @@ class _Model(ModelBase):
         if built is None:
             self._chain = self._stepper = None
             return
-        self._chain, system = built
-        old, self._stepper = self._stepper, ExactStepper(system, hold="zoh", rtol=STEP_RTOL)
+        chain, system = built
+        old_chain, old = self._chain, self._stepper
+        if old_chain is not None and _same_chain(old_chain, chain):
+            chain = old_chain            # a rollback keeps the output map (it is keyed on the chain)
+        self._chain = chain
+        self._stepper = ExactStepper(system, hold="zoh", rtol=STEP_RTOL)
         # a restored snapshot: the same keys in the same order give the same discretizations
         # (the live ones are reused where the system is the same: a rollback costs no expm)
         self._stepper.adopt(old, s["h_cache"] if s is not None else ())
