@@ -38,7 +38,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 #: the C host's source, in the repository (not part of the installed package)
-C_HOST_SOURCE = Path(__file__).resolve().parents[2] / "tests" / "c_host" / "fmi2_host.c"
+C_HOST_SOURCE = Path(__file__).resolve().parents[3] / "tests" / "c_host" / "fmi2_host.c"
 
 # exit statuses of fmi2_host
 C_HOST_OK, C_HOST_USAGE, C_HOST_FMI_ERROR, C_HOST_CHECK_FAILED = 0, 1, 2, 3
@@ -398,7 +398,7 @@ def _run_child(kind: str, spec: dict, timeout: float, env: Mapping[str, str] | N
         result_file = Path(tmp) / "result.npy"
         spec_file.write_text(json.dumps(spec))
         child_env = dict(os.environ)
-        pkg_parent = str(Path(__file__).resolve().parents[1])
+        pkg_parent = str(Path(__file__).resolve().parents[2])
         child_env["PYTHONPATH"] = os.pathsep.join(
             [pkg_parent] + ([child_env["PYTHONPATH"]] if child_env.get("PYTHONPATH") else []))
         # libcosim unpacks the FMU under TMPDIR (/tmp/libcosim_<uuid>) and only

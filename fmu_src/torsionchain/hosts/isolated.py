@@ -1,0 +1,209 @@
+"""Run a function in a fresh Python process that ends with ``os._exit``: the one way to load an FMU.
+
+Why a fresh process: pythonfmu 0.7.0 caches the slave module by name (one FMU build per
+process), holds one GIL per process, and finalizes its embedded interpreter at process exit,
+which can abort (glibc, signal 6) after the results are complete.  So every FMU run of this
+package -- the fmpy and libcosim runners, the co-simulation engines, the benchmarks -- goes
+through :func:`run_isolated`:
+
+* the parent writes the ``spec`` (JSON) into a private temporary folder, starts
+  ``python -m torsionchain.hosts.isolated MODULE:FUNCTION SPEC RESULT`` there (own session,
+  ``TMPDIR`` and working directory = that folder, this package first on ``PYTHONPATH``) and
+  waits up to ``timeout`` seconds; on a timeout, a signal or when it returns, the child's
+  whole process group is killed;
+* the child calls ``FUNCTION(spec, workdir)``, which returns a
+  :class:`~torsionchain.timeresp.TimeResponse` or a JSON-able dict, writes it atomically
+  and ends with ``os._exit`` after flushing (status 0; 1 with the traceback on stderr if the
+  function raised).
+
+Only the standard library and numpy are imported here.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time as _time
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from ..timeresp import TimeResponse
+
+__all__ = ["IsolatedError", "run_isolated", "child_exit", "package_env", "safe_tempdir"]
+
+#: the folder that holds the ``torsionchain`` package (put first on the child's PYTHONPATH)
+PACKAGE_PARENT = str(Path(__file__).resolve().parents[2])
+
+
+class IsolatedError(RuntimeError):
+    """The child process failed or timed out; carries its exit status and output."""
+
+    def __init__(self, message: str, returncode: int | None = None, stdout: str = "", stderr: str = ""):
+        super().__init__(message)
+        self.returncode = returncode
+        self.stdout = stdout
+        self.stderr = stderr
+
+
+def safe_tempdir(prefix: str) -> tempfile.TemporaryDirectory:
+    """A temporary folder whose path is plain ASCII with no ``%`` or ``#``.
+
+    pythonfmu 0.7.0 crashes on FMU resource paths with other characters (it decodes only
+    ``%20`` of the URI fmpy percent-encodes), so a ``TMPDIR`` with an accent falls back to
+    ``/tmp`` (or the working directory's ``build/`` where even that is unsafe).
+    """
+    base = tempfile.gettempdir()
+    if not _path_is_safe(base):
+        base = "/tmp" if _path_is_safe("/tmp") and os.access("/tmp", os.W_OK) else str(Path.cwd())
+    return tempfile.TemporaryDirectory(prefix=prefix, dir=base)
+
+
+def _path_is_safe(path: str) -> bool:
+    return path.isascii() and "%" not in path and "#" not in path
+
+
+def package_env(tmpdir: str | os.PathLike, extra: Mapping[str, str] | None = None) -> dict:
+    """The child's environment: ours, this package first on PYTHONPATH, ``TMPDIR`` = ``tmpdir``.
+
+    libcosim and Ecos unpack FMUs under ``TMPDIR`` and remove them only in destructors that
+    ``os._exit`` skips, so the child's ``TMPDIR`` is the run's own folder.  Each child starts
+    with one BLAS thread unless ``extra`` says otherwise (small products, shared cores).
+    """
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([PACKAGE_PARENT] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env["TMPDIR"] = str(tmpdir)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")
+    env.update(extra or {})
+    return env
+
+
+def _kill_group(pid: int) -> None:
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError, OSError):
+        pass
+
+
+def run_isolated(target: str, spec: Mapping, *, timeout: float = 600.0, env: Mapping[str, str] | None = None,
+                 prefix: str = "tc-run-", files: Mapping[str, bytes] | None = None):
+    """Run ``target`` (``"package.module:function"``) on ``spec`` in a fresh process.
+
+    Parameters
+    ----------
+    target : str
+        ``"module:function"``; the function is called as ``function(spec, workdir)``.
+    spec : mapping
+        JSON-able input of the function.
+    timeout : float
+        Seconds before the child's process group is killed (:class:`IsolatedError`).
+    env : mapping, optional
+        Variables added to the child's environment (:func:`package_env`).
+    prefix : str
+        Prefix of the run's temporary folder.
+    files : mapping, optional
+        ``{name: bytes}`` written into the run's folder before the child starts.
+
+    Returns
+    -------
+    TimeResponse or dict
+        What the function returned; ``info`` (for a response) or the dict gets ``wall_s``,
+        ``stdout`` and ``stderr`` of the child.
+    """
+    with safe_tempdir(prefix) as tmp:
+        spec_file, result_file = Path(tmp) / "spec.json", Path(tmp) / "result.npz"
+        spec_file.write_text(json.dumps(dict(spec)))
+        for name, data in (files or {}).items():
+            (Path(tmp) / name).write_bytes(data)
+        cmd = [sys.executable, "-m", "torsionchain.hosts.isolated", target, str(spec_file), str(result_file)]
+        t0 = _time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=package_env(tmp, env), cwd=tmp, start_new_session=True)
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            _kill_group(proc.pid)
+            out, err = proc.communicate()
+            raise IsolatedError(f"{target}: timed out after {timeout:g} s", None, out, err) from None
+        finally:
+            _kill_group(proc.pid)      # grandchildren (Ecos proxies), if any; a signal to us lands here too
+            if proc.poll() is None:
+                proc.kill()
+        wall = _time.perf_counter() - t0
+        if proc.returncode != 0 or not result_file.exists():
+            raise IsolatedError(f"{target}: exit {proc.returncode}\n--- stderr ---\n{err[-6000:]}",
+                                proc.returncode, out, err)
+        result = _read_result(result_file)
+    extra = {"wall_s": wall, "stdout": out, "stderr": err}
+    if isinstance(result, TimeResponse):
+        result.info.update(extra)
+    else:
+        result.update(extra)
+    return result
+
+
+# ------------------------------------------------------------------------- the result file
+def _write_result(path: str, result) -> None:
+    tmp = path + ".tmp.npz"
+    if isinstance(result, TimeResponse):
+        blocks = {}
+        for kind in ("outputs", "states", "inputs"):
+            a = getattr(result, kind)
+            if a is not None:
+                blocks[kind] = a
+                blocks[kind + "_labels"] = np.array(json.dumps(list(getattr(result, kind[:-1] + "_labels"))))
+        np.savez(tmp, kind=np.array("response"), time=result.time, title=np.array(result.title),
+                 info=np.array(json.dumps(result.info)), **blocks)
+    else:
+        np.savez(tmp, kind=np.array("json"), payload=np.array(json.dumps(result)))
+    os.replace(tmp, path)
+
+
+def _read_result(path: Path):
+    with np.load(path, allow_pickle=False) as z:
+        if str(z["kind"]) == "json":
+            return json.loads(str(z["payload"]))
+        kw = {}
+        for kind in ("outputs", "states", "inputs"):
+            if kind in z.files:
+                kw[kind] = np.array(z[kind])
+                kw[kind[:-1] + "_labels"] = json.loads(str(z[kind + "_labels"]))
+        outputs = kw.pop("outputs", None)
+        return TimeResponse(np.array(z["time"]), outputs, kw.pop("output_labels", None), title=str(z["title"]),
+                            info=json.loads(str(z["info"])), **kw)
+
+
+def child_exit(code: int) -> None:
+    """Flush and end this process with ``os._exit(code)`` (never a normal interpreter exit)."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    finally:
+        os._exit(code)
+
+
+def _child(argv) -> None:
+    code = 1
+    try:
+        target, spec_file, result_file = argv
+        module, _, func = target.partition(":")
+        fn = getattr(importlib.import_module(module), func)
+        spec = json.loads(Path(spec_file).read_text())
+        _write_result(result_file, fn(spec, str(Path(spec_file).parent)))
+        code = 0
+    except BaseException:  # noqa: BLE001 - the parent reads the traceback from stderr
+        import traceback  # noqa: PLC0415
+
+        traceback.print_exc()
+    finally:
+        child_exit(code)
+
+
+if __name__ == "__main__":
+    _child(sys.argv[1:])
