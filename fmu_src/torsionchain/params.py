@@ -24,7 +24,14 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+#: the parameters of the paper's four-mass aggregate (Fig. 1), in the FMUs' order: inertias
+#: [kg m^2], shaft stiffnesses [N m/rad] and mesh stiffness [N/m], dampings, base radii [m]
+FOUR_MASS_KEYS = ("J0", "J1", "J2", "J3", "c01", "c12", "c23", "b01", "b12", "b23", "rb1", "rb2")
+#: the ones that may be zero (the dampings); the others must be > 0
+FOUR_MASS_DAMPING_KEYS = ("b01", "b12", "b23")
+
 __all__ = [
+    "FOUR_MASS_KEYS", "FOUR_MASS_DAMPING_KEYS",
     "ParameterError",
     "Link",
     "GearTrain",
@@ -174,10 +181,8 @@ class GearTrain:
         """The paper's aggregate (Fig. 1): shaft 0-1, mesh 1-2 (base radii rb1, rb2), shaft 2-3."""
         vals = dict(J0=J0, J1=J1, J2=J2, J3=J3, c01=c01, c12=c12, c23=c23, b01=b01, b12=b12,
                     b23=b23, rb1=rb1, rb2=rb2)
-        for k in ("J0", "J1", "J2", "J3", "c01", "c12", "c23", "rb1", "rb2"):
-            check_positive(k, vals[k])
-        for k in ("b01", "b12", "b23"):
-            check_nonnegative(k, vals[k])
+        for k in FOUR_MASS_KEYS:
+            (check_nonnegative if k in FOUR_MASS_DAMPING_KEYS else check_positive)(k, vals[k])
         return cls(
             (J0, J1, J2, J3),
             (
