@@ -3,11 +3,14 @@
 Everything a test compares against is built here (or in the test) from the raw chain
 parameters ``J``, ``c``, ``b`` -- never from the library's own matrices:
 
-* :func:`fixed_end_matrices` / :func:`free_matrices` write the paper's eq 14 / eq 11 matrices
-  entry by entry;
+* :func:`free_matrices` writes the paper's eq 11 matrices entry by entry; :func:`fixed_end_matrices`
+  (eq 14) strikes mass 0 from them;
 * :func:`state_matrix` is the first-order form ``[x, x']`` of ``M x'' + B x' + K x = F u``;
 * :func:`sturm_eigenvalues` is bisection on the chain pencil with ``C`` assembled exactly in
   80-digit decimal arithmetic (a reference for chains whose parameters span many decades).
+
+Fixtures: ``fmu_dir`` (every FMU of the package, built once per session into a temporary
+folder) and ``fmus`` (the two gear-train FMUs of it by key, ``"torque"``/``"fixed"``).
 
 Strategies (random *valid* chains, N+1 = 2..6 bodies):
 
@@ -18,7 +21,11 @@ Strategies (random *valid* chains, N+1 = 2..6 bodies):
 """
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from decimal import Decimal, getcontext
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -36,6 +43,37 @@ settings.register_profile(
 settings.load_profile("torsionchain")
 
 DAMPING_KINDS = ("zero", "proportional", "general")
+
+#: the builders of the FMUs of the test session (each ``python -m MODULE --out DIR``)
+#: the one builder, all four models in one process (pythonfmu caches slave modules per process)
+FMU_BUILD = ("-m", "torsionchain.fmu.build", "--models", "GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor",
+             "InductionMotor")
+
+
+# ------------------------------------------------------------------ the FMUs, built once a session
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    """A folder with every FMU of the package (gear-train and motor FMUs), built once per session.
+
+    The builder runs in its own process (pythonfmu caches the slave modules of a process).
+    Every test that needs an FMU takes this fixture (or :func:`fmus`).  ``TORSIONCHAIN_TEST_FMUS``
+    names a folder of FMUs built beforehand to use instead.
+    """
+    pytest.importorskip("pythonfmu")
+    pytest.importorskip("fmpy")
+    if os.environ.get("TORSIONCHAIN_TEST_FMUS"):
+        return Path(os.environ["TORSIONCHAIN_TEST_FMUS"])
+    out = tmp_path_factory.mktemp("fmus")
+    proc = subprocess.run([sys.executable, *FMU_BUILD, "--out", str(out)], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, f"fmu build:\n{proc.stdout}{proc.stderr}"
+    return out
+
+
+@pytest.fixture(scope="session")
+def fmus(fmu_dir) -> dict:
+    """``{"torque": GearTrainTorque.fmu, "fixed": GearTrainFixedEnd.fmu}`` (paths as str) of :func:`fmu_dir`."""
+    return {"torque": str(fmu_dir / "GearTrainTorque.fmu"), "fixed": str(fmu_dir / "GearTrainFixedEnd.fmu")}
 
 
 # ------------------------------------------------------------------ reference matrices (eqs 11, 14)
@@ -62,21 +100,10 @@ def free_matrices(J, c, b=None):
 
 
 def fixed_end_matrices(J, c, b=None):
-    """``(J, B, C)`` of the fixed-end chain, eq 14: masses 1..N, ``theta_0 = 0``."""
-    J = np.asarray(J, float)
-    c = np.asarray(c, float)
-    b = np.zeros_like(c) if b is None else np.asarray(b, float)
-    n = c.size
-
-    def tri(k):
-        K = np.zeros((n, n))
-        for i in range(n):          # row i is mass s = i + 1
-            K[i, i] = k[i] + (k[i + 1] if i + 1 < n else 0.0)
-            if i + 1 < n:
-                K[i, i + 1] = K[i + 1, i] = -k[i + 1]
-        return K
-
-    return np.diag(J[1:]), tri(b), tri(c)
+    """``(J, B, C)`` of the fixed-end chain, eq 14: masses 1..N, ``theta_0 = 0``, i.e. the free
+    chain's matrices (eq 11) without the row and column of mass 0."""
+    M, B, K = free_matrices(J, c, b)
+    return M[1:, 1:], B[1:, 1:], K[1:, 1:]
 
 
 def state_matrix(M, B, K, F):

@@ -1,14 +1,16 @@
-"""Run the torsionchain FMUs with fmpy in fresh subprocesses.
+"""Run the torsionchain FMUs with fmpy in fresh processes.
 
 pythonfmu 0.7.0 can corrupt the heap at interpreter exit after an FMU was loaded,
 FMUs rebuilt in one process silently run the old code, and all FMUs of a process
 share one interpreter.  So every FMU run of the tests happens in a fresh process:
-the test calls :func:`run_job`, which runs this file as a script; the script loads
-the FMU(s) with fmpy's low-level ``FMU2Slave``, does the job, pickles the result,
-flushes and ends with ``os._exit``.  The runner side imports only the standard
-library, numpy and fmpy -- never torsionchain -- so it also runs where torsionchain
-is not importable (``isolated=True``: ``python -S`` with only site-packages on
-PYTHONPATH, no ``.pth`` processing, hence no editable torsionchain).
+the test calls :func:`run_job`, which runs the job through
+:func:`torsionchain.hosts.isolated.run_isolated` (:func:`run_pickled`: the job and its
+result travel pickled, they hold bytes and arrays).  The job loads the FMU(s) with
+fmpy's low-level ``FMU2Slave`` and does its work; the job side imports only the
+standard library, numpy and fmpy -- never torsionchain -- so it also runs where
+torsionchain is not importable: with ``isolated=True`` this file itself is the
+script (``python -S`` with only site-packages on PYTHONPATH, no ``.pth`` processing,
+hence no editable torsionchain), and :func:`main` ends it with ``os._exit``.
 
 Jobs (``job["kind"]``):
 
@@ -23,6 +25,7 @@ Jobs (``job["kind"]``):
 """
 from __future__ import annotations
 
+import base64
 import os
 import pickle
 import subprocess
@@ -34,21 +37,37 @@ HERE = Path(__file__).resolve().parent
 
 
 # ============================================================================ test side
+def run_pickled(target: str, job: dict, timeout: float = 300) -> dict:
+    """Run ``target`` (``"module:function"`` of a tests module, see :func:`pickled`) on ``job``
+    through ``run_isolated``; return its result dict with the child's ``stdout``/``stderr``."""
+    from torsionchain.hosts.isolated import PACKAGE_PARENT, run_isolated  # noqa: PLC0415
+
+    path = [PACKAGE_PARENT, str(HERE)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])
+    out = run_isolated(target, {"job": "job.pkl"}, timeout=timeout, prefix="tc-fmu-job-",
+                       env={"PYTHONPATH": os.pathsep.join(path)}, files={"job.pkl": pickle.dumps(job)})
+    res = pickle.loads(base64.b64decode(out["pickle"]))
+    res["stdout"], res["stderr"], res["returncode"] = out["stdout"], out["stderr"], 0
+    return res
+
+
+def pickled(run, spec: dict, workdir: str) -> dict:
+    """The child side of :func:`run_pickled`: ``run(job)`` on the pickled job, its result pickled."""
+    job = pickle.loads(Path(workdir, spec["job"]).read_bytes())
+    return {"pickle": base64.b64encode(pickle.dumps(run(job))).decode("ascii")}
+
+
 def run_job(job: dict, timeout: float = 240, isolated: bool = False) -> dict:
     """Run ``job`` in a fresh Python process; return its result dict (raises on failure)."""
+    if not isolated:
+        return run_pickled("fmu_helpers:job_entry", job, timeout)
     import sysconfig  # noqa: PLC0415
 
     with tempfile.TemporaryDirectory(prefix="tc-fmu-job-") as d:
         jf, rf = Path(d) / "job.pkl", Path(d) / "result.pkl"
         jf.write_bytes(pickle.dumps(job))
-        cmd = [sys.executable]
-        env = dict(os.environ)
-        if isolated:
-            cmd.append("-S")
-            env["PYTHONPATH"] = sysconfig.get_paths()["purelib"]
-            env["PYTHONNOUSERSITE"] = "1"
-        cmd += [str(Path(__file__).resolve()), str(jf), str(rf)]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=d)
+        env = dict(os.environ, PYTHONPATH=sysconfig.get_paths()["purelib"], PYTHONNOUSERSITE="1")
+        proc = subprocess.run([sys.executable, "-S", str(Path(__file__).resolve()), str(jf), str(rf)],
+                              capture_output=True, text=True, timeout=timeout, env=env, cwd=d)
         if proc.returncode != 0 or not rf.exists():
             raise RuntimeError(f"FMU job {job.get('kind')} failed (exit {proc.returncode})\n"
                                f"--- stdout ---\n{proc.stdout[-3000:]}\n--- stderr ---\n{proc.stderr[-6000:]}")
@@ -301,26 +320,36 @@ def _runtime_modules() -> dict:
             if n.startswith(("_tc_rt_", "geartrain", "torsionchain"))}
 
 
-def main(argv) -> None:
-    job_file, result_file = argv[1], argv[2]
-    try:
-        import importlib  # noqa: PLC0415
-        import importlib.util  # noqa: PLC0415
+def run(job: dict) -> dict:
+    """Do ``job`` in this process (the FMU's process)."""
+    import importlib  # noqa: PLC0415
+    import importlib.util  # noqa: PLC0415
 
-        job = pickle.loads(Path(job_file).read_bytes())
-        for name in job.get("preimport", ()):      # e.g. a torsionchain the host already uses
-            importlib.import_module(name)
-        res = {"simulate": job_simulate, "state": job_state, "restore": job_restore,
-               "lockstep": job_lockstep, "actions": job_actions, "fmpy": job_fmpy}[job["kind"]](job)
-        res["modules"] = _runtime_modules()
-        res["torsionchain_importable"] = importlib.util.find_spec("torsionchain") is not None
-        Path(result_file).write_bytes(pickle.dumps(res))
+    for name in job.get("preimport", ()):      # e.g. a torsionchain the host already uses
+        importlib.import_module(name)
+    res = {"simulate": job_simulate, "state": job_state, "restore": job_restore,
+           "lockstep": job_lockstep, "actions": job_actions, "fmpy": job_fmpy}[job["kind"]](job)
+    res["modules"] = _runtime_modules()
+    res["torsionchain_importable"] = importlib.util.find_spec("torsionchain") is not None
+    return res
+
+
+def job_entry(spec: dict, workdir: str) -> dict:
+    """The ``run_isolated`` entry of :func:`run_job`."""
+    return pickled(run, spec, workdir)
+
+
+def main(argv) -> None:
+    """The script of ``run_job(isolated=True)``, where torsionchain (and its ``child_exit``) is not
+    importable: do the job, pickle the result, end with ``os._exit``."""
+    code = 1
+    try:
+        Path(argv[2]).write_bytes(pickle.dumps(run(pickle.loads(Path(argv[1]).read_bytes()))))
         code = 0
     except BaseException:  # noqa: BLE001
         import traceback  # noqa: PLC0415
 
         traceback.print_exc()
-        code = 1
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

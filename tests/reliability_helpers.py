@@ -3,14 +3,15 @@
 Two hosts drive the FMUs:
 
 * **fmpy** (low-level ``fmpy.fmi2.FMU2Slave``), in a fresh Python process per job: the test calls
-  :func:`run_rjob`, which runs this file as a script; the script loads the FMU(s) through
-  :class:`fmu_helpers.Instance` (a logger that records every message), does the job, pickles the
-  result, flushes and ends with ``os._exit`` (pythonfmu 0.7.0 can corrupt the heap at exit);
-* the **C host** ``tests/c_host/fmi2_host.c`` through :class:`CHost` (its fault modes ``badparam``,
-  ``nanstep``, ``lifecycle``, ``cycles``, ``interleave``, ``badstate``, ``drift`` print ``CHECK``
-  lines, see the comment at the top of the C file).
+  :func:`run_rjob`, which runs the job through ``torsionchain.hosts.isolated.run_isolated``
+  (:func:`fmu_helpers.run_pickled`); the job loads the FMU(s) through
+  :class:`fmu_helpers.Instance` (a logger that records every message);
+* the **C host** (``torsionchain/hosts/c/fmi2_host.c``) through :class:`CHost`, a thin layer on
+  :func:`torsionchain.hosts.run_c_host` (its fault modes ``badparam``, ``nanstep``, ``lifecycle``,
+  ``cycles``, ``interleave``, ``badstate``, ``drift`` print ``CHECK`` lines, see the comment at the
+  top of the C file).
 
-The runner side imports only the standard library, numpy, fmpy and fmu_helpers -- never
+The job side imports only the standard library, numpy, fmpy and fmu_helpers -- never
 torsionchain.
 
 Jobs (``job["kind"]``), each on one FMU ``job["fmu"]``:
@@ -24,37 +25,26 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import pickle
-import subprocess
-import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+from fmu_helpers import pickled, run_pickled
+
 NAN, INF = float("nan"), float("inf")
 
 
 # ============================================================================ test side: fmpy jobs
 def run_rjob(job: dict, timeout: float = 300) -> dict:
-    """Run ``job`` in a fresh Python process (this file as a script); return its result dict."""
-    with tempfile.TemporaryDirectory(prefix="tc-rel-job-") as d:
-        jf, rf = Path(d) / "job.pkl", Path(d) / "result.pkl"
-        jf.write_bytes(pickle.dumps(job))
-        proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), str(jf), str(rf)],
-                              capture_output=True, text=True, timeout=timeout, cwd=d)
-        if proc.returncode != 0 or not rf.exists():
-            raise RuntimeError(f"reliability job {job.get('kind')} failed (exit {proc.returncode})\n"
-                               f"--- stdout ---\n{proc.stdout[-3000:]}\n--- stderr ---\n{proc.stderr[-6000:]}")
-        res = pickle.loads(rf.read_bytes())
-        res["stdout"], res["stderr"], res["returncode"] = proc.stdout, proc.stderr, proc.returncode
-        return res
+    """Run ``job`` in a fresh Python process; return its result dict."""
+    return run_pickled("reliability_helpers:job_entry", job, timeout)
 
 
 # ============================================================================ test side: C host
 @dataclass
 class CHostResult:
+    """A C host run as the reliability tests read it (from :func:`torsionchain.hosts.run_c_host`)."""
+
     returncode: int
     checks: dict = field(default_factory=dict)      # name -> (passed, detail)
     values: dict = field(default_factory=dict)      # VALUE lines: name -> float
@@ -62,6 +52,14 @@ class CHostResult:
     text: str = ""
     stdout: str = ""
     stderr: str = ""
+
+    @classmethod
+    def from_response(cls, res) -> "CHostResult":
+        info = res.info
+        rows = [[t, *y] for t, y in zip(res.time.tolist(), res.outputs.tolist())] if res.outputs is not None \
+            else [[t] for t in res.time.tolist()]
+        return cls(info["returncode"], {n: (c["passed"], c["detail"]) for n, c in info["checks"].items()},
+                   dict(info["values"]), rows, info["text"], info["stdout"], info["stderr"])
 
     def detail(self, name: str) -> dict:
         """``key=value`` pairs of a CHECK line's detail (quoted values unquoted)."""
@@ -90,50 +88,25 @@ class CHost:
     """The compiled C host on one extracted FMU (value references resolved by name)."""
 
     def __init__(self, exe, fmu, workdir):
-        from fmpy import read_model_description  # noqa: PLC0415
-
         from torsionchain import hosts  # noqa: PLC0415
+        from torsionchain.hosts.fmu_files import default_outputs, model_description  # noqa: PLC0415
 
         self.exe, self.fmu = Path(exe), Path(fmu)
-        self.md = read_model_description(str(fmu))
+        self.md = model_description(fmu)
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.dir = hosts.extract_fmu(fmu, tempfile.mkdtemp(prefix="fmu_", dir=self.workdir))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
-        self.env = hosts._merged_env(hosts.fmu_host_env())          # noqa: SLF001
-        self._n = 0
+        self.outputs = default_outputs(self.md)
 
     def run(self, mode: str, *, stop: float = 0.01, step: float = 1e-3, params=None, inputs=None,
             outputs=None, extra=(), timeout: float = 300, logging: bool = True) -> CHostResult:
-        outputs = self.outputs if outputs is None else list(outputs)
-        cmd = [str(self.exe), str(self.dir), self.md.coSimulation.modelIdentifier, self.md.guid,
-               (self.dir / "resources").resolve().as_uri(),
-               "--stop", repr(float(stop)), "--step", repr(float(step)), "--mode", mode]
-        for n, v in (params or {}).items():
-            cmd += ["--set", f"{self.vr[n]}={float(v)!r}"]
-        for n, v in (inputs or {}).items():
-            cmd += ["--in", f"{self.vr[n]}={float(v)!r}"]
-        if outputs:
-            cmd += ["--out", ",".join(str(self.vr[n]) for n in outputs)]
-        if not logging:
-            cmd.append("--no-logging")
-        cmd += [str(a) for a in extra]
-        self._n += 1
-        result_file = self.workdir / f"result_{os.getpid()}_{self._n}.txt"
-        cmd += ["--output", str(result_file)]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=self.env)
-        text = result_file.read_text() if result_file.exists() else ""
-        res = CHostResult(proc.returncode, text=text, stdout=proc.stdout, stderr=proc.stderr)
-        for ln in text.splitlines():
-            parts = ln.split(" ", 3)
-            if len(parts) >= 3 and parts[0] == "CHECK":
-                res.checks[parts[1]] = (parts[2] == "PASS", parts[3] if len(parts) > 3 else "")
-            elif len(parts) == 3 and parts[0] == "VALUE":
-                res.values[parts[1]] = float(parts[2])
-            elif ln and (ln[0].isdigit() or ln[0] == "-"):
-                res.rows.append([float(x) for x in ln.split(",")])
-        return res
+        from torsionchain import hosts  # noqa: PLC0415
+
+        res = hosts.run_c_host(self.dir, inputs, self.outputs if outputs is None else list(outputs), stop, step,
+                               parameters=params, mode=mode, extra_args=[str(a) for a in extra], host=self.exe,
+                               workdir=self.workdir, logging=logging, timeout=timeout, check=False)
+        return CHostResult.from_response(res)
 
     def set_arg(self, option: str, name: str, value: float) -> list:
         return [option, f"{self.vr[name]}={float(value)!r}"]
@@ -222,21 +195,20 @@ def _solo(fmu, t, params, inputs, names, name="solo"):
     return rows
 
 
+def _to_split(fmu, name, t, params, inputs, names, split):
+    """A fresh instance run to ``t[split]``; ``(instance, outputs there)``."""
+    inst = _instance(fmu, name)
+    inst.init(params, inputs)
+    _run(inst, t, inputs, names, 0, split)
+    return inst, inst.get(names)
+
+
 def _new_logs(inst, mark):
     return inst.logs[mark:]
 
 
-def job_faults(job):
-    import numpy as np  # noqa: PLC0415
-
-    fmu, inputs, params = job["fmu"], dict(job["inputs"]), dict(job.get("params", {}))
-    names = job["outputs"]
-    u = job["fault_input"]
-    t = [k * job["step"] for k in range(job["n_steps"] + 1)]
-    split = job["n_steps"] // 2
-    res = {}
-
-    # -- 1. invalid parameters at initialization (a fresh instance each), then a healthy one
+def _faults_bad_params(job, fmu, t, split, params, inputs, names, u):
+    """Fault battery: invalid parameters at initialization (a fresh instance each), then a healthy one."""
     bad = []
     for pname, value in job["bad_params"]:
         inst = _instance(fmu, f"bad_{pname}")
@@ -251,14 +223,12 @@ def job_faults(job):
         bad.append(dict(name=pname, value=value, set=s_set, enter=s_enter, exit=s_exit, step=s_step,
                         get=s_get, get_value=None if val is None else list(val), free=s_free,
                         logs=inst.logs))
-    res["bad_params"] = bad
-    res["healthy_after"] = _solo(fmu, t, params, inputs, names, "healthy")
+    return {"bad_params": bad, "healthy_after": _solo(fmu, t, params, inputs, names, "healthy")}
 
-    # -- 2. NaN / inf inputs in the middle of a run; retry with the good input
-    inst = _instance(fmu, "nan")
-    inst.init(params, inputs)
-    _run(inst, t, inputs, names, 0, split)
-    at_k = inst.get(names)
+
+def _faults_nan(job, fmu, t, split, params, inputs, names, u):
+    """Fault battery: NaN / inf inputs in the middle of a run; retry with the good input."""
+    inst, at_k = _to_split(fmu, "nan", t, params, inputs, names, split)
     tries = []
     for value in (NAN, INF, -INF):
         mark = len(inst.logs)
@@ -273,9 +243,11 @@ def job_faults(job):
     inst.fmu.terminate()
     inst.fmu.freeInstance()
     ref = _solo(fmu, t, params, inputs, names, "undisturbed")
-    res["nan"] = dict(at_k=at_k, tries=tries, retry=rest, reference=ref[split + 1:], split=split)
+    return {"nan": dict(at_k=at_k, tries=tries, retry=rest, reference=ref[split + 1:], split=split)}
 
-    # -- 3. step sizes 0, negative, non-finite; then a good step
+
+def _faults_steps(job, fmu, t, split, params, inputs, names, u):
+    """Fault battery: step sizes 0, negative, non-finite; then a good step."""
     inst = _instance(fmu, "steps")
     inst.init(params, inputs)
     _run(inst, t, inputs, names, 0, 3)
@@ -289,10 +261,12 @@ def job_faults(job):
     after_good = inst.get(names)
     inst.fmu.freeInstance()
     ref = _solo(fmu, t[:5], params, inputs, names, "steps_ref")
-    res["steps"] = dict(before=before, tries=steps, good_status=good, after_good=after_good,
-                        reference=ref[4], reference_before=ref[3])
+    return {"steps": dict(before=before, tries=steps, good_status=good, after_good=after_good,
+                          reference=ref[4], reference_before=ref[3])}
 
-    # -- 4. lifecycle misuse
+
+def _faults_lifecycle(job, fmu, t, split, params, inputs, names, u):
+    """Fault battery: lifecycle misuse."""
     life = {}
     inst = _instance(fmu, "early")
     mark = len(inst.logs)
@@ -321,9 +295,11 @@ def job_faults(job):
     life["getreal_after_refused_step"] = (s, None if val is None else list(val))
     life["terminate_twice"] = _status(inst, "terminate")
     life["free"] = _status(inst, "freeInstance")
-    res["lifecycle"] = life
+    return {"lifecycle": life}
 
-    # -- 5. fmi2Reset: after terminate, and in the middle of a run (no terminate)
+
+def _faults_reset(job, fmu, t, split, params, inputs, names, u):
+    """Fault battery: fmi2Reset: after terminate, and in the middle of a run (no terminate)."""
     inst = _instance(fmu, "reset")
     inst.init(params, inputs)
     first = [inst.get(names)] + _run(inst, t, inputs, names, 0, len(t) - 1)
@@ -337,9 +313,11 @@ def job_faults(job):
     third = [inst.get(names)] + _run(inst, t, inputs, names, 0, len(t) - 1)
     inst.fmu.terminate()
     inst.fmu.freeInstance()
-    res["reset"] = dict(first=first, second=second, third=third, status=s_reset, status_mid=s_reset_mid)
+    return {"reset": dict(first=first, second=second, third=third, status=s_reset, status_mid=s_reset_mid)}
 
-    # -- 6. two instances interleaved vs each alone
+
+def _faults_interleave(job, fmu, t, split, params, inputs, names, u):
+    """Fault battery: two instances interleaved vs each alone."""
     pa, ua = params, inputs
     pb, ub = dict(params, **job["params_b"]), dict(inputs, **job["inputs_b"])
     solo_a = _solo(fmu, t, pa, ua, names, "A")
@@ -353,13 +331,12 @@ def job_faults(job):
         rb += _run(B, t, ub, names, k, k + 1)
     A.fmu.freeInstance()
     B.fmu.freeInstance()
-    res["interleave"] = dict(solo_a=solo_a, solo_b=solo_b, int_a=ra, int_b=rb)
+    return {"interleave": dict(solo_a=solo_a, solo_b=solo_b, int_a=ra, int_b=rb)}
 
-    # -- 7. corrupted serialized states, each offered to a fresh initialized instance
-    inst = _instance(fmu, "state")
-    inst.init(params, inputs)
-    _run(inst, t, inputs, names, 0, split)
-    at_k = inst.get(names)
+
+def _faults_badstate(job, fmu, t, split, params, inputs, names, u):
+    """Fault battery: corrupted serialized states, each offered to a fresh initialized instance."""
+    inst, at_k = _to_split(fmu, "state", t, params, inputs, names, split)
     good = inst.fmu.serializeFMUstate(inst.fmu.getFMUstate())
     cont = _run(inst, t, inputs, names, split, len(t) - 1)
     inst.fmu.freeInstance()
@@ -384,7 +361,23 @@ def job_faults(job):
     restored = inst.get(names)
     again = _run(inst, t, inputs, names, split, len(t) - 1)
     inst.fmu.freeInstance()
-    res["badstate"] = dict(good=good, cases=cases, at_k=at_k, restored=restored, cont=cont, again=again)
+    return {"badstate": dict(good=good, cases=cases, at_k=at_k, restored=restored, cont=cont, again=again)}
+
+
+_FAULT_SECTIONS = (_faults_bad_params, _faults_nan, _faults_steps, _faults_lifecycle, _faults_reset,
+                   _faults_interleave, _faults_badstate)
+
+
+def job_faults(job):
+    """The whole fmpy fault battery on ``job["fmu"]`` (one section after another, one result dict)."""
+    import numpy as np  # noqa: PLC0415
+
+    ctx = dict(job=job, fmu=job["fmu"], t=[k * job["step"] for k in range(job["n_steps"] + 1)],
+               split=job["n_steps"] // 2, params=dict(job.get("params", {})), inputs=dict(job["inputs"]),
+               names=job["outputs"], u=job["fault_input"])
+    res = {}
+    for section in _FAULT_SECTIONS:
+        res.update(section(**ctx))
     res["np"] = np.__version__
     return res
 
@@ -467,22 +460,11 @@ def job_drift(job):
             "first": first, "samples": samples, "wall_s": wall, "warnings": [m for m in inst.logs if m[1] >= 1]}
 
 
-def main(argv) -> None:
-    sys.path.insert(0, str(HERE))
-    code = 1
-    try:
-        job = pickle.loads(Path(argv[1]).read_bytes())
-        res = {"faults": job_faults, "cycles": job_cycles, "drift": job_drift}[job["kind"]](job)
-        Path(argv[2]).write_bytes(pickle.dumps(res))
-        code = 0
-    except BaseException:  # noqa: BLE001
-        import traceback  # noqa: PLC0415
-
-        traceback.print_exc()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+def run(job: dict) -> dict:
+    """Do ``job`` in this process (the FMU's process)."""
+    return {"faults": job_faults, "cycles": job_cycles, "drift": job_drift}[job["kind"]](job)
 
 
-if __name__ == "__main__":
-    main(sys.argv)
+def job_entry(spec: dict, workdir: str) -> dict:
+    """The ``run_isolated`` entry of :func:`run_rjob`."""
+    return pickled(run, spec, workdir)

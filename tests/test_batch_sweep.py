@@ -4,7 +4,7 @@ import pytest
 
 from torsionchain.chain import Chain
 from torsionchain.modal import modal_analysis
-from torsionchain.params import Damping
+from torsionchain.params import Damping, GearTrain
 from torsionchain.presets import preset_chain
 from torsionchain.profiles import trapezoid
 from torsionchain.response import batch_response, transient_error
@@ -84,6 +84,28 @@ def test_sweep_grid_validation():
         SweepGrid(np.array([1.0]), np.array([1.0]), np.array([-1.0]), np.array([0.4]))
     with pytest.raises(ParameterError, match="c_scale"):
         parse_range("c_scale", "1:x:3")
+
+
+def test_fmu_point_parameters_match_the_closed_form_grid():
+    """The FMU evaluator's design point (scaled four-mass parameters, b = lambda c) against the
+    closed-form evaluator's stacked eigenproblem: the same k1, and zeta_1 = psi / (4 pi)."""
+    from torsionchain.presets import PAPER_PHYSICAL
+    from torsionchain.sweep import _point_params
+
+    base = preset_chain("paper")
+    for cs, js, psi in ((1.0, 1.0, 0.4), (2.0, 0.5, 0.2), (0.7, 1.6, 0.6)):
+        p, k1 = _point_params(PAPER_PHYSICAL, cs, js, psi)
+        ref = closed_form_points(np.array([[cs, js, 1.0, psi]]), base.J, base.c)[0, 0]
+        assert k1 == pytest.approx(ref, rel=1e-10)
+        md = modal_analysis(Chain.from_train(GearTrain.four_mass(**p)).fixed_end())
+        assert md.zeta[0] == pytest.approx(psi / (4 * np.pi), rel=1e-9)
+
+
+def test_sweep_cli_bad_workers_exits_2(capsys):
+    from torsionchain.cli import main
+
+    assert main(["sweep", "--workers", "0"]) == 2
+    assert capsys.readouterr().err.startswith("error: workers = 0")
 
 
 def test_sweep_cli_on_dask(tmp_path):

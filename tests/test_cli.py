@@ -227,3 +227,104 @@ def test_real_subprocess_bad_value_and_happy_path():
                         capture_output=True, text=True, env=_env(), timeout=60)
     assert ok.returncode == 0, ok.stderr
     assert json.loads(ok.stdout)["natural_frequencies_rad_s"][0] == 0.0
+
+
+# ------------------------------------------------------------------ the package layout
+def test_every_command_module_registers_and_runs():
+    """One module per command (``register(subparsers)``, ``run(args)``); ``--help`` of each exits 0."""
+    from torsionchain import cli
+
+    for mod in cli.COMMANDS:
+        assert callable(mod.register) and callable(mod.run), mod.__name__
+    sub = next(a for a in cli.build_parser()._actions if a.dest == "command")
+    names = list(sub.choices)
+    assert names == ["modal", "errors", "paper", "build", "fmu-env", "validate", "bench", "sweep", "design",
+                     "cosim", "cosim-study"]
+    for name in names:
+        with pytest.raises(SystemExit) as ei:
+            main([name, "--help"])
+        assert ei.value.code == 0
+
+
+def test_jsonable_maps_numpy_and_non_finite():
+    from torsionchain.cli import jsonable
+
+    doc = jsonable({"a": np.array([1.0, np.nan, np.inf]), "b": np.int64(3), "c": (np.bool_(True), np.float32(0.5)),
+                    "d": float("-inf"), "e": "x"})
+    assert doc == {"a": [1.0, None, None], "b": 3, "c": [True, 0.5], "d": None, "e": "x"}
+    assert json.loads(json.dumps(doc)) == doc                  # strict JSON: no NaN tokens
+
+
+@pytest.mark.parametrize("exc, code, text", [
+    (RuntimeError("boom"), 1, "internal error: RuntimeError: boom (set TORSIONCHAIN_DEBUG=1"),
+    (KeyboardInterrupt(), 130, "interrupted"),
+    (ValueError("bad value"), 2, "error: bad value"),
+])
+def test_one_error_handling_for_every_command(capsys, monkeypatch, exc, code, text):
+    from torsionchain.cli import paper as paper_cmd
+
+    def boom(args):
+        raise exc
+
+    monkeypatch.delenv("TORSIONCHAIN_DEBUG", raising=False)
+    monkeypatch.setattr(paper_cmd, "run", boom)
+    rc, out, err = run(capsys, "paper")
+    assert rc == code and err.startswith(text) and "Traceback" not in err and out == ""
+
+
+def test_debug_env_shows_the_internal_error(monkeypatch):
+    from torsionchain.cli import paper as paper_cmd
+
+    def boom(args):
+        raise RuntimeError("boom")
+
+    monkeypatch.setenv("TORSIONCHAIN_DEBUG", "1")
+    monkeypatch.setattr(paper_cmd, "run", boom)
+    with pytest.raises(RuntimeError, match="boom"):
+        main(["paper"])
+
+
+def test_cli_error_exits_2(capsys, monkeypatch):
+    from torsionchain.cli import CLIError
+    from torsionchain.cli import modal as modal_cmd
+
+    def refuse(args):
+        raise CLIError("plot = 'x': cannot write")
+
+    monkeypatch.setattr(modal_cmd, "run", refuse)
+    rc, out, err = run(capsys, "modal")
+    assert rc == 2 and err == "error: plot = 'x': cannot write\n"
+
+
+def test_broken_pipe_is_not_an_error():
+    """``torsionchain paper --json | head -1``: the reader leaves early; exit 0, no traceback."""
+    p = subprocess.run(f"{sys.executable} -m torsionchain.cli paper --json | head -c 1", shell=True,
+                       capture_output=True, text=True, env=_env(), timeout=60)
+    assert p.stdout == "[" and "Traceback" not in p.stderr and "error" not in p.stderr
+
+
+def test_library_never_imports_the_cli():
+    """No module outside ``torsionchain/cli/`` imports ``torsionchain.cli`` (AST, imports in functions too)."""
+    import ast
+
+    import torsionchain
+
+    root = Path(torsionchain.__file__).parent
+    bad = []
+    for path in root.rglob("*.py"):
+        rel = path.relative_to(root)
+        if rel.parts[0] == "cli":
+            continue
+        package = ["torsionchain", *rel.parent.parts]       # the package a relative import starts from
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = ".".join(package[:len(package) - node.level + 1]) if node.level else ""
+                mod = ".".join(x for x in (base, node.module) if x)
+                mods = [mod] + [f"{mod}.{a.name}" for a in node.names]
+            else:
+                continue
+            if any(m == "torsionchain.cli" or m.startswith("torsionchain.cli.") for m in mods):
+                bad.append(f"{rel}:{node.lineno}")
+    assert not bad, bad

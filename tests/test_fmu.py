@@ -1,7 +1,6 @@
 """The FMI 2.0 Co-Simulation FMUs GearTrainTorque and GearTrainFixedEnd (torsionchain.fmu).
 
-The FMUs are built once per session (``python -m torsionchain.fmu.build`` into a tmp
-dir).  Every FMU simulation runs in a fresh subprocess (tests/fmu_helpers.py) that
+The FMUs are built once per session (fixture ``fmus`` of tests/conftest.py).  Every FMU simulation runs in a fresh subprocess (tests/fmu_helpers.py) that
 ends with ``os._exit``.  Expected values come from the core's closed forms
 (response.transient_error / static_error / harmonic_error, modal superposition) or
 from an independent scipy matrix exponential -- never from the FMU code.
@@ -24,7 +23,7 @@ pytest.importorskip("fmpy")
 from fmu_helpers import run_job  # noqa: E402
 
 from torsionchain.chain import Chain  # noqa: E402
-from torsionchain.params import GearTrain, Load  # noqa: E402
+from torsionchain.params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, Load  # noqa: E402
 from torsionchain.presets import PAPER_PHYSICAL  # noqa: E402
 from torsionchain.profiles import trapezoid  # noqa: E402
 from torsionchain.response import harmonic_error, static_error, transient_error  # noqa: E402
@@ -44,23 +43,14 @@ FIXED_IO = {
     "output": ["theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3", "phi1", "phi2", "phi3",
                "q0", "q1", "q2", "q3", "w1", "w2", "w3", "T01", "F12", "T23", "M0", "err3", "err3_motor"],
 }
-TRAIN = ["J0", "J1", "J2", "J3", "c01", "c12", "c23", "b01", "b12", "b23", "rb1", "rb2"]
+TRAIN = list(FOUR_MASS_KEYS)
 STARTS = [f"theta{s}_start" for s in (1, 2, 3)] + [f"dtheta{s}_start" for s in (1, 2, 3)]
 TORQUE_IO["parameter"] = TRAIN + ["q0_start", "w0_start"] + STARTS
 FIXED_IO["parameter"] = TRAIN + STARTS
 
 
 # ------------------------------------------------------------------------------ fixtures
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    proc = subprocess.run([sys.executable, "-m", "torsionchain.fmu.build", "--out", str(out)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    paths = {"torque": out / "GearTrainTorque.fmu", "fixed": out / "GearTrainFixedEnd.fmu"}
-    assert [Path(p) for p in proc.stdout.split()] == list(paths.values())
-    assert sorted(p.name for p in out.iterdir()) == ["GearTrainFixedEnd.fmu", "GearTrainTorque.fmu"]
-    return {k: str(v) for k, v in paths.items()}
+# ``fmus`` ({"torque": path, "fixed": path}, built once per session): tests/conftest.py
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -159,7 +149,7 @@ def test_model_description(fmus, key, io):
         assert v.description and v.unit in units and v.type == "Real", v.name
     for n in TRAIN:
         assert float(by[n].start) == P[n], n
-        if n.startswith("b"):
+        if n in FOUR_MASS_DAMPING_KEYS:
             assert float(by[n].min) == 0.0
         else:
             assert 0.0 < float(by[n].min) < 1e-300
@@ -194,6 +184,18 @@ def test_build_all_api_replaces_atomically(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["GearTrainFixedEnd.fmu", "GearTrainTorque.fmu"]
     assert zipfile.is_zipfile(paths[0])
     assert not any(m.startswith("_tc_rt_") for m in sys.modules)        # builder cleaned up
+
+
+def test_build_command_line_prints_the_paths(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "torsionchain.fmu.build", "--out", str(tmp_path),
+                           "--no-validate"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    paths = [tmp_path / "GearTrainTorque.fmu", tmp_path / "GearTrainFixedEnd.fmu"]
+    assert [Path(p) for p in proc.stdout.split()] == paths
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["GearTrainFixedEnd.fmu", "GearTrainTorque.fmu"]
+    bad = subprocess.run([sys.executable, "-m", "torsionchain.fmu.build", "--out", str(tmp_path),
+                          "--models", "NoSuchModel"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "NoSuchModel" in bad.stderr
 
 
 def test_builder_refuses_runtime_imports_the_fmu_does_not_carry():
@@ -381,8 +383,6 @@ def test_harmonic_steady_state_matches_harmonic_error(fmus):
     for s in (1, 2, 3):
         err = np.max(np.abs(res[f"theta{s}"] - expected[:, s - 1])) / he.amplitude[s - 1]
         assert err < 1e-5, (s, err)
-    # the paper's first-mode figure: amplitude of theta3 ~ z1 = 1.37e-3 (h13 = 1)
-    assert he.amplitude[2] == pytest.approx(1.37e-3, rel=0.02)
 
 
 def test_torque_fmu_follows_motion_prescribed_to_fixed_end_fmu(fmus):

@@ -1,10 +1,9 @@
-"""The FMUs in hosts other than fmpy: a C program (tests/c_host/fmi2_host.c)
-and libcosimpy, both compared with fmpy.simulate_fmu (output_interval = step).
+"""The FMUs in hosts other than fmpy: a C program (torsionchain/hosts/c/fmi2_host.c,
+package data) and libcosimpy, both compared with fmpy.simulate_fmu (output_interval = step).
 
-Every FMU is loaded in a fresh process (the C host, or ``python -m
-torsionchain.hosts`` for fmpy and libcosim) that ends with _exit.  The hosts
-are tested on a small pythonfmu FMU built here (tests/c_host/msd_fmu.py) and,
-when the builder ``torsionchain.fmu.build`` exists, on the real FMUs.
+Every FMU is loaded in a fresh process (the C host, or ``hosts.isolated.run_isolated``
+for fmpy and libcosim) that ends with _exit.  The hosts are tested on a small pythonfmu
+FMU built here (tests/c_host/msd_fmu.py) and on the real FMUs (conftest's ``fmus``).
 """
 from __future__ import annotations
 
@@ -21,17 +20,18 @@ pytest.importorskip("pythonfmu")
 pytest.importorskip("fmpy")
 
 from torsionchain import hosts  # noqa: E402
+from torsionchain.hosts.fmu_files import default_outputs, model_description  # noqa: E402
+from torsionchain.timeresp import TimeResponse  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-C_HOST_SOURCE = HERE / "c_host" / "fmi2_host.c"
 MSD_SOURCE = HERE / "c_host" / "msd_fmu.py"
 MSD_OUT = ["x", "v", "a"]
 STOP, STEP = 1.0, 1e-3
 TOL = 1e-12          # agreement with fmpy, relative to max(1, peak |value|)
 
 
-def assert_agrees(res: hosts.HostResult, ref: hosts.HostResult, names, tol=TOL, exact_time=True):
-    assert res.time.shape == ref.time.shape, (res.host, res.time.shape, ref.time.shape)
+def assert_agrees(res: TimeResponse, ref: TimeResponse, names, tol=TOL, exact_time=True):
+    assert res.time.shape == ref.time.shape, (res.info["host"], res.time.shape, ref.time.shape)
     if exact_time:
         np.testing.assert_array_equal(res.time, ref.time)
     else:
@@ -39,8 +39,8 @@ def assert_agrees(res: hosts.HostResult, ref: hosts.HostResult, names, tol=TOL, 
     for n in names:
         scale = max(1.0, float(np.max(np.abs(ref[n]))))
         err = float(np.max(np.abs(res[n] - ref[n])))
-        assert np.all(np.isfinite(res[n])), (res.host, n)
-        assert err <= tol * scale, f"{res.host} {n}: max |diff| {err:.3e} > {tol * scale:.3e}"
+        assert np.all(np.isfinite(res[n])), (res.info["host"], n)
+        assert err <= tol * scale, f"{res.info['host']} {n}: max |diff| {err:.3e} > {tol * scale:.3e}"
 
 
 # ------------------------------------------------------------------ fixtures --
@@ -48,7 +48,7 @@ def assert_agrees(res: hosts.HostResult, ref: hosts.HostResult, names, tol=TOL, 
 def c_host(tmp_path_factory) -> Path:
     if shutil.which(os.environ.get("CC", "gcc")) is None:
         pytest.skip("no C compiler (gcc) for the C host")
-    return hosts.compile_c_host(tmp_path_factory.mktemp("c_host"), source=C_HOST_SOURCE)
+    return hosts.compile_c_host(tmp_path_factory.mktemp("c_host"))
 
 
 @pytest.fixture(scope="session")
@@ -74,7 +74,7 @@ MSD_RUN = dict(inputs={"F": 1.5}, outputs=MSD_OUT, stop_time=STOP, step_size=STE
 
 
 @pytest.fixture(scope="session")
-def msd_fmpy(msd_fmu) -> hosts.HostResult:
+def msd_fmpy(msd_fmu) -> TimeResponse:
     return hosts.run_fmpy(msd_fmu, **MSD_RUN)
 
 
@@ -90,21 +90,28 @@ def test_fmu_host_env_describes_this_interpreter():
     assert numpy_dir in [str(Path(p).resolve()) for p in env["PYTHONPATH"].split(os.pathsep)]
 
 
+def test_c_host_source_is_package_data(tmp_path):
+    """The installed package carries the C host; compiling it needs no checkout."""
+    text = hosts.c_host.c_host_source()
+    assert "fmi2Instantiate" in text and "int main" in text
+    assert not (HERE / "c_host" / "fmi2_host.c").exists()
+
+
 def test_c_host_without_libpython_preload_fails_to_load(c_host, msd_dir):
     if "LD_PRELOAD" in os.environ:
         pytest.skip("LD_PRELOAD is set in this environment")
     env = hosts.fmu_host_env()
     del env["LD_PRELOAD"]
     res = hosts.run_c_host(msd_dir, host=c_host, env=env, check=False, **MSD_RUN)
-    assert res.returncode == hosts.C_HOST_USAGE
-    assert "undefined symbol" in res.stderr and "dlopen" in res.stderr
+    assert res.info["returncode"] == hosts.C_HOST_USAGE
+    assert "undefined symbol" in res.info["stderr"] and "dlopen" in res.info["stderr"]
 
 
 # ------------------------------------------------------------------ C host --
 def test_c_host_matches_fmpy(c_host, msd_dir, msd_fmpy):
     res = hosts.run_c_host(msd_dir, host=c_host, **MSD_RUN)
     assert res.time[0] == 0.0 and res.time.size == round(STOP / STEP) + 1
-    assert "MassSpringDamper: initialized" in res.stdout     # the FMU's print, kept apart
+    assert "MassSpringDamper: initialized" in res.info["stdout"]     # the FMU's print, kept apart
     assert_agrees(res, msd_fmpy, MSD_OUT)
     # same grid, same inputs, same FMU: fmpy and the C host agree bit for bit
     for n in MSD_OUT:
@@ -130,28 +137,29 @@ def test_c_host_input_table_matches_fmpy(c_host, msd_fmu, msd_dir):
 ])
 def test_c_host_bit_identical_reruns(c_host, msd_dir, mode, names):
     res = hosts.run_c_host(msd_dir, host=c_host, mode=mode, **MSD_RUN)
-    assert sorted(res.checks) == sorted(names), res.text + res.stderr
+    assert sorted(res.info["checks"]) == sorted(names), res.info["text"] + res.info["stderr"]
     for name in names:
-        assert res.checks[name].passed, f"{name}: {res.checks[name].detail}\n{res.stderr}"
-    assert res.returncode == 0
+        chk = res.info["checks"][name]
+        assert chk["passed"], f"{name}: {chk['detail']}\n{res.info['stderr']}"
+    assert res.info["returncode"] == 0
 
 
 def test_c_host_state_split_is_honoured(c_host, msd_dir):
     res = hosts.run_c_host(msd_dir, host=c_host, mode="state", split=137, **MSD_RUN)
-    assert res.checks["state_roundtrip"].passed
-    assert "split=137 steps_after=863" in res.checks["state_roundtrip"].detail
+    assert res.info["checks"]["state_roundtrip"]["passed"]
+    assert "split=137 steps_after=863" in res.info["checks"]["state_roundtrip"]["detail"]
 
 
 def test_c_host_rejects_bad_step_sizes(c_host, msd_dir):
     res = hosts.run_c_host(msd_dir, host=c_host, mode="badstep", bad_steps=[0.0, -STEP, -1.0],
                            **MSD_RUN)
-    assert len(res.checks) == 3 and res.returncode == 0, res.text + res.stderr
-    for name, chk in res.checks.items():
-        assert chk.passed, f"{name}: {chk.detail}"
+    assert len(res.info["checks"]) == 3 and res.info["returncode"] == 0, res.info["text"] + res.info["stderr"]
+    for name, chk in res.info["checks"].items():
+        assert chk["passed"], f"{name}: {chk['detail']}"
         # pythonfmu 0.7.0: do_step returning False is fmi2Discard
-        assert "status=fmi2Discard" in chk.detail and "step size must be > 0" in chk.detail
-        assert "worst_logged=fmi2Error" in chk.detail
-    assert res.stderr.count("[fmu fmi2Error]") == 3
+        assert "status=fmi2Discard" in chk["detail"] and "step size must be > 0" in chk["detail"]
+        assert "worst_logged=fmi2Error" in chk["detail"]
+    assert res.info["stderr"].count("[fmu fmi2Error]") == 3
 
 
 def _failing(what: str) -> dict[str, str]:
@@ -161,11 +169,11 @@ def _failing(what: str) -> dict[str, str]:
 
 def test_c_host_exits_nonzero_when_a_step_fails(c_host, msd_dir):
     res = hosts.run_c_host(msd_dir, host=c_host, check=False, env=_failing("step:0.25"), **MSD_RUN)
-    assert res.returncode == hosts.C_HOST_FMI_ERROR
+    assert res.info["returncode"] == hosts.C_HOST_FMI_ERROR
     # pythonfmu 0.7.0 turns a Python exception into fmi2Fatal, with the message logged
-    assert "fmi2DoStep returned fmi2Fatal at t=0.25" in res.stderr
-    assert "[fmu fmi2Fatal]" in res.stderr and "failing at t=0.25" in res.stderr
-    rows = [ln for ln in res.text.splitlines() if ln and ln[0].isdigit()]
+    assert "fmi2DoStep returned fmi2Fatal at t=0.25" in res.info["stderr"]
+    assert "[fmu fmi2Fatal]" in res.info["stderr"] and "failing at t=0.25" in res.info["stderr"]
+    rows = [ln for ln in res.info["text"].splitlines() if ln and ln[0].isdigit()]
     assert len(rows) == 251                          # t = 0 .. 0.25; the step from 0.25 fails
     with pytest.raises(hosts.HostError, match="exited with 2"):
         hosts.run_c_host(msd_dir, host=c_host, env=_failing("step:0.25"), **MSD_RUN)
@@ -175,20 +183,20 @@ def test_c_host_exits_nonzero_when_a_step_fails(c_host, msd_dir):
 def test_c_host_instantiate_failure_logged_only_with_logging_on(c_host, msd_dir, logging):
     res = hosts.run_c_host(msd_dir, host=c_host, check=False, logging=logging,
                            env=_failing("instantiate"), **MSD_RUN)
-    assert res.returncode == hosts.C_HOST_FMI_ERROR
-    assert "fmi2Instantiate returned NULL" in res.stderr
+    assert res.info["returncode"] == hosts.C_HOST_FMI_ERROR
+    assert "fmi2Instantiate returned NULL" in res.info["stderr"]
     if logging:
-        assert "[fmu fmi2Fatal]" in res.stderr and "refusing to instantiate" in res.stderr
+        assert "[fmu fmi2Fatal]" in res.info["stderr"] and "refusing to instantiate" in res.info["stderr"]
     else:
-        assert "[fmu" not in res.stderr and "logging is off" in res.stderr
+        assert "[fmu" not in res.info["stderr"] and "logging is off" in res.info["stderr"]
 
 
 def test_c_host_rejects_nonpositive_step_in_simulate(c_host, msd_dir):
     for h in (0.0, -STEP):
         res = hosts.run_c_host(msd_dir, host=c_host, check=False,
                                **{**MSD_RUN, "step_size": h})
-        assert res.returncode == hosts.C_HOST_USAGE
-        assert "--step must be > 0" in res.stderr
+        assert res.info["returncode"] == hosts.C_HOST_USAGE
+        assert "--step must be > 0" in res.info["stderr"]
 
 
 # ---------------------------------------------------------------- libcosim --
@@ -213,23 +221,13 @@ REAL_STOP, REAL_STEP = 0.05, 1e-4
 
 
 @pytest.fixture(scope="session")
-def real_fmus(tmp_path_factory) -> dict[str, Path]:
-    pytest.importorskip("torsionchain.fmu.build",
-                        reason="the FMU builder torsionchain.fmu.build is not there yet")
-    out = tmp_path_factory.mktemp("real_fmus")
-    proc = subprocess.run([sys.executable, "-m", "torsionchain.fmu.build", "--out", str(out)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    fmus = {"torque": out / "GearTrainTorque.fmu", "fixed": out / "GearTrainFixedEnd.fmu"}
-    for f in fmus.values():
-        assert f.exists(), f"builder made no {f.name}: {sorted(p.name for p in out.iterdir())}"
-    return fmus
+def real_fmus(fmus) -> dict[str, Path]:
+    """The gear-train FMUs of the session (conftest's ``fmus``) as paths."""
+    return {k: Path(v) for k, v in fmus.items()}
 
 
 def _outputs(fmu: Path, wanted: list[str]) -> list[str]:
-    from fmpy import read_model_description
-    names = {v.name for v in read_model_description(str(fmu)).modelVariables
-             if v.causality == "output" and v.type == "Real"}
+    names = set(default_outputs(model_description(fmu)))
     missing = [n for n in wanted if n not in names]
     assert not missing, f"{fmu.name} lacks outputs {missing} (has {sorted(names)})"
     return wanted
@@ -268,12 +266,11 @@ def test_real_fixed_end_fmu_in_c_host_and_libcosim(real_fmus, c_host):
 
 @pytest.mark.parametrize("which", ["torque", "fixed"])
 def test_real_fmus_state_reset_and_bad_steps_in_c_host(real_fmus, c_host, which):
-    from fmpy import read_model_description
     fmu = real_fmus[which]
-    md = read_model_description(str(fmu))
+    md = model_description(fmu)
     ins = {"torque": {"M0": 50.0, "Mc": 0.0},
            "fixed": {"phi0": 0.0, "w0": 0.0, "eps0": 0.0, "Mc": 10.0}}[which]
-    run = dict(inputs=ins, outputs=_default_real_outputs(md), stop_time=0.01, step_size=REAL_STEP)
+    run = dict(inputs=ins, outputs=default_outputs(md), stop_time=0.01, step_size=REAL_STEP)
     modes = ["reset", "badstep"]
     if md.coSimulation.canGetAndSetFMUstate:
         modes.append("state")
@@ -282,9 +279,5 @@ def test_real_fmus_state_reset_and_bad_steps_in_c_host(real_fmus, c_host, which)
     failures = []
     for mode in modes:
         res = hosts.run_c_host(fmu, host=c_host, mode=mode, **run)
-        failures += [f"{mode}/{n}: {c.detail}" for n, c in res.checks.items() if not c.passed]
+        failures += [f"{mode}/{n}: {c['detail']}" for n, c in res.info["checks"].items() if not c["passed"]]
     assert not failures, "\n".join(failures)
-
-
-def _default_real_outputs(md) -> list[str]:
-    return [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]

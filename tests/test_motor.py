@@ -27,33 +27,16 @@ from torsionchain.profiles import trapezoid
 
 DC = dict(R=0.2, L=2e-3, kt=4.0, Kp=10.0, Ki=200.0)
 REPO = Path(__file__).resolve().parents[1]
-FMU_NAMES = ("GearTrainTorque", "DCServoMotor", "InductionMotor")
 
 
-# ============================================================================ FMUs (shared with test_cosim)
-def build_fmus(base: Path) -> Path:
-    """Build the gear-train and motor FMUs once per session into ``base/tc_cosim_fmus``."""
-    d = base / "tc_cosim_fmus"
-    if all((d / f"{n}.fmu").exists() for n in FMU_NAMES):
-        return d
-    for mod in ("torsionchain.fmu.build", "torsionchain.fmu.motor_build"):
-        proc = subprocess.run([sys.executable, "-m", mod, "--out", str(d)], capture_output=True, text=True,
-                              timeout=300)
-        assert proc.returncode == 0, proc.stdout + proc.stderr
-    return d
-
-
-@pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory):
-    pytest.importorskip("pythonfmu")
-    pytest.importorskip("fmpy")
-    return build_fmus(tmp_path_factory.getbasetemp())
+# ============================================================================ FMUs
+# ``fmu_dir`` (every FMU of the package, built once per session): tests/conftest.py
 
 
 RUNNER = r'''
 import json, os, sys
 import numpy as np
-from torsionchain.cosim import _Slave
+from torsionchain.cosim.masters import Slave as _Slave
 from fmpy.fmi1 import FMICallException
 
 def call(slave, fn, *a):

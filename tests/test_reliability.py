@@ -2,9 +2,9 @@
 
 Every fault is driven from two hosts, for each FMU:
 
-* **fmpy** -- the low-level ``fmpy.fmi2.FMU2Slave`` in a fresh subprocess per job
-  (tests/reliability_helpers.py, which ends with ``os._exit``);
-* **the C host** -- tests/c_host/fmi2_host.c and its fault modes (``badparam``, ``nanstep``,
+* **fmpy** -- the low-level ``fmpy.fmi2.FMU2Slave`` in a fresh process per job
+  (tests/reliability_helpers.py, through ``torsionchain.hosts.isolated.run_isolated``);
+* **the C host** -- torsionchain/hosts/c/fmi2_host.c and its fault modes (``badparam``, ``nanstep``,
   ``lifecycle``, ``cycles``, ``interleave``, ``badstate``, ``drift``, plus the older ``badstep`` and
   ``reset``); a host that survives exits with its own status (0 all checks passed, 2 an FMI call
   failed in a plain run, 3 a check failed) -- never with a signal.
@@ -95,15 +95,6 @@ MB = 1024           # kB
 
 
 # ------------------------------------------------------------------------------ fixtures
-@pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rel_fmus")
-    proc = subprocess.run([sys.executable, "-m", "torsionchain.fmu.build", "--out", str(out)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return {"torque": str(out / "GearTrainTorque.fmu"), "fixed": str(out / "GearTrainFixedEnd.fmu")}
-
-
 @pytest.fixture(scope="module")
 def c_host_exe(tmp_path_factory):
     if shutil.which(os.environ.get("CC", "gcc")) is None:

@@ -48,15 +48,12 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from .chain import Chain
-from .params import (Damping, GearTrain, Link, Load, Motion, ParameterError, Scenario, as_array,
-                     reject_unknown)
+from .params import (FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, Damping, GearTrain, Link, Load, Motion,
+                     ParameterError, Scenario, as_array, reject_unknown)
 from .presets import preset_chain
 
 __all__ = ["load_toml", "chain_from_mapping", "load_chain", "scenario_from_mapping", "load_scenario",
            "atomic_path", "atomic_write_text"]
-
-_FOUR = ("J0", "J1", "J2", "J3", "c01", "c12", "c23", "b01", "b12", "b23", "rb1", "rb2")
-
 
 def load_toml(path) -> dict:
     """Read a TOML file; malformed files raise :class:`ParameterError` naming the file."""
@@ -85,56 +82,72 @@ def damping_from_mapping(d: dict) -> Damping:
                    nu=d.get("nu", 0.0))
 
 
+def _sub_error(prefix: str, e: ParameterError) -> ParameterError:
+    """``e`` with its field named as in the file (``prefix.field``)."""
+    return ParameterError(f"{prefix}.{e.field}", e.value, e.reason)
+
+
+def _require(table: str, t: dict, keys) -> None:
+    for k in keys:
+        if k not in t:
+            raise ParameterError(f"{table}.{k}", None, "missing")
+
+
+def _gear_train_chain(t: dict) -> Chain:
+    """``[gear_train]``: the four-mass aggregate; the dampings ``b..`` may be left out (0)."""
+    reject_unknown("gear_train", t, set(FOUR_MASS_KEYS))
+    _require("gear_train", t, [k for k in FOUR_MASS_KEYS if k not in FOUR_MASS_DAMPING_KEYS])
+    try:
+        return Chain.from_train(GearTrain.four_mass(**{k: t.get(k, 0.0) for k in FOUR_MASS_KEYS}))
+    except ParameterError as e:
+        raise _sub_error("gear_train", e) from None
+
+
+def _reduced_chain(t: dict) -> Chain:
+    """``[chain]``: ``J``, ``c`` (and ``b``) already reduced to the motor axis."""
+    reject_unknown("chain", t, {"J", "c", "b"})
+    _require("chain", t, ("J", "c"))
+    try:
+        return Chain.reduced(t["J"], t["c"], t.get("b"))
+    except ParameterError as e:
+        raise _sub_error("chain", e) from None
+
+
+def _train_chain(t: dict) -> Chain:
+    """``[train]``: ``J`` and an array of tables ``[[train.link]]`` (shafts and meshes)."""
+    reject_unknown("train", t, {"J", "link"})
+    _require("train", t, ("J",))
+    links_raw = t.get("link", [])
+    if not isinstance(links_raw, list):
+        raise ParameterError("train.link", links_raw, "must be an array of tables [[train.link]]")
+    links = []
+    for i, lk in enumerate(links_raw):
+        if not isinstance(lk, dict):
+            raise ParameterError(f"train.link[{i}]", lk, "must be a table")
+        reject_unknown(f"train.link[{i}]", lk, {"kind", "stiffness", "damping", "rb_in", "rb_out"})
+        if "kind" not in lk or "stiffness" not in lk:
+            raise ParameterError(f"train.link[{i}]", lk, "needs 'kind' and 'stiffness'")
+        links.append(Link(lk["kind"], lk["stiffness"], lk.get("damping", 0.0), lk.get("rb_in"),
+                          lk.get("rb_out")))
+    J = as_array("train.J", t["J"])
+    try:
+        return Chain.from_train(GearTrain(tuple(J), tuple(links)))
+    except ParameterError as e:
+        # GearTrain names its links "links[i]"; the file calls them [[train.link]]
+        field = "link" + e.field[len("links"):] if e.field.startswith("links") else e.field
+        raise ParameterError(f"train.{field}", e.value, e.reason) from None
+
+
+_CHAIN_TABLES = {"gear_train": _gear_train_chain, "chain": _reduced_chain, "train": _train_chain}
+
+
 def chain_from_mapping(d: dict) -> Chain:
     """Build a reduced :class:`Chain` from a parsed parameter file (see module docstring)."""
-    reject_unknown("", d, {"gear_train", "chain", "train", "damping"})
-    kinds = [k for k in ("gear_train", "chain", "train") if k in d]
+    reject_unknown("", d, {*_CHAIN_TABLES, "damping"})
+    kinds = [k for k in _CHAIN_TABLES if k in d]
     if len(kinds) != 1:
         raise ParameterError("tables", kinds, "need exactly one of [gear_train], [chain], [train]")
-    kind = kinds[0]
-    t = _table(d, kind)
-    if kind == "gear_train":
-        reject_unknown("gear_train", t, set(_FOUR))
-        for k in ("J0", "J1", "J2", "J3", "c01", "c12", "c23", "rb1", "rb2"):
-            if k not in t:
-                raise ParameterError(f"gear_train.{k}", None, "missing")
-        kw = {k: t.get(k, 0.0) for k in _FOUR}
-        try:
-            chain = Chain.from_train(GearTrain.four_mass(**kw))
-        except ParameterError as e:
-            raise ParameterError(f"gear_train.{e.field}", e.value, e.reason) from None
-    elif kind == "chain":
-        reject_unknown("chain", t, {"J", "c", "b"})
-        for k in ("J", "c"):
-            if k not in t:
-                raise ParameterError(f"chain.{k}", None, "missing")
-        try:
-            chain = Chain.reduced(t["J"], t["c"], t.get("b"))
-        except ParameterError as e:
-            raise ParameterError(f"chain.{e.field}", e.value, e.reason) from None
-    else:
-        reject_unknown("train", t, {"J", "link"})
-        if "J" not in t:
-            raise ParameterError("train.J", None, "missing")
-        links_raw = t.get("link", [])
-        if not isinstance(links_raw, list):
-            raise ParameterError("train.link", links_raw, "must be an array of tables [[train.link]]")
-        links = []
-        for i, lk in enumerate(links_raw):
-            if not isinstance(lk, dict):
-                raise ParameterError(f"train.link[{i}]", lk, "must be a table")
-            reject_unknown(f"train.link[{i}]", lk, {"kind", "stiffness", "damping", "rb_in", "rb_out"})
-            if "kind" not in lk or "stiffness" not in lk:
-                raise ParameterError(f"train.link[{i}]", lk, "needs 'kind' and 'stiffness'")
-            links.append(Link(lk["kind"], lk["stiffness"], lk.get("damping", 0.0), lk.get("rb_in"),
-                              lk.get("rb_out")))
-        J = as_array("train.J", t["J"])
-        try:
-            chain = Chain.from_train(GearTrain(tuple(J), tuple(links)))
-        except ParameterError as e:
-            # GearTrain names its links "links[i]"; the file calls them [[train.link]]
-            field = "link" + e.field[len("links"):] if e.field.startswith("links") else e.field
-            raise ParameterError(f"train.{field}", e.value, e.reason) from None
+    chain = _CHAIN_TABLES[kinds[0]](_table(d, kinds[0]))
     if "damping" in d:
         chain = chain.with_damping(damping_from_mapping(_table(d, "damping")))
     return chain

@@ -114,22 +114,12 @@ class PaperExample:
         return [r.as_dict() for r in self.rows]
 
 
-def reproduce(n_time: int = 8001) -> PaperExample:
-    """Recompute the paper's example (sections 3 and 4) and compare it with the print."""
-    chain = preset_chain("paper")
-    fx = chain.fixed_end()
-    md = modal_analysis(fx)
-    k, H = md.k, md.H
-    C, Jd = fx.K, np.diag(fx.M)
-    rows: list[Row] = []
-
-    # --- frequency equation: the paper prints -det(C - k^2 J) (same roots) ------------------
+def _frequency_equation_rows(chain, fx) -> list:
+    """The coefficients of the frequency equation (eq 15); the paper prints -det(C - k^2 J)."""
     coef = -frequency_equation(fx)
-    names = ("k^6", "k^4", "k^2", "k^0")
-    closed = {  # the coefficients in closed form from the matrix entries (3-mass chain)
-        "k^0": -np.prod(chain.c),
-    }
-    for i, (nm, pr) in enumerate(zip(names, PRINTED["freq_eq"])):
+    closed = {"k^0": -np.prod(chain.c)}   # the constant term in closed form from the matrix entries
+    rows = []
+    for i, (nm, pr) in enumerate(zip(("k^6", "k^4", "k^2", "k^0"), PRINTED["freq_eq"])):
         cands = dict(closed)
         if nm == "k^0":
             cands["-c1*c2*c3 with one digit changed (1.3824e18 → 1.3834e18)"] = -1.3834e18
@@ -137,33 +127,33 @@ def reproduce(n_time: int = 8001) -> PaperExample:
                          note_ok="the printed polynomial is -det(C - k^2 J): same roots",
                          candidates=cands,
                          note_bad=f"-c1 c2 c3 = {-np.prod(chain.c):.6g}: a misprinted digit" if nm == "k^0" else ""))
+    return rows
 
-    # --- natural frequencies ------------------------------------------------------------
-    for m in range(3):
-        rows.append(_row(f"k_{m + 1} [rad/s]", PRINTED["k"][m], k[m],
-                         note_ok="agrees (printed truncated to an integer)"))
 
-    # --- mode shapes: the paper prints the rows of the modal matrix as h_m ------------------
+def _mode_rows(md, C, hp) -> list:
+    """Natural frequencies, mode shapes (the paper prints the modal matrix's rows as h_m) and
+    modal stiffnesses (eqs 16-18)."""
+    k, H = md.k, md.H
+    rows = [_row(f"k_{m + 1} [rad/s]", PRINTED["k"][m], k[m], note_ok="agrees (printed truncated to an integer)")
+            for m in range(3)]
     for m in range(3):
         for s in range(3):
-            pr = PRINTED["h"][m][s]
-            transposed = H[m, s]  # component m of mode s
-            rows.append(_row(f"h_{m + 1}[{s + 1}] (mode {m + 1}, mass {s + 1})", pr, H[s, m],
-                             candidates={f"h_{s + 1}[{m + 1}] (the transposed entry)": transposed},
+            rows.append(_row(f"h_{m + 1}[{s + 1}] (mode {m + 1}, mass {s + 1})", PRINTED["h"][m][s], H[s, m],
+                             candidates={f"h_{s + 1}[{m + 1}] (the transposed entry)": H[m, s]},
                              note_bad="the printed h vectors are the rows of the modal matrix, not its "
                                       "columns"))
-
-    hp = [np.array([float(x) for x in v]) for v in PRINTED["h"]]  # the printed vectors as printed
-
-    # --- modal stiffness ------------------------------------------------------------------
     for m in range(3):
         cands = {"(C h)^T h with the printed (transposed) vector": hp[m] @ C @ hp[m],
                  "(C h)^T h with the printed vector, exponent one lower": hp[m] @ C @ hp[m] / 10}
         rows.append(_row(f"gamma_{m + 1} [N m/rad]", PRINTED["gamma"][m], md.gamma[m], candidates=cands))
-    gamma_pr = [float(x) for x in PRINTED["gamma"]]
+    return rows
 
-    # --- static errors in principal coordinates -------------------------------------------
+
+def _static_rows(chain, fx, md, gamma_pr) -> list:
+    """Static errors in principal coordinates z_m0 = -M30 h_m3 / gamma_m (eq 19)."""
+    H = md.H
     z0 = static_error(fx, [0.0, 0.0, -M30]).z
+    rows = []
     for m in range(3):
         h3 = H[2, m]
         cands = {"-M30 h_m3 / gamma_m(printed)": -M30 * h3 / gamma_pr[m],
@@ -174,11 +164,16 @@ def reproduce(n_time: int = 8001) -> PaperExample:
     rows.append(Row("theta_3,0 = sum h_m3 z_m0 [rad]", None, float(H[2] @ z0), "not printed",
                     f"equals -M30 sum 1/c_s = {-M30 * np.sum(1 / chain.c):.6g} (series springs) "
                     f"and the direct solve {th_static[2]:.6g}"))
+    return rows
 
-    # --- steady-state harmonic error, positional damping psi = 0.4 at nu = 350 ------------
+
+def _harmonic_rows(chain, md, gamma_pr) -> tuple:
+    """Steady-state harmonic error (eq 24), positional damping psi = 0.4 at nu = 350 rad/s."""
+    k, H = md.k, md.H
     fxp = chain.with_damping(Damping("positional", psi=PSI, nu=NU)).fixed_end()
     he = harmonic_error(fxp, Load(M30=M30, M31=M31, nu=NU))
     loss = PSI / (2 * np.pi)
+    rows = []
     for m in range(3):
         h3 = H[2, m]
         sgn = np.sign(h3)
@@ -202,15 +197,18 @@ def reproduce(n_time: int = 8001) -> PaperExample:
                     "not printed",
                     "M31 |e_33(j nu)| by a direct solve of (C - nu^2 J + j nu B) theta = M; equals the "
                     "modal sum"))
+    return rows, he
 
-    # --- participations and rho ----------------------------------------------------------
+
+def _participation_rows(md, Jd, hp, gamma_pr) -> list:
+    """Participations g_m = (J 1)^T h_m and the coefficients rho_s^(m) = g_m h_ms / gamma_m (eq 25)."""
+    H, rho = md.H, md.rho  # rho[s, m]
+    rows = []
     for m in range(3):
         cands = {"(J 1)^T h_m, exponent three lower": md.g[m] / 1000,
                  "(J 1)^T h with the printed vector": Jd @ hp[m]}
         rows.append(_row(f"g_{m + 1} [kg m^2]", PRINTED["g"][m], md.g[m], candidates=cands))
-    rho = md.rho  # rho[s, m]
     g_pr = [float(x) for x in PRINTED["g"]]
-    # rho_2^(1) = g_1 h_12 / gamma_1
     cands = {"g_1 h_13 / gamma_1(printed) (mass index 3, printed gamma_1)": md.g[0] * H[2, 0] / gamma_pr[0],
              "g_1 h_12 / gamma_1(printed)": md.g[0] * H[1, 0] / gamma_pr[0],
              "g_1 h_11 / gamma_1": md.g[0] * H[0, 0] / md.gamma[0]}
@@ -225,37 +223,55 @@ def reproduce(n_time: int = 8001) -> PaperExample:
              "g_3 h_32 / gamma_3(printed), exponent one lower": md.g[2] * H[1, 2] / gamma_pr[2] / 10}
     rows.append(_row("rho_2^(3) = g_3 h_32 / gamma_3 [s^2] (printed as rho_3^(2))", PRINTED["rho_3_2"],
                      rho[1, 2], candidates=cands, note_bad="labelled rho_3^(2); the formula is rho_2^(3)"))
+    return rows
 
-    # --- Fig. 4: run-up and braking, first-mode decay n1 = 1/s -----------------------------
-    lam = 2 * N1 / k[0] ** 2           # b = lam c gives n_m = lam k_m^2 / 2, so n_1 = N1
+
+def _fig4_rows(chain, k1: float, n_time: int) -> tuple:
+    """Fig. 4: run-up and braking (eqs 26-27) with first-mode decay n1 = 1/s."""
+    lam = 2 * N1 / k1**2           # b = lam c gives n_m = lam k_m^2 / 2, so n_1 = N1
     fxd = chain.with_damping(Damping("proportional", lam=lam)).fixed_end()
     mdd = modal_analysis(fxd)
     t = np.linspace(0.0, 8.0, n_time)
-    prof = trapezoid(EPS0, TP, TT)
-    tr = transient_error(fxd, prof, t)
+    tr = transient_error(fxd, trapezoid(EPS0, TP, TT), t)
     th2 = tr.theta[:, 1]
     quasi = -EPS0 * np.sum(mdd.rho[1, :])
-    rows.append(Row("n_1 = zeta_1 k_1 [1/s]", "1", float(mdd.decay[0]), "agrees",
-                    f"stiffness-proportional damping b = lambda c with lambda = 2 n1/k1^2 = {lam:.4g} s"))
-    rows.append(Row("Fig. 4: theta_2 quasi-static level in run-up [rad]", None, float(quasi), "not printed",
-                    "-eps0 sigma_2(0) = -eps0 sum_m rho_2^(m)"))
     i_run = (t > 0) & (t < TP)
-    rows.append(Row("Fig. 4: peak |theta_2| in run-up [rad]", None, float(np.abs(th2[i_run]).max()),
-                    "not printed", "about 2 eps0 rho_2^(1): the step in eps0 overshoots by its own size"))
     late = t >= TT
-    rows.append(Row("Fig. 4: residual |theta_2| after braking [rad]", None,
-                    float(np.abs(th2[late]).max()), "not printed",
-                    "free vibration in mode 1 after t_T, decaying as exp(-n1 t)"))
-    rows.append(Row("Fig. 4: sign of theta_2 in run-up", "+", float(np.sign(th2[i_run].mean())),
-                    "inconsistent",
-                    "theta_2 = phi_2 - phi_0 < 0 while accelerating (the gear lags); the printed "
-                    "I_1(t) = eps0/k1 (e^-n1t cos k1t - 1) has the opposite sign of Duhamel's integral "
-                    "of eq 27, so -rho k1 I_1 comes out positive"))
-    rows.append(Row("Fig. 4: first-mode approximation error max|theta_2 - eq 27| [rad]", None,
-                    float(tr.first_mode_error[1]), "not printed",
-                    f"relative to peak: {tr.first_mode_error[1] / np.abs(th2).max():.2e}; the printed "
-                    "'rho_1^(2)' is rho_2^(1) with its indices swapped"))
-    return PaperExample(rows, md, he, tr, lam)
+    rows = [
+        Row("n_1 = zeta_1 k_1 [1/s]", "1", float(mdd.decay[0]), "agrees",
+            f"stiffness-proportional damping b = lambda c with lambda = 2 n1/k1^2 = {lam:.4g} s"),
+        Row("Fig. 4: theta_2 quasi-static level in run-up [rad]", None, float(quasi), "not printed",
+            "-eps0 sigma_2(0) = -eps0 sum_m rho_2^(m)"),
+        Row("Fig. 4: peak |theta_2| in run-up [rad]", None, float(np.abs(th2[i_run]).max()),
+            "not printed", "about 2 eps0 rho_2^(1): the step in eps0 overshoots by its own size"),
+        Row("Fig. 4: residual |theta_2| after braking [rad]", None,
+            float(np.abs(th2[late]).max()), "not printed",
+            "free vibration in mode 1 after t_T, decaying as exp(-n1 t)"),
+        Row("Fig. 4: sign of theta_2 in run-up", "+", float(np.sign(th2[i_run].mean())),
+            "inconsistent",
+            "theta_2 = phi_2 - phi_0 < 0 while accelerating (the gear lags); the printed "
+            "I_1(t) = eps0/k1 (e^-n1t cos k1t - 1) has the opposite sign of Duhamel's integral "
+            "of eq 27, so -rho k1 I_1 comes out positive"),
+        Row("Fig. 4: first-mode approximation error max|theta_2 - eq 27| [rad]", None,
+            float(tr.first_mode_error[1]), "not printed",
+            f"relative to peak: {tr.first_mode_error[1] / np.abs(th2).max():.2e}; the printed "
+            "'rho_1^(2)' is rho_2^(1) with its indices swapped"),
+    ]
+    return rows, tr, lam
+
+
+def reproduce(n_time: int = 8001) -> PaperExample:
+    """Recompute the paper's example (sections 3 and 4) and compare it with the print."""
+    chain = preset_chain("paper")
+    fx = chain.fixed_end()
+    md = modal_analysis(fx)
+    hp = [np.array([float(x) for x in v]) for v in PRINTED["h"]]  # the printed vectors as printed
+    gamma_pr = [float(x) for x in PRINTED["gamma"]]
+    rows = _frequency_equation_rows(chain, fx) + _mode_rows(md, fx.K, hp) + _static_rows(chain, fx, md, gamma_pr)
+    harmonic, he = _harmonic_rows(chain, md, gamma_pr)
+    rows += harmonic + _participation_rows(md, np.diag(fx.M), hp, gamma_pr)
+    fig4, tr, lam = _fig4_rows(chain, md.k[0], n_time)
+    return PaperExample(rows + fig4, md, he, tr, lam)
 
 
 def format_table(rows) -> str:

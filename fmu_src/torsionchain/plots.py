@@ -25,6 +25,17 @@ def save(fig, path) -> None:
     plt.close(fig)
 
 
+def _finish(fig, ax, path, xlabel: str, ylabel: str, title: str, grid_which: str = "major") -> None:
+    """Label ``ax``, add its legend and grid, lay the figure out and :func:`save` it."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which=grid_which)
+    fig.tight_layout()
+    save(fig, path)
+
+
 def plot_modes(md, path) -> None:
     """Mode shapes h_m (first component 1) against the mass index."""
     plt = _plt()
@@ -36,13 +47,7 @@ def plot_modes(md, path) -> None:
         ax.plot(idx, md.H[:, m] / np.abs(md.H[:, m]).max(), "o-", label=f"mode {m + 1}: k = {md.k[m]:.5g} rad/s")
     ax.axhline(0, color="0.5", lw=0.6)
     ax.set_xticks(idx)
-    ax.set_xlabel("mass s")
-    ax.set_ylabel(r"$h_{ms}$ / max $|h_m|$")
-    ax.set_title(f"mode shapes, {md.system.kind} system")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    save(fig, path)
+    _finish(fig, ax, path, "mass s", r"$h_{ms}$ / max $|h_m|$", f"mode shapes, {md.system.kind} system")
 
 
 def plot_transient(tr, path) -> None:
@@ -51,13 +56,7 @@ def plot_transient(tr, path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4.2))
     for s in range(tr.theta.shape[1]):
         ax.plot(tr.time, tr.theta[:, s] * 1e6, lw=0.7, label=rf"$\theta_{s + 1}$")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(r"$\theta_s$ [$\mu$rad]")
-    ax.set_title(f"transient dynamic error ({tr.method})")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    save(fig, path)
+    _finish(fig, ax, path, "t [s]", r"$\theta_s$ [$\mu$rad]", f"transient dynamic error ({tr.method})")
 
 
 def plot_compliance(system, md, path, body: int | None = None, nu=None) -> None:
@@ -75,10 +74,5 @@ def plot_compliance(system, md, path, body: int | None = None, nu=None) -> None:
     for k in md.k:
         if k > 0:
             ax.axvline(k, color="0.6", lw=0.6, ls="--")
-    ax.set_xlabel(r"$\nu$ [rad/s]")
-    ax.set_ylabel("dynamic compliance [rad/(N m)]")
-    ax.set_title("dynamic compliance (eq 22), natural frequencies dashed")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    save(fig, path)
+    _finish(fig, ax, path, r"$\nu$ [rad/s]", "dynamic compliance [rad/(N m)]",
+            "dynamic compliance (eq 22), natural frequencies dashed", grid_which="both")

@@ -35,11 +35,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import ParameterError, check_positive
+from .chain import Chain
+from .modal import modal_analysis
+from .params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_positive
 
 __all__ = ["SweepGrid", "parse_range", "closed_form_points", "run_sweep"]
 
 COLUMNS = ("c_scale", "J_scale", "tp_s", "psi")
+#: the four-mass parameters (``params.FOUR_MASS_KEYS``) a design point scales: J1..J3 and c01..c23
+_DRIVEN_INERTIA_KEYS = tuple(k for k in FOUR_MASS_KEYS if k.startswith("J") and k != "J0")
+_STIFFNESS_KEYS = tuple(k for k in FOUR_MASS_KEYS if k.startswith("c"))
 
 
 def parse_range(field: str, text: str) -> np.ndarray:
@@ -131,55 +136,56 @@ def _closed_form_task(points, J, c, speed, body):
 _FMU_CACHE: dict = {}
 
 
-def _fmu_task(points, fmu_path, params, speed, body, dt):
-    """Run the fixed-end FMU for each point (in a worker process; the FMU is loaded once)."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
+def _worker_fmu(fmu_path):
+    """``(slave, value references, [started])`` of ``fmu_path``, loaded once per worker process."""
     key = str(fmu_path)
     if key not in _FMU_CACHE:
+        from fmpy import extract, read_model_description  # noqa: PLC0415
+        from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
+
         md = read_model_description(key)
-        d = extract(key)
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="sweep")
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(key),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="sweep")
         fmu.instantiate()
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        _FMU_CACHE[key] = (fmu, vr, [False])
-    fmu, vr, started = _FMU_CACHE[key]
+        _FMU_CACHE[key] = (fmu, {v.name: v.valueReference for v in md.modelVariables}, [False])
+    return _FMU_CACHE[key]
+
+
+def _point_params(params: dict, cs: float, js: float, psi: float) -> tuple:
+    """The four-mass parameters of one design point and its k1: stiffnesses times ``cs``, driven
+    inertias times ``js``, dampings ``b = lambda c`` with ``lambda = psi / (2 pi k1)``."""
+    p = dict(params)
+    for kk in _STIFFNESS_KEYS:
+        p[kk] = params[kk] * cs
+    for kk in _DRIVEN_INERTIA_KEYS:
+        p[kk] = params[kk] * js
+    k1 = modal_analysis(Chain.from_train(GearTrain.four_mass(**p)).fixed_end()).k[0]
+    lam = psi / (2 * np.pi * k1)
+    for b, c in zip(FOUR_MASS_DAMPING_KEYS, _STIFFNESS_KEYS):
+        p[b] = lam * p[c]
+    return p, k1
+
+
+def _fmu_task(points, fmu_path, params, speed, body, dt):
+    """Run the fixed-end FMU for each point (in a worker process; the FMU is loaded once)."""
+    fmu, vr, started = _worker_fmu(fmu_path)
     out = np.empty((points.shape[0], 1))
-    from .chain import Chain
-    from .params import GearTrain
-
+    vin = [vr["phi0"], vr["w0"], vr["eps0"], vr["Mc"]]
     for i, (cs, js, tp, psi) in enumerate(points):
-        p = dict(params)
-        for kk in ("c01", "c12", "c23"):
-            p[kk] = params[kk] * cs
-        for kk in ("J1", "J2", "J3"):
-            p[kk] = params[kk] * js
-        ch = Chain.from_train(GearTrain.four_mass(**p))
-        from .modal import modal_analysis
-
-        k1 = modal_analysis(ch.fixed_end()).k[0]
-        lam = psi / (2 * np.pi * k1)
-        for kk in ("01", "12", "23"):
-            p["b" + kk] = lam * p["c" + kk]
+        p, k1 = _point_params(params, cs, js, psi)
         if started[0]:
             fmu.reset()
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
-        names = list(p)
-        fmu.setReal([vr[nm] for nm in names], [float(p[nm]) for nm in names])
+        fmu.setReal([vr[nm] for nm in p], [float(v) for v in p.values()])
         fmu.exitInitializationMode()
         started[0] = True
         eps0 = speed / tp
-        tT = 2 * tp
-        n_steps = int(round(tT / dt))
-        h = tT / n_steps
+        n_steps = int(round(2 * tp / dt))
+        h = 2 * tp / n_steps
         t = 0.0
-        vin = [vr["phi0"], vr["w0"], vr["eps0"], vr["Mc"]]
-        for kstep in range(n_steps):
-            e = eps0 if t < tp - 1e-12 else -eps0
-            fmu.setReal(vin, [0.0, 0.0, e, 0.0])
+        for _ in range(n_steps):
+            fmu.setReal(vin, [0.0, 0.0, eps0 if t < tp - 1e-12 else -eps0, 0.0])
             fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             t += h
         th, dth = fmu.getReal([vr[f"theta{body}"]]), fmu.getReal([vr[f"dtheta{body}"]])

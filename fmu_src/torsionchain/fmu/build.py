@@ -1,13 +1,18 @@
-"""Build the two FMUs with pythonfmu 0.7.0: ``python -m torsionchain.fmu.build [--out DIR]``.
+"""Build the pythonfmu FMUs: ``python -m torsionchain.fmu.build [--out DIR] [--models NAME ...]``.
+
+One builder for all four models (:data:`FMU_MODELS`): ``GearTrainTorque``, ``GearTrainFixedEnd``
+(:func:`build_all`, the default of the command line), ``DCServoMotor``, ``InductionMotor``
+(:func:`build_motor_fmus`); :func:`build_all_with_motors` builds the four.  Each is pythonfmu
+0.7.0's ``FmuBuilder`` with ``needsExecutionTool=False`` (pythonfmu's ``--no-external-tool``)
+and the capability flags of :data:`torsionchain.fmu.description.CO_SIMULATION`.
 
 Layout of each FMU (besides what pythonfmu adds: ``binaries/``, ``resources/pythonfmu/``)::
 
     modelDescription.xml                      units, min/max, ModelStructure (see .description)
     resources/<model>_<hash>.py               entry module pythonfmu imports by name
-    resources/_tc_rt_<hash>/                  the bundled runtime: params, chain, linalg,
-                                              stepper, presets, profiles, fmu/{lifecycle,model,slave,description}
+    resources/_tc_rt_<hash>/                  the bundled runtime (:data:`RUNTIME_CORE`, :data:`RUNTIME_FMU`)
     resources/requirements.txt                numpy only
-    extra/org.fmi-standard.fmi-ls-ref/        fmi-ls-manifest.xml, <model>_out.csv, <model>_in.csv
+    extra/org.fmi-standard.fmi-ls-ref/        gear train only: fmi-ls-manifest.xml, <model>_out.csv, <model>_in.csv
 
 pythonfmu imports the entry module *by name* and every FMU in a process shares one
 interpreter, so both names carry ``<hash>``, the SHA-256 (12 hex digits) of the
@@ -29,28 +34,46 @@ import shutil
 import sys
 import tempfile
 import zipfile
-from functools import partial
 from pathlib import Path
 
-from . import FMU_NAMES
-from . import reference as ref
+from .reference import csv_text, fixed_end_default, fixed_end_input_table, grid, torque_default, \
+    torque_input_table
 
-__all__ = ["build_all", "runtime_sources", "runtime_hash", "main", "LS_REF_DIR", "REQUIREMENTS"]
+__all__ = ["build", "build_all", "build_motor_fmus", "build_all_with_motors", "runtime_sources",
+           "runtime_hash", "motor_runtime_hash", "entry_module_name", "main", "FMU_MODELS", "FMU_NAMES",
+           "MOTOR_FMU_NAMES", "LS_REF_DIR", "REQUIREMENTS", "manifest", "reference_files"]
 
 _PKG_DIR = Path(__file__).resolve().parents[1]          # .../torsionchain
-RUNTIME_CORE = ("params.py", "chain.py", "linalg.py", "stepper.py", "presets.py", "profiles.py")
-RUNTIME_FMU = ("lifecycle.py", "model.py", "slave.py", "description.py")
-SLAVE_BASES = {"GearTrainTorque": "GearTrainTorqueBase", "GearTrainFixedEnd": "GearTrainFixedEndBase"}
+#: the core modules and the ``fmu/`` modules every FMU carries (one runtime, one hash, for all four)
+RUNTIME_CORE = ("params.py", "chain.py", "linalg.py", "stepper.py", "presets.py", "profiles.py", "motor.py")
+RUNTIME_FMU = ("variables.py", "lifecycle.py", "model.py", "motor_model.py", "slave.py", "description.py")
+#: the gear-train FMUs :func:`build_all` makes, in order
+FMU_NAMES = ("GearTrainTorque", "GearTrainFixedEnd")
+#: the motor FMUs :func:`build_motor_fmus` makes, in order
+MOTOR_FMU_NAMES = ("DCServoMotor", "InductionMotor")
+#: every model the builder knows -> the slave base (in ``fmu/slave.py``) its entry class derives from
+FMU_MODELS = {m: f"{m}Base" for m in FMU_NAMES + MOTOR_FMU_NAMES}
 REQUIREMENTS = "numpy>=1.24\n"
 LS_REF_DIR = "extra/org.fmi-standard.fmi-ls-ref"
 #: absolute imports the bundled runtime may use (anything else would not be in the FMU)
-_ALLOWED_IMPORTS = {"__future__", "numpy", "math", "dataclasses", "typing", "json", "hashlib",
+_ALLOWED_IMPORTS = {"__future__", "abc", "numpy", "math", "dataclasses", "typing", "json", "hashlib",
                     "importlib", "uuid", "datetime", "xml", "weakref", "sys", "warnings", "pythonfmu"}
 
 
 def runtime_sources() -> dict:
     """``{relative path: bytes}`` of the modules bundled into the FMUs."""
     return _collect_sources(RUNTIME_CORE, RUNTIME_FMU)
+
+
+def motor_runtime_hash() -> str:
+    """The runtime hash of the motor FMUs: since every FMU carries the same runtime, the
+    gear-train FMUs' ``runtime_hash(runtime_sources())``."""
+    return runtime_hash(runtime_sources())
+
+
+def entry_module_name(model: str, digest: str) -> str:
+    """``resources/<model>_<hash>.py`` inside the FMU: tells which runtime a built FMU carries."""
+    return f"resources/{model.lower()}_{digest}.py"
 
 
 def _collect_sources(core: tuple, fmu: tuple) -> dict:
@@ -95,6 +118,7 @@ def _check_imports(rel: str, data: bytes, bundled: set):
 
 
 def runtime_hash(sources: dict) -> str:
+    """SHA-256 (12 hex digits) of the runtime ``sources`` and the requirements."""
     h = hashlib.sha256()
     for rel in sorted(sources):
         h.update(rel.encode() + b"\0" + sources[rel] + b"\0")
@@ -102,27 +126,16 @@ def runtime_hash(sources: dict) -> str:
     return h.hexdigest()[:12]
 
 
-def _runtime_summary(sources: dict) -> str:
-    """What the gear-train runtime's ``__init__`` docstring says it holds."""
-    return ("Generated by torsionchain.fmu.build: params, chain, linalg, stepper, presets, profiles\n"
-            "and fmu.{lifecycle,model,slave,description}; imports numpy only (plus pythonfmu for the slave).")
-
-
-def _write_runtime(dest: Path, sources: dict, digest: str, title: str = "FMU runtime",
-                   summary: str | None = None) -> Path:
-    """Write the runtime package ``_tc_rt_<digest>`` with ``sources`` into ``dest``.
-
-    ``title`` and ``summary`` (default :func:`_runtime_summary`) make its ``__init__`` docstring.
-    """
+def _write_runtime(dest: Path, sources: dict, digest: str) -> Path:
+    """Write the runtime package ``_tc_rt_<digest>`` with ``sources`` into ``dest``."""
     from .. import __version__  # noqa: PLC0415
 
-    if summary is None:
-        summary = _runtime_summary(sources)
     pkg = dest / f"_tc_rt_{digest}"
     (pkg / "fmu").mkdir(parents=True)
     (pkg / "__init__.py").write_text(
-        f'"""torsionchain {__version__} {title} (bundled copy, content hash {digest}).\n\n'
-        f'{summary}"""\n\n'
+        f'"""torsionchain {__version__} FMU runtime (bundled copy, content hash {digest}).\n\n'
+        "Generated by torsionchain.fmu.build: " + ", ".join(sorted(sources)) + ".\n"
+        'Imports numpy only (plus pythonfmu for the slaves)."""\n\n'
         f'__version__ = "{__version__}"\nRUNTIME_HASH = "{digest}"\n')
     (pkg / "fmu" / "__init__.py").write_text('"""FMU runtime (bundled)."""\n')
     for rel, data in sources.items():
@@ -130,22 +143,21 @@ def _write_runtime(dest: Path, sources: dict, digest: str, title: str = "FMU run
     return pkg
 
 
-def _entry_script(model: str, pkg: str, digest: str, *, module: str = "slave", base: str | None = None,
-                  builder: str = "torsionchain.fmu.build") -> str:
-    """Source of the entry module: ``class <model>`` derived from ``<pkg>.fmu.<module>.<base>``
-    (``base`` defaults to the gear-train slave's, :data:`SLAVE_BASES`)."""
-    base = base or SLAVE_BASES[model]
-    return (f'"""Entry module of the {model} FMU (generated by {builder}, runtime {digest})."""\n'
-            f"from {pkg}.fmu.{module} import {base} as _Base\n\n"
+def _entry_script(model: str, pkg: str, digest: str) -> str:
+    """Source of the entry module: ``class <model>`` derived from ``<pkg>.fmu.slave.<model>Base``."""
+    base = FMU_MODELS[model]
+    return (f'"""Entry module of the {model} FMU (generated by torsionchain.fmu.build, runtime {digest})."""\n'
+            f"from {pkg}.fmu.slave import {base} as _Base\n\n"
             "# pythonfmu 0.7.0 (findClass) releases this module's __dict__ once per fmi2Instantiate\n"
             "# without owning a reference; these references (and one more per instance, taken by the\n"
             "# slave) keep it alive.\n"
             "_DICT_PINS = [globals()] * 4\n\n\n"
-            f"class {model}(_Base):\n"
-            f'    """{model}: see {pkg}.fmu.{module}.{base}."""\n')
+            f"class {model}({'_Base'}):\n"
+            f'    """{model}: see {pkg}.fmu.slave.{base}."""\n')
 
 
-def _manifest(model: str, with_input: bool) -> str:
+def manifest(model: str) -> str:
+    """The fmi-ls-manifest.xml of a gear-train FMU's ``extra/`` reference results (output and input CSV)."""
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<fmiReferences",
@@ -157,29 +169,32 @@ def _manifest(model: str, with_input: bool) -> str:
         "default experiment (0..8 s, step 1 ms) from the closed form (not from the FMU); outputs at t use "
         'the inputs at t (after the switch at 3 s and 6 s)"/>',
     ]
-    if with_input:
-        lines.append(f'    <Related type="text/csv" source="{model}_in.csv" role="input" description="Input '
-                     "signals of the default experiment; a switching time appears twice (value before, "
-                     'value after); linear interpolation between rows reproduces them exactly on the grid"/>')
+    lines.append(f'    <Related type="text/csv" source="{model}_in.csv" role="input" description="Input '
+                 "signals of the default experiment; a switching time appears twice (value before, "
+                 'value after); linear interpolation between rows reproduces them exactly on the grid"/>')
     lines.append("</fmiReferences>")
     return "\n".join(lines) + "\n"
 
 
-def _reference_files(model: str) -> dict:
-    t = ref.grid()
+def reference_files(model: str) -> dict:
+    """``{zip path: bytes}``: the ``extra/`` reference results of a gear-train FMU (closed form, see
+    :mod:`.reference`) with their manifest; none for a motor."""
+    if model not in FMU_NAMES:
+        return {}
+    t = grid()
     if model == "GearTrainFixedEnd":
-        _, outputs = ref.fixed_end_default(t=t)
-        inputs = ref.fixed_end_input_table(t=t)
+        _, outputs = fixed_end_default(t=t)
+        inputs = fixed_end_input_table(t=t)
     else:
-        _, outputs = ref.torque_default(t=t)
-        inputs = ref.torque_input_table()
+        _, outputs = torque_default(t=t)
+        inputs = torque_input_table()
     from .model import MODELS  # noqa: PLC0415
 
     cols = {"time": t}
     cols.update({v.name: outputs[v.name] for v in MODELS[model].OUTPUTS})
-    return {f"{LS_REF_DIR}/fmi-ls-manifest.xml": _manifest(model, True).encode(),
-            f"{LS_REF_DIR}/{model}_out.csv": ref.csv_text(cols).encode(),
-            f"{LS_REF_DIR}/{model}_in.csv": ref.csv_text(inputs).encode()}
+    return {f"{LS_REF_DIR}/fmi-ls-manifest.xml": manifest(model).encode(),
+            f"{LS_REF_DIR}/{model}_out.csv": csv_text(cols).encode(),
+            f"{LS_REF_DIR}/{model}_in.csv": csv_text(inputs).encode()}
 
 
 def _finish_zip(raw: Path, final: Path, extra: dict):
@@ -193,62 +208,25 @@ def _finish_zip(raw: Path, final: Path, extra: dict):
             zout.writestr(name, data)
 
 
-def build_all(out_dir="build", validate: bool = True) -> list:
-    """Build ``GearTrainTorque.fmu`` and ``GearTrainFixedEnd.fmu`` into ``out_dir``; return their paths."""
-    models = [(m, partial(_entry_script, m), partial(_reference_files, m)) for m in FMU_NAMES]
-    return _build_fmus(models, out_dir, validate, sources=runtime_sources)
+def build(models, out_dir="build", validate: bool = True) -> list:
+    """Build the FMUs ``models`` (names of :data:`FMU_MODELS`, in order) into ``out_dir``; return their paths.
 
-
-def _build_fmus(models, out_dir, validate: bool, *, sources=runtime_sources, title: str = "FMU runtime",
-                summary=_runtime_summary, staging_prefix: str = ".tc-fmu-build-") -> list:
-    """Build FMUs sharing one bundled runtime into ``out_dir``; return their paths.
-
-    Parameters
-    ----------
-    models : sequence of (str, callable, callable)
-        ``(model name, entry_script(pkg, digest) -> source, extra_files() -> {zip path: bytes})``.
-    out_dir : str or PathLike
-        Where the FMUs go (made if missing); each is moved there with :func:`os.replace`.
-    validate : bool
-        Validate each FMU with fmpy (when installed) before any is moved into place.
-    sources : callable
-        ``() -> {relative path: bytes}`` of the runtime (its hash names the modules).
-    title, summary : str, callable
-        The runtime's ``__init__`` docstring (see :func:`_write_runtime`); ``summary(sources)``.
-    staging_prefix : str
-        Prefix of the temporary build directory inside ``out_dir``.
+    Every FMU carries the same runtime (:func:`runtime_sources`; its hash names the modules).  The
+    FMUs are built in a temporary directory inside ``out_dir``, validated with fmpy (when installed
+    and ``validate``) and then each moved into place with :func:`os.replace`.
     """
-    from pythonfmu import FmuBuilder  # noqa: PLC0415
-
     models = list(models)
+    unknown = [m for m in models if m not in FMU_MODELS]
+    if unknown:
+        raise ValueError(f"unknown FMU model(s) {unknown}; known: {tuple(FMU_MODELS)}")
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    sources = sources()
+    sources = runtime_sources()
     digest = runtime_hash(sources)
-    staging = Path(tempfile.mkdtemp(prefix=staging_prefix, dir=out))
-    saved_path = list(sys.path)
-    saved_modules = set(sys.modules)
+    staging = Path(tempfile.mkdtemp(prefix=".tc-fmu-build-", dir=out))
+    saved_path, saved_modules = list(sys.path), set(sys.modules)
     try:
-        src = staging / "src"
-        src.mkdir()
-        pkg = _write_runtime(src, sources, digest, title, summary(sources))
-        req = src / "requirements.txt"
-        req.write_text(REQUIREMENTS)
-        raw_dir = staging / "raw"
-        done = []
-        for model, entry_script, extra_files in models:
-            script = src / f"{model.lower()}_{digest}.py"
-            script.write_text(entry_script(pkg.name, digest))
-            raw = FmuBuilder.build_FMU(
-                script, dest=raw_dir / f"{model}.fmu", project_files=[pkg, req],
-                needsExecutionTool=False, canHandleVariableCommunicationStepSize=True,
-                canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
-                canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-            final = staging / f"{model}.fmu"
-            _finish_zip(Path(raw), final, extra_files())
-            if validate:
-                _validate(final)
-            done.append(final)
+        done = [_build_one(m, staging, sources, digest, validate) for m in models]
         paths = []
         for f in done:
             dest = out / f.name
@@ -258,11 +236,53 @@ def _build_fmus(models, out_dir, validate: bool, *, sources=runtime_sources, tit
     finally:
         # pythonfmu imported the runtime and the entry modules to call to_xml: forget them
         sys.path[:] = saved_path
-        prefixes = ("_tc_rt_",) + tuple(m.lower() for m, _, _ in models)
+        prefixes = ("_tc_rt_",) + tuple(m.lower() for m in models)
         for name in set(sys.modules) - saved_modules:
             if name.startswith(prefixes):
                 sys.modules.pop(name, None)
         shutil.rmtree(staging, ignore_errors=True)
+
+
+def _build_one(model: str, staging: Path, sources: dict, digest: str, validate: bool) -> Path:
+    """Build ``<model>.fmu`` in ``staging`` (its runtime written there once); return its path."""
+    from pythonfmu import FmuBuilder  # noqa: PLC0415
+
+    src = staging / "src"
+    pkg = src / f"_tc_rt_{digest}"
+    if not pkg.exists():
+        src.mkdir(exist_ok=True)
+        _write_runtime(src, sources, digest)
+        (src / "requirements.txt").write_text(REQUIREMENTS)
+    script = src / f"{model.lower()}_{digest}.py"
+    script.write_text(_entry_script(model, pkg.name, digest))
+    raw = FmuBuilder.build_FMU(
+        script, dest=staging / "raw" / f"{model}.fmu", project_files=[pkg, src / "requirements.txt"],
+        needsExecutionTool=False, canHandleVariableCommunicationStepSize=True,
+        canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
+        canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+    final = staging / f"{model}.fmu"
+    _finish_zip(Path(raw), final, reference_files(model))
+    if validate:
+        _validate(final)
+    return final
+
+
+def build_all(out_dir="build", validate: bool = True) -> list:
+    """Build ``GearTrainTorque.fmu`` and ``GearTrainFixedEnd.fmu`` into ``out_dir``; return their paths."""
+    return build(FMU_NAMES, out_dir, validate)
+
+
+def build_motor_fmus(out_dir="build", validate: bool = True, models=MOTOR_FMU_NAMES) -> list:
+    """Build ``DCServoMotor.fmu`` and ``InductionMotor.fmu`` (or those of ``models``) into ``out_dir``."""
+    unknown = [m for m in models if m not in MOTOR_FMU_NAMES]
+    if unknown:
+        raise ValueError(f"unknown motor FMU(s) {unknown}; known: {MOTOR_FMU_NAMES}")
+    return build(models, out_dir, validate)
+
+
+def build_all_with_motors(out_dir="build", validate: bool = True) -> list:
+    """The four FMUs: the gear-train ones (:func:`build_all`), then the motors."""
+    return build(FMU_NAMES + MOTOR_FMU_NAMES, out_dir, validate)
 
 
 def _validate(fmu: Path):
@@ -275,20 +295,17 @@ def _validate(fmu: Path):
         raise RuntimeError(f"{fmu.name} fails fmpy validation:\n" + "\n".join(problems))
 
 
-def main(argv=None) -> int:
-    return _main(argv, "python -m torsionchain.fmu.build",
-                 "Build the GearTrainTorque and GearTrainFixedEnd FMUs.", build_all)
-
-
-def _main(argv, prog: str, description: str, build) -> int:
-    """Command line ``[--out DIR] [--no-validate]`` running ``build(out_dir, validate=...)``;
+def main(argv=None, prog: str = "python -m torsionchain.fmu.build", default=FMU_NAMES) -> int:
+    """Command line ``[--out DIR] [--no-validate] [--models NAME ...]`` (default: ``default``);
     prints the paths built (exit status 0) or the error (1)."""
-    ap = argparse.ArgumentParser(prog=prog, description=description)
+    ap = argparse.ArgumentParser(prog=prog, description="Build torsionchain's pythonfmu FMUs.")
     ap.add_argument("--out", default="build", help="output directory (default: build)")
     ap.add_argument("--no-validate", action="store_true", help="skip fmpy validation")
+    ap.add_argument("--models", nargs="+", choices=tuple(FMU_MODELS), default=list(default),
+                    help=f"the FMUs to build (default: {' '.join(default)})")
     args = ap.parse_args(argv)
     try:
-        paths = build(args.out, validate=not args.no_validate)
+        paths = build(args.models, args.out, validate=not args.no_validate)
     except Exception as e:  # noqa: BLE001
         print(f"error: {e}", file=sys.stderr)
         return 1

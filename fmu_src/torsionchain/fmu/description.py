@@ -1,35 +1,41 @@
-"""The FMI 2.0 modelDescription.xml of the FMUs (bundled; the builder calls it via ``to_xml``).
+"""The FMI 2.0 modelDescription.xml of the four pythonfmu FMUs (bundled; the slave's ``to_xml`` calls it).
 
 pythonfmu 0.7.0 writes no units, no min/max and no InitialUnknowns; this module
-writes the whole description instead:
+writes the whole description instead, for every model of :data:`MODELS`:
 
-* UnitDefinitions for every unit used (rad, rad/s, rad/s2, N.m, N, kg.m2, N.m/rad,
-  N/m, N.m.s/rad, N.s/m, m) with display units deg, rev/min, deg/s, deg/s2, mm;
-* a description, quantity and unit on every variable; ``min`` where physics sets a
-  bound: damping ``min="0"``, inertias, stiffnesses and radii ``min`` = the smallest
-  positive normal double (FMI's ``min`` is inclusive, the physical bound ``> 0`` is
-  exclusive; 0 itself is rejected at initialization);
-* ModelStructure with Outputs (their direct dependencies on inputs, empty for the
-  torque FMU) and InitialUnknowns (dependencies on inputs and parameters), both
-  from :func:`torsionchain.fmu.model.dependencies`;
-* DefaultExperiment: the paper's run-up and braking, 0..8 s, step 1 ms
+* UnitDefinitions for the units the model uses (:data:`torsionchain.fmu.variables.UNITS`:
+  rad, rad/s, N.m, kg.m2, ..., Ohm, H, A, V, ...) with display units (deg, rev/min, mm, mH, ...);
+* a description, quantity and unit on every Real; ``min``/``max`` where physics sets a bound:
+  damping ``min="0"``, strictly positive parameters ``min`` = the smallest positive normal
+  double (FMI's ``min`` is inclusive, the physical bound ``> 0`` is exclusive; 0 itself is
+  rejected at initialization); the DC servo's profile choice as an Integer with ``min``/``max``;
+* ModelStructure with Outputs (their direct dependencies on inputs) and InitialUnknowns
+  (dependencies on inputs and parameters), from the model's dependency probe
+  (:func:`torsionchain.fmu.model.dependencies`, :func:`torsionchain.fmu.motor_model.motor_dependencies`);
+* DefaultExperiment: for the gear train the paper's run-up and braking, 0..8 s, step 1 ms
   (aligned with the switching times 3 s and 6 s).
 
-:func:`write_description` and its parts (:func:`unit_definitions`, :func:`model_variables`,
-:func:`model_structure`) take the units, dependencies and experiment as arguments; the motor
-FMUs' :mod:`torsionchain.fmu.motor_description` uses them too.
+:func:`model_description_xml` gives the text pythonfmu writes into the FMU (without pythonfmu
+or a build); the native FMUs copy that interface.  To add a model: a :class:`ModelInfo` in
+:data:`MODELS`, a slave base in :mod:`.slave`, the name in :data:`torsionchain.fmu.build.FMU_MODELS`.
 """
 from __future__ import annotations
 
 import datetime
 import uuid
+from dataclasses import dataclass
+from typing import Callable
 from xml.etree.ElementTree import Element, SubElement
 
 from .. import __version__
-from .model import RUNTIME_ID, UNITS, dependencies
+from .lifecycle import RUNTIME_ID
+from .model import FixedEndModel, TorqueModel, dependencies
+from .motor_model import DCServoModel, InductionModel, motor_dependencies
+from .variables import UNITS
 
-__all__ = ["model_description", "write_description", "unit_definitions", "model_variables",
-           "model_structure", "guid_of", "CO_SIMULATION", "DEFAULT_EXPERIMENT"]
+__all__ = ["MODELS", "ModelInfo", "model_description", "model_description_xml", "write_description",
+           "unit_definitions", "model_variables", "model_structure", "guid_of", "log_categories",
+           "CO_SIMULATION", "DEFAULT_EXPERIMENT", "AUTHOR", "LICENSE"]
 
 #: capability flags (the builder is called with the same values)
 CO_SIMULATION = {
@@ -46,17 +52,96 @@ CO_SIMULATION = {
 }
 
 DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "8.0", "stepSize": "0.001"}
+AUTHOR = "torsionchain"
+LICENSE = "MIT"
 
-_NAMESPACE = uuid.UUID("6c1f0a52-58a4-4b8e-9d0e-2f3c6a1b7d90")
+_LOG_CATEGORIES = {
+    "logStatusWarning": "Log messages with fmi2Warning status.",
+    "logStatusDiscard": "Log messages with fmi2Discard status.",
+    "logStatusError": "Log messages with fmi2Error status (also the reason of a discarded step).",
+    "logStatusFatal": "Log messages with fmi2Fatal status.",
+    "logInfo": "",
+    "logAll": "Log all messages.",
+}
 
 
-def guid_of(model_name: str) -> str:
+@dataclass(frozen=True)
+class ModelInfo:
+    """What the description of one FMU needs beyond its model's variables.
+
+    Attributes
+    ----------
+    model : type
+        The runtime model (a :class:`~torsionchain.fmu.lifecycle.ModelBase`): variables, outputs.
+    description : str
+        The FMU's ``description`` attribute.
+    log_info : str
+        What the ``logInfo`` category holds.
+    dependencies : callable
+        ``f(model class) -> (step, initial)``, each output name -> the names it depends on.
+    namespace : uuid.UUID
+        Namespace of the deterministic GUID (one per model family).
+    experiment : dict
+        The DefaultExperiment attributes.
+    """
+
+    model: type
+    description: str
+    log_info: str
+    dependencies: Callable
+    namespace: uuid.UUID
+    experiment: dict
+
+
+_GEAR_NS = uuid.UUID("6c1f0a52-58a4-4b8e-9d0e-2f3c6a1b7d90")
+_MOTOR_NS = uuid.UUID("0b7f3c1e-6a2d-4f51-9e8b-5d4c3a2b1f07")
+_GEAR_INFO = "Informational messages: reduced chain at initialization, runtime package in use."
+_MOTOR_INFO = "Informational messages: motor parameters at initialization, runtime package in use."
+
+#: every pythonfmu FMU, by model name
+MODELS = {
+    "GearTrainTorque": ModelInfo(
+        TorqueModel,
+        "Geared drive with elastic links (Semenov & Semenova), free chain (eq 11): rotor, "
+        "gear pair, actuating element; torque-driven (M0, Mc); exact zero-order-hold steps",
+        _GEAR_INFO, dependencies, _GEAR_NS, DEFAULT_EXPERIMENT),
+    "GearTrainFixedEnd": ModelInfo(
+        FixedEndModel,
+        "Geared drive with elastic links (Semenov & Semenova), chain with fixed left end "
+        "(eq 13): prescribed rotor motion (phi0, w0, eps0) and drag Mc in, deformations "
+        "and drive torque M0 out; exact zero-order-hold steps",
+        _GEAR_INFO, dependencies, _GEAR_NS, DEFAULT_EXPERIMENT),
+    "DCServoMotor": ModelInfo(
+        DCServoModel,
+        "DC servo motor (armature R, L, kt = ke) with a PI speed controller (optional voltage "
+        "limit with anti-windup) following a reference speed profile; drives the rotor of the "
+        "chain: input w0 (rotor speed), output M0 = kt i; exact steps for held inputs",
+        _MOTOR_INFO, motor_dependencies, _MOTOR_NS, DEFAULT_EXPERIMENT),
+    "InductionMotor": ModelInfo(
+        InductionModel,
+        "Induction motor, mechanical characteristic by the Kloss curve "
+        "M_st = 2 M_k/(s/s_k + s_k/s) with an electromagnetic lag T_e M' + M = M_st; input w0 "
+        "(rotor speed, motor axis), output M0; exact steps for a held speed",
+        _MOTOR_INFO, motor_dependencies, _MOTOR_NS,
+        {"startTime": "0.0", "stopTime": "4.0", "stepSize": "0.001"}),
+}
+
+
+def _info(model_name: str) -> ModelInfo:
+    try:
+        return MODELS[model_name]
+    except KeyError:
+        raise ValueError(f"unknown FMU model {model_name!r}; known: {tuple(MODELS)}") from None
+
+
+def log_categories(model_name: str) -> dict:
+    """The LogCategories of an FMU: name -> description."""
+    return dict(_LOG_CATEGORIES, logInfo=_info(model_name).log_info)
+
+
+def guid_of(model_name: str, runtime_id: str = RUNTIME_ID) -> str:
     """Deterministic GUID: changes exactly when the bundled runtime code changes."""
-    return _guid(_NAMESPACE, model_name, RUNTIME_ID)
-
-
-def _guid(namespace: uuid.UUID, model_name: str, runtime_id: str) -> str:
-    return "{" + str(uuid.uuid5(namespace, f"{model_name}/{runtime_id}")) + "}"
+    return "{" + str(uuid.uuid5(_info(model_name).namespace, f"{model_name}/{runtime_id}")) + "}"
 
 
 def _num(v: float) -> str:
@@ -67,50 +152,42 @@ def _int(v: float) -> str:
     return str(int(v))
 
 
-def model_description(slave) -> Element:
-    """The gear-train FMUs' description (see :func:`write_description`)."""
-    return write_description(slave, guid=guid_of(slave.modelName), runtime_id=RUNTIME_ID,
-                             units=UNITS, dependencies=dependencies, experiment=DEFAULT_EXPERIMENT)
+def model_description(model_name: str, runtime_id: str = RUNTIME_ID) -> Element:
+    """The complete ``fmiModelDescription`` element of the FMU ``model_name`` (a key of :data:`MODELS`)."""
+    return write_description(model_name, guid=guid_of(model_name, runtime_id), runtime_id=runtime_id)
 
 
-def write_description(slave, *, guid: str, runtime_id: str, units: dict, dependencies,
-                      experiment: dict) -> Element:
-    """The complete ``fmiModelDescription`` element of a torsionchain slave.
+def model_description_xml(model_name: str, runtime_id: str = RUNTIME_ID) -> str:
+    """The modelDescription.xml text of the pythonfmu FMU ``model_name``, as the builder writes it
+    (pythonfmu 0.7.0: ``minidom`` ``toprettyxml``); ``generationDateAndTime`` is now and ``guid``
+    and ``generationTool`` name ``runtime_id`` (default: this runtime's, ``"dev"`` outside an FMU)."""
+    from xml.dom.minidom import parseString  # noqa: PLC0415
+    from xml.etree.ElementTree import tostring  # noqa: PLC0415
 
-    Parameters
-    ----------
-    slave : Fmi2Slave
-        Its ``model`` lists the variables (``variables()``, ``OUTPUTS``).
-    guid : str
-        The FMU's GUID.
-    runtime_id : str
-        The bundled runtime's content hash, named in ``generationTool``.
-    units : dict
-        Unit name -> (SI base-unit exponents, ((display unit, factor), ...)).
-    dependencies : callable
-        ``f(model class) -> (step, initial)``, each output name -> the names it depends on.
-    experiment : dict
-        The DefaultExperiment attributes.
-    """
-    cls = type(slave)
-    model = slave.model
-    meta = {v.name: v for v in model.variables()}
-    root = _description_root(slave, guid, runtime_id)
-    unit_definitions(root, meta.values(), units)
+    root = model_description(model_name, runtime_id)
+    return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8").decode("utf-8")
+
+
+def write_description(model_name: str, *, guid: str, runtime_id: str) -> Element:
+    """The ``fmiModelDescription`` element of ``model_name``; value references are the positions
+    in ``model.variables()`` (the order the slave registers them with pythonfmu)."""
+    info = _info(model_name)
+    model = info.model
+    variables = model.variables()
+    root = _description_root(model_name, info.description, guid, runtime_id)
+    unit_definitions(root, variables, UNITS)
     cats = SubElement(root, "LogCategories")
-    for cname, text in cls.log_categories.items():
+    for cname, text in log_categories(model_name).items():
         SubElement(cats, "Category", name=cname, description=text)
-    SubElement(root, "DefaultExperiment", experiment)
-    index = model_variables(root, slave.vars, meta)
-    step, initial = dependencies(type(model))
+    SubElement(root, "DefaultExperiment", info.experiment)
+    index = model_variables(root, variables)
+    step, initial = info.dependencies(model)
     model_structure(root, model.OUTPUTS, index, step, initial)
     return root
 
 
-def _description_root(slave, guid: str, runtime_id: str) -> Element:
+def _description_root(name: str, description: str, guid: str, runtime_id: str) -> Element:
     """``fmiModelDescription`` with its attributes and the CoSimulation element."""
-    cls = type(slave)
-    name = slave.modelName
     try:
         from pythonfmu import __version__ as pfmu  # noqa: PLC0415
     except Exception:  # noqa: BLE001
@@ -119,10 +196,10 @@ def _description_root(slave, guid: str, runtime_id: str) -> Element:
         fmiVersion="2.0",
         modelName=name,
         guid=guid,
-        description=cls.description,
-        author=cls.author,
-        version=cls.version,
-        license=cls.license,
+        description=description,
+        author=AUTHOR,
+        version=__version__,
+        license=LICENSE,
         generationTool=f"torsionchain {__version__} (runtime {runtime_id}) with PythonFMU {pfmu}",
         generationDateAndTime=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         variableNamingConvention="structured",
@@ -134,7 +211,7 @@ def _description_root(slave, guid: str, runtime_id: str) -> Element:
 
 def unit_definitions(root: Element, variables, units: dict) -> Element:
     """UnitDefinitions: those of ``units`` (in its order) that a Real of ``variables`` uses."""
-    used = {v.unit for v in variables if getattr(v, "type", "Real") == "Real" and v.unit}
+    used = {v.unit for v in variables if v.type == "Real" and v.unit}
     el = SubElement(root, "UnitDefinitions")
     for uname, (base, displays) in units.items():
         if uname not in used:
@@ -146,18 +223,17 @@ def unit_definitions(root: Element, variables, units: dict) -> Element:
     return el
 
 
-def model_variables(root: Element, slave_vars: dict, meta: dict) -> dict:
-    """ModelVariables in value-reference order; return name -> (1-based) index.
+def model_variables(root: Element, variables) -> dict:
+    """ModelVariables, value reference = position in ``variables``; return name -> (1-based) index.
 
-    ``slave_vars`` is the slave's ``{value reference: ScalarVariable}``, ``meta`` name -> variable
-    (a Real, or an Integer where its ``type`` says so; no quantity or unit where they are empty).
+    Each variable is a Real, or an Integer where its ``type`` says so; no quantity or unit where
+    they are empty.
     """
     mv = SubElement(root, "ModelVariables")
     index = {}
-    for pos, (vr, var) in enumerate(slave_vars.items(), start=1):
-        v = meta[var.name]
-        index[v.name] = pos
-        integer = getattr(v, "type", "Real") == "Integer"
+    for vr, v in enumerate(variables):
+        index[v.name] = vr + 1
+        integer = v.type == "Integer"
         attrs = dict(name=v.name, valueReference=str(vr), description=v.description,
                      causality=v.causality,
                      variability="fixed" if v.causality == "parameter" else

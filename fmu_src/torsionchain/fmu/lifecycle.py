@@ -14,17 +14,16 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+from abc import ABC, abstractmethod
 import json
 import math
 
 import numpy as np
 
 from ..params import ParameterError, check_finite
+from .variables import TINY
 
 __all__ = ["StateError", "ModelBase", "RUNTIME_ID", "TINY", "probe_dependencies"]
-
-#: smallest positive normal double: the inclusive ``min`` of strictly positive parameters
-TINY = 2.2250738585072014e-308
 
 _root = importlib.import_module(__name__.split(".")[0])
 #: identity of the code that runs: the bundled runtime's content hash ("dev" outside an FMU)
@@ -37,7 +36,7 @@ class StateError(ValueError):
     """A serialized or restored FMU state that does not belong to this model."""
 
 
-class ModelBase:
+class ModelBase(ABC):
     """Lifecycle, variable access and FMU state of one FMU instance.
 
     A subclass sets the class attributes below and implements :meth:`parameters`,
@@ -62,8 +61,9 @@ class ModelBase:
     EXTRA_STATE_LISTS: tuple = ()
 
     @classmethod
+    @abstractmethod
     def parameters(cls) -> tuple:
-        raise NotImplementedError
+        """The parameters (:class:`~torsionchain.fmu.variables.Var`), in value-reference order."""
 
     @classmethod
     def variables(cls) -> tuple:
@@ -88,28 +88,29 @@ class ModelBase:
 
     # ------------------------------------------------------------------ to implement
     @classmethod
+    @abstractmethod
     def _assemble(cls, values) -> tuple:
         """Validate the parameters; return ``(built, x0)``.  Raises ParameterError."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _attach(self, built, s=None) -> None:
         """Make ``built`` (``None``: nothing) the live model; ``s`` is the snapshot being restored."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _live(self):
         """What the outputs of the initialized instance are computed from (``None``: nothing)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _advance(self, t: float, h: float):
         """The state at ``t + h`` from ``self.x`` with the held inputs (may be non-finite)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _output_values(self, source, x) -> dict:
         """``{output name: float}`` from ``source`` (:meth:`_source` / :meth:`_live`) and state ``x``."""
-        raise NotImplementedError
 
+    @abstractmethod
     def summary(self) -> str:
-        raise NotImplementedError
+        """One line on what was built (logged at initialization)."""
 
     @staticmethod
     def _source(built):

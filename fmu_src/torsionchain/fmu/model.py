@@ -24,15 +24,16 @@ cache); :meth:`snapshot` / :meth:`restore` and :meth:`to_bytes` /
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from abc import abstractmethod
 
 import numpy as np
 
 from ..chain import Chain
-from ..params import GearTrain, ParameterError, check_finite
+from ..params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_finite
 from ..presets import PAPER_PHYSICAL
 from ..stepper import ExactStepper
-from .lifecycle import RUNTIME_ID, TINY, ModelBase, StateError, probe_dependencies
+from .lifecycle import RUNTIME_ID, ModelBase, StateError, probe_dependencies
+from .variables import TINY, UNITS, Var
 
 __all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel", "MODELS",
            "RUNTIME_ID", "dependencies"]
@@ -40,74 +41,42 @@ __all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel",
 #: relative tolerance for reusing a cached discretization (masters' step sizes differ in the last bits)
 STEP_RTOL = 1e-10
 
-_DEG = 180.0 / math.pi
-#: unit name -> (SI base-unit exponents, ((display unit, factor), ...)); display = factor * value
-UNITS = {
-    "rad": ({"rad": 1}, (("deg", _DEG),)),
-    "rad/s": ({"rad": 1, "s": -1}, (("rev/min", 30.0 / math.pi), ("deg/s", _DEG))),
-    "rad/s2": ({"rad": 1, "s": -2}, (("deg/s2", _DEG),)),
-    "N.m": ({"kg": 1, "m": 2, "s": -2}, ()),
-    "N": ({"kg": 1, "m": 1, "s": -2}, ()),
-    "kg.m2": ({"kg": 1, "m": 2}, ()),
-    "N.m/rad": ({"kg": 1, "m": 2, "s": -2, "rad": -1}, ()),
-    "N/m": ({"kg": 1, "s": -2}, ()),
-    "N.m.s/rad": ({"kg": 1, "m": 2, "s": -1, "rad": -1}, ()),
-    "N.s/m": ({"kg": 1, "s": -1}, ()),
-    "m": ({"m": 1}, (("mm", 1000.0),)),
-}
-
-
-@dataclass(frozen=True)
-class Var:
-    """One FMU variable (all are Real)."""
-
-    name: str
-    causality: str            # "parameter" | "input" | "output"
-    unit: str
-    quantity: str
-    description: str
-    start: float | None = None
-    min: float | None = None
-    max: float | None = None
-    display_unit: str | None = None
-
 
 # --------------------------------------------------------------------------- variables
-_P = PAPER_PHYSICAL
 _BODY = {0: "the engine rotor (body 0)", 1: "gear 1, the driving gear (body 1)",
          2: "gear 2, the driven gear (body 2)", 3: "the actuating element (body 3)"}
 
-TRAIN_PARAMETERS = (
-    Var("J0", "parameter", "kg.m2", "MomentOfInertia",
-        "Moment of inertia of the engine rotor (body 0) about its axis; must be > 0", _P["J0"], TINY),
-    Var("J1", "parameter", "kg.m2", "MomentOfInertia",
-        "Moment of inertia of gear 1 (driving gear, on the motor axis); must be > 0", _P["J1"], TINY),
-    Var("J2", "parameter", "kg.m2", "MomentOfInertia",
-        "Moment of inertia of gear 2 (driven gear) about its own axis; must be > 0", _P["J2"], TINY),
-    Var("J3", "parameter", "kg.m2", "MomentOfInertia",
-        "Moment of inertia of the actuating element about its own axis; must be > 0", _P["J3"], TINY),
-    Var("c01", "parameter", "N.m/rad", "RotationalSpringConstant",
-        "Torsional stiffness of the shaft rotor - gear 1 (link 0-1); must be > 0", _P["c01"], TINY),
-    Var("c12", "parameter", "N/m", "TranslationalSpringConstant",
-        "Mesh stiffness of the gear pair 1-2 along the line of action (link 1-2); must be > 0",
-        _P["c12"], TINY),
-    Var("c23", "parameter", "N.m/rad", "RotationalSpringConstant",
-        "Torsional stiffness of the shaft gear 2 - actuating element (link 2-3); must be > 0",
-        _P["c23"], TINY),
-    Var("b01", "parameter", "N.m.s/rad", "RotationalDampingConstant",
-        "Viscous damping of the shaft rotor - gear 1 (link 0-1); must be >= 0", _P["b01"], 0.0),
-    Var("b12", "parameter", "N.s/m", "TranslationalDampingConstant",
-        "Viscous mesh damping of the gear pair 1-2 along the line of action; must be >= 0",
-        _P["b12"], 0.0),
-    Var("b23", "parameter", "N.m.s/rad", "RotationalDampingConstant",
-        "Viscous damping of the shaft gear 2 - actuating element (link 2-3); must be >= 0",
-        _P["b23"], 0.0),
-    Var("rb1", "parameter", "m", "Length",
-        "Base-circle radius of gear 1 (driving); gear ratio i12 = rb2/rb1; must be > 0", _P["rb1"], TINY),
-    Var("rb2", "parameter", "m", "Length",
-        "Base-circle radius of gear 2 (driven); gear ratio i12 = rb2/rb1; must be > 0", _P["rb2"], TINY),
-)
-TRAIN_NAMES = tuple(v.name for v in TRAIN_PARAMETERS)
+#: unit, quantity and description of each four-mass parameter (:data:`~torsionchain.params.FOUR_MASS_KEYS`)
+_TRAIN_META = {
+    "J0": ("kg.m2", "MomentOfInertia",
+           "Moment of inertia of the engine rotor (body 0) about its axis; must be > 0"),
+    "J1": ("kg.m2", "MomentOfInertia",
+           "Moment of inertia of gear 1 (driving gear, on the motor axis); must be > 0"),
+    "J2": ("kg.m2", "MomentOfInertia",
+           "Moment of inertia of gear 2 (driven gear) about its own axis; must be > 0"),
+    "J3": ("kg.m2", "MomentOfInertia",
+           "Moment of inertia of the actuating element about its own axis; must be > 0"),
+    "c01": ("N.m/rad", "RotationalSpringConstant",
+            "Torsional stiffness of the shaft rotor - gear 1 (link 0-1); must be > 0"),
+    "c12": ("N/m", "TranslationalSpringConstant",
+            "Mesh stiffness of the gear pair 1-2 along the line of action (link 1-2); must be > 0"),
+    "c23": ("N.m/rad", "RotationalSpringConstant",
+            "Torsional stiffness of the shaft gear 2 - actuating element (link 2-3); must be > 0"),
+    "b01": ("N.m.s/rad", "RotationalDampingConstant",
+            "Viscous damping of the shaft rotor - gear 1 (link 0-1); must be >= 0"),
+    "b12": ("N.s/m", "TranslationalDampingConstant",
+            "Viscous mesh damping of the gear pair 1-2 along the line of action; must be >= 0"),
+    "b23": ("N.m.s/rad", "RotationalDampingConstant",
+            "Viscous damping of the shaft gear 2 - actuating element (link 2-3); must be >= 0"),
+    "rb1": ("m", "Length", "Base-circle radius of gear 1 (driving); gear ratio i12 = rb2/rb1; must be > 0"),
+    "rb2": ("m", "Length", "Base-circle radius of gear 2 (driven); gear ratio i12 = rb2/rb1; must be > 0"),
+}
+#: the twelve train parameters, start values the paper's (presets.PAPER_PHYSICAL); ``min`` 0 for
+#: the dampings, the smallest positive double for the others (which must be > 0)
+TRAIN_PARAMETERS = tuple(
+    Var(k, "parameter", *_TRAIN_META[k], PAPER_PHYSICAL[k], 0.0 if k in FOUR_MASS_DAMPING_KEYS else TINY)
+    for k in FOUR_MASS_KEYS)
+TRAIN_NAMES = FOUR_MASS_KEYS
 
 
 def _deformation_starts():
@@ -163,33 +132,33 @@ _ERRORS = (
 
 # --------------------------------------------------------------------------- models
 class _FreeDeformationSystem:
-    """The free chain (eq 11) in the coordinates ``(phi0, theta1..3)``, ``theta_s = phi_s - phi0``.
+    """The free chain of eq 11, ``M phi'' + B phi' + K phi = F u`` (:class:`~torsionchain.chain.FreeSystem`),
+    in the coordinates ``y = (phi0, theta1..N)``, ``theta_s = phi_s - phi0``: ``phi = T y`` with
+    ``T = [[1, 0], [1, I]]``.
 
-    With ``eps0 = phi0'' = (M0 + c1 theta1 + b1 theta1')/J0`` the deformations obey the fixed-end
-    equations (eq 13), so ``A`` is assembled from the core's fixed-end matrices; the rotor angle and
-    speed enter nothing (exact zero columns), so rounding in a large ``phi0`` never leaks into theta.
+    The first-order matrices are ``T^-1 A T`` and ``T^-1 B``, written out from the structure so
+    that nothing is rounded that need not be: ``K T`` and ``B T`` have an exactly zero first column
+    (the rigid-body mode ``K 1 = B 1 = 0`` of a free chain), so ``phi0`` and ``w0`` enter nothing and
+    rounding in a large ``phi0`` never leaks into theta; ``T^-1`` subtracts the rotor's row from the
+    others (``theta_s'' = phi_s'' - phi0''``).
     """
 
     def __init__(self, chain: Chain):
-        fx = chain.fixed_end()
-        n = fx.n_dof
-        J0, c1, b1 = chain.J[0], chain.c[0], chain.b[0]
-        minv = 1.0 / np.diag(fx.M)
-        e1 = np.zeros(n)
-        e1[0] = 1.0
-        N = n + 1
+        free = chain.free()
+        N = chain.n_bodies
+        minv = 1.0 / np.diag(free.M)
+        # y'' = T^-1 M^-1 (-K T y - B T y' + F u); K T = [0 | K[:, 1:]], B T = [0 | B[:, 1:]]
+        Kd, Bd = minv[:, None] * free.K[:, 1:], minv[:, None] * free.B[:, 1:]
+        Fd = minv[:, None] * free.F
         A = np.zeros((2 * N, 2 * N))
         A[:N, N:] = np.eye(N)
-        # rotor: w0' = (c1 theta1 + b1 theta1' + M0)/J0
-        A[N, 1:N] = c1 / J0 * e1
-        A[N, N + 1:] = b1 / J0 * e1
-        # deformations: theta'' = M^-1(-K theta - B theta' + e_N M3) - 1 * w0'
-        A[N + 1:, 1:N] = -minv[:, None] * fx.K - np.outer(np.ones(n), c1 / J0 * e1)
-        A[N + 1:, N + 1:] = -minv[:, None] * fx.B - np.outer(np.ones(n), b1 / J0 * e1)
-        Bu = np.zeros((2 * N, 2))
-        Bu[N, 0] = 1.0 / J0
-        Bu[N + 1:, 0] = -1.0 / J0
-        Bu[N + 1:, 1] = minv * fx.F[:, 1]
+        A[N, 1:N] = -Kd[0]
+        A[N, N + 1:] = -Bd[0]
+        A[N + 1:, 1:N] = -Kd[1:] + Kd[0]
+        A[N + 1:, N + 1:] = -Bd[1:] + Bd[0]
+        Bu = np.zeros((2 * N, free.F.shape[1]))
+        Bu[N] = Fd[0]
+        Bu[N + 1:] = Fd[1:] - Fd[0]
         self.A, self.Bu = A, Bu
         self.n_dof = N
 
@@ -332,19 +301,22 @@ class _Model(ModelBase):
 
     # ------------------------------------------------------------------ to implement
     @staticmethod
+    @abstractmethod
     def _system(chain):
-        raise NotImplementedError
+        """The first-order system the stepper steps (``state_space() -> (A, Bu)``)."""
 
     @classmethod
+    @abstractmethod
     def _initial_state(cls, values):
-        raise NotImplementedError
+        """The state vector at the start time from the ``*_start`` parameters."""
 
+    @abstractmethod
     def _input_vector(self):
-        raise NotImplementedError
+        """The held input vector ``u`` of the system (generalized torques on the motor axis)."""
 
+    @abstractmethod
     def _outputs(self, chain, x, u) -> dict:
         """``{name: value}`` of every output from the state ``x`` and the inputs ``u`` (OUTPUT_INPUTS)."""
-        raise NotImplementedError
 
     def summary(self) -> str:
         ch = self._chain
@@ -489,6 +461,6 @@ def dependencies(model_cls, seed: int = 20200117):
             base[v.name] = (v.start if v.start else 1.0) * float(rng.uniform(0.5, 2.0))
         else:
             base[v.name] = float(rng.uniform(0.1, 1.0)) * (1 if rng.random() < 0.5 else -1)
-    for k in ("b01", "b12", "b23"):     # damping enters the link loads; make it nonzero
+    for k in FOUR_MASS_DAMPING_KEYS:    # damping enters the link loads; make it nonzero
         base[k] = float(rng.uniform(0.5, 2.0)) * {"b01": 10.0, "b12": 1e4, "b23": 50.0}[k]
     return probe_dependencies(model_cls, base, rng_state)

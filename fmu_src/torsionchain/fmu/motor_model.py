@@ -17,49 +17,17 @@ held inputs (see :mod:`torsionchain.motor`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from abc import abstractmethod
 
 import numpy as np
 
 from ..motor import (PROFILES, DCServoMotor, DCServoParams, InductionMotor, InductionParams)
 from ..params import check_finite
-from .lifecycle import RUNTIME_ID, TINY, ModelBase, StateError, probe_dependencies
-from .model import UNITS
+from .lifecycle import RUNTIME_ID, ModelBase, StateError, probe_dependencies
+from .variables import TINY, Var
 
-__all__ = ["MVar", "MOTOR_UNITS", "MotorStateError", "DCServoModel", "InductionModel", "MOTOR_MODELS",
+__all__ = ["MotorStateError", "DCServoModel", "InductionModel", "MOTOR_MODELS",
            "RUNTIME_ID", "motor_dependencies", "TINY"]
-
-#: unit name -> (SI base-unit exponents, ((display unit, factor), ...)); the mechanical units are
-#: the gear-train FMUs' own
-MOTOR_UNITS = {
-    **{u: UNITS[u] for u in ("rad", "rad/s", "rad/s2", "N.m")},
-    "s": ({"s": 1}, (("ms", 1000.0),)),
-    "A": ({"A": 1}, ()),
-    "V": ({"kg": 1, "m": 2, "s": -3, "A": -1}, ()),
-    "Ohm": ({"kg": 1, "m": 2, "s": -3, "A": -2}, ()),
-    "H": ({"kg": 1, "m": 2, "s": -2, "A": -2}, (("mH", 1000.0),)),
-    "N.m/A": ({"kg": 1, "m": 2, "s": -2, "A": -1}, ()),
-    "V.s/rad": ({"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}, ()),
-    "V/rad": ({"kg": 1, "m": 2, "s": -3, "A": -1, "rad": -1}, ()),
-    "1": ({}, (("%", 100.0),)),
-}
-
-
-@dataclass(frozen=True)
-class MVar:
-    """One motor-FMU variable (Real unless ``type == "Integer"``)."""
-
-    name: str
-    causality: str            # "parameter" | "input" | "output"
-    unit: str | None
-    quantity: str | None
-    description: str
-    start: float | None = None
-    min: float | None = None
-    max: float | None = None
-    display_unit: str | None = None
-    type: str = "Real"
-
 
 class MotorStateError(StateError):
     """A serialized or restored FMU state that does not belong to this model (the slave glue
@@ -68,77 +36,77 @@ class MotorStateError(StateError):
 
 # --------------------------------------------------------------------------- variables
 _D = DCServoParams()
-_W0 = MVar("w0", "input", "rad/s", "AngularVelocity",
+_W0 = Var("w0", "input", "rad/s", "AngularVelocity",
            "Measured rotor speed w0 (motor axis), from the drive train; held constant over each "
            "communication step", 0.0, display_unit="rev/min")
 
 DC_PARAMETERS = (
-    MVar("R", "parameter", "Ohm", "Resistance", "Armature resistance; must be > 0", _D.R, TINY),
-    MVar("L", "parameter", "H", "Inductance", "Armature inductance; must be > 0", _D.L, TINY),
-    MVar("kt", "parameter", "N.m/A", "TorqueConstant",
+    Var("R", "parameter", "Ohm", "Resistance", "Armature resistance; must be > 0", _D.R, TINY),
+    Var("L", "parameter", "H", "Inductance", "Armature inductance; must be > 0", _D.L, TINY),
+    Var("kt", "parameter", "N.m/A", "TorqueConstant",
          "Torque constant kt = back-EMF constant ke (N.m/A = V.s/rad); M0 = kt i, back EMF kt w0; "
          "must be > 0", _D.kt, TINY),
-    MVar("Kp", "parameter", "V.s/rad", None,
+    Var("Kp", "parameter", "V.s/rad", None,
          "Proportional gain of the PI speed controller, v = Kp (w_set - w0) + Ki z; must be >= 0",
          _D.Kp, 0.0),
-    MVar("Ki", "parameter", "V/rad", None,
+    Var("Ki", "parameter", "V/rad", None,
          "Integral gain of the PI speed controller (z = integral of the speed error, rad); "
          "must be >= 0", _D.Ki, 0.0),
-    MVar("U_max", "parameter", "V", "Voltage",
+    Var("U_max", "parameter", "V", "Voltage",
          "Voltage limit |u| <= U_max with anti-windup (integrator frozen while the demand exceeds "
          "the limit); 0 = no limit; must be >= 0", 0.0, 0.0),
-    MVar("profile", "parameter", None, None,
+    Var("profile", "parameter", None, None,
          "Reference speed profile: 0 = trapezoid (eps0, tp, tT), 1 = constant (w_const), "
          "2 = the input w_ref", 0.0, 0.0, 2.0, type="Integer"),
-    MVar("eps0", "parameter", "rad/s2", "AngularAcceleration",
+    Var("eps0", "parameter", "rad/s2", "AngularAcceleration",
          "Trapezoid: acceleration of the run-up 0..tp (the speed then ramps down to 0 at tT)",
          _D.eps0),
-    MVar("tp", "parameter", "s", "Time", "Trapezoid: end of the run-up; must be > 0", _D.tp, TINY),
-    MVar("tT", "parameter", "s", "Time", "Trapezoid: end of the braking (speed 0); must be > tp",
+    Var("tp", "parameter", "s", "Time", "Trapezoid: end of the run-up; must be > 0", _D.tp, TINY),
+    Var("tT", "parameter", "s", "Time", "Trapezoid: end of the braking (speed 0); must be > tp",
          _D.tT, TINY),
-    MVar("w_const", "parameter", "rad/s", "AngularVelocity", "Constant profile: the reference speed",
+    Var("w_const", "parameter", "rad/s", "AngularVelocity", "Constant profile: the reference speed",
          0.0, display_unit="rev/min"),
-    MVar("i_start", "parameter", "A", "ElectricCurrent", "Initial armature current", 0.0),
-    MVar("z_start", "parameter", "rad", "Angle", "Initial value of the PI integrator state z", 0.0),
+    Var("i_start", "parameter", "A", "ElectricCurrent", "Initial armature current", 0.0),
+    Var("z_start", "parameter", "rad", "Angle", "Initial value of the PI integrator state z", 0.0),
 )
 
 DC_INPUTS = (
     _W0,
-    MVar("w_ref", "input", "rad/s", "AngularVelocity",
+    Var("w_ref", "input", "rad/s", "AngularVelocity",
          "Reference speed, used when profile = 2 (held constant over each communication step)", 0.0,
          display_unit="rev/min"),
 )
 
 DC_OUTPUTS = (
-    MVar("M0", "output", "N.m", "Torque",
+    Var("M0", "output", "N.m", "Torque",
          "Drive torque on the rotor, M0 = kt i (positive along positive q0)"),
-    MVar("i", "output", "A", "ElectricCurrent", "Armature current"),
-    MVar("u", "output", "V", "Voltage",
+    Var("i", "output", "A", "ElectricCurrent", "Armature current"),
+    Var("u", "output", "V", "Voltage",
          "Terminal voltage from the PI controller (limited to +-U_max when U_max > 0)"),
-    MVar("w_set", "output", "rad/s", "AngularVelocity", "Reference speed in use", display_unit="rev/min"),
-    MVar("e", "output", "rad/s", "AngularVelocity", "Speed error w_set - w0"),
+    Var("w_set", "output", "rad/s", "AngularVelocity", "Reference speed in use", display_unit="rev/min"),
+    Var("e", "output", "rad/s", "AngularVelocity", "Speed error w_set - w0"),
 )
 
 _IM = InductionParams()
 IM_PARAMETERS = (
-    MVar("M_k", "parameter", "N.m", "Torque", "Breakdown (pull-out) torque of the Kloss curve; "
+    Var("M_k", "parameter", "N.m", "Torque", "Breakdown (pull-out) torque of the Kloss curve; "
          "must be > 0", _IM.M_k, TINY),
-    MVar("s_k", "parameter", "1", None, "Breakdown slip of the Kloss curve; must be in (0, 1)",
+    Var("s_k", "parameter", "1", None, "Breakdown slip of the Kloss curve; must be in (0, 1)",
          _IM.s_k, TINY, 1.0),
-    MVar("w_sync", "parameter", "rad/s", "AngularVelocity",
+    Var("w_sync", "parameter", "rad/s", "AngularVelocity",
          "Synchronous speed in the motor axis (2 pi f / pole pairs); must be > 0", _IM.w_sync, TINY,
          display_unit="rev/min"),
-    MVar("T_e", "parameter", "s", "Time",
+    Var("T_e", "parameter", "s", "Time",
          "Electromagnetic time constant, T_e dM/dt + M = M_st(w0); must be > 0", _IM.T_e, TINY),
-    MVar("M_start", "parameter", "N.m", "Torque", "Initial torque M at the start time", 0.0),
+    Var("M_start", "parameter", "N.m", "Torque", "Initial torque M at the start time", 0.0),
 )
 IM_INPUTS = (_W0,)
 IM_OUTPUTS = (
-    MVar("M0", "output", "N.m", "Torque",
+    Var("M0", "output", "N.m", "Torque",
          "Drive torque on the rotor (the lagged Kloss torque M; positive along positive q0)"),
-    MVar("s", "output", "1", None,
+    Var("s", "output", "1", None,
          "Slip s = (w_sync - w0)/w_sync (s < 0: generator region, braking torque)"),
-    MVar("M_st", "output", "N.m", "Torque",
+    Var("M_st", "output", "N.m", "Torque",
          "Static Kloss torque at the current speed, 2 M_k/(s/s_k + s_k/s) (0 at s = 0)"),
 )
 
@@ -200,8 +168,9 @@ class _MotorModel(ModelBase):
 
     # ------------------------------------------------------------------ to implement
     @classmethod
+    @abstractmethod
     def _make_motor(cls, values):
-        raise NotImplementedError
+        """The :mod:`torsionchain.motor` motor of the parameters ``values``.  Raises ParameterError."""
 
     def summary(self) -> str:
         if self._motor is None:

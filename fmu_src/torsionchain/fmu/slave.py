@@ -1,4 +1,14 @@
-"""pythonfmu ``Fmi2Slave`` classes of the two FMUs (bundled into each FMU).
+"""The one pythonfmu ``Fmi2Slave`` glue of every torsionchain FMU (bundled into each FMU).
+
+:class:`TorsionchainSlave` drives a runtime model (:mod:`torsionchain.fmu.model`,
+:mod:`torsionchain.fmu.motor_model`; a :class:`~torsionchain.fmu.lifecycle.ModelBase`) named by
+its ``MODEL`` class variable; the FMU's metadata (description, log categories, the whole
+modelDescription.xml) comes from the table :data:`torsionchain.fmu.description.MODELS`.
+The four bases (``GearTrainTorqueBase``, ``GearTrainFixedEndBase``, ``DCServoMotorBase``,
+``InductionMotorBase``) only plug a model in; the entry module of each FMU derives its class
+from one.  Real and Integer variables are typed: Real access to an Integer (the DC servo's
+``profile``) and Integer access to a Real are refused with fmi2Fatal and a message naming
+the value reference.
 
 How pythonfmu 0.7.0 turns Python into FMI status codes (read from its C++
 wrapper, ``PySlaveInstance.cpp`` / ``fmi2.cpp``):
@@ -32,16 +42,20 @@ printf format.
 from __future__ import annotations
 
 import weakref
+from typing import ClassVar
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from .. import __version__
 from ..params import ParameterError
-from .description import model_description
-from .model import RUNTIME_ID, FixedEndModel, StateError, TorqueModel
+from .description import AUTHOR, LICENSE, MODELS, log_categories, model_description
+from .lifecycle import RUNTIME_ID, ModelBase, StateError
+from .model import FixedEndModel, TorqueModel
+from .motor_model import DCServoModel, InductionModel
 
-__all__ = ["GearTrainTorqueBase", "GearTrainFixedEndBase", "FMUError"]
+__all__ = ["TorsionchainSlave", "GearTrainTorqueBase", "GearTrainFixedEndBase", "DCServoMotorBase",
+           "InductionMotorBase", "SLAVE_BASES", "FMUError"]
 
 #: objects pythonfmu 0.7.0 releases once too often after an exception; kept alive on purpose
 _PINNED: list = []
@@ -59,23 +73,27 @@ def _escape(msg: str) -> str:
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
+_INITIAL = {"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated}
 
 
-class _GearTrainSlave(Fmi2Slave):
-    """Common FMI glue around a :mod:`torsionchain.fmu.model` model."""
+class TorsionchainSlave(Fmi2Slave):
+    """The FMI glue around one runtime model; a subclass sets :attr:`MODEL` and :attr:`NAME`."""
 
-    MODEL = None
-    author = "torsionchain"
-    license = "MIT"
-    version = __version__
-    log_categories = {
-        "logStatusWarning": "Log messages with fmi2Warning status.",
-        "logStatusDiscard": "Log messages with fmi2Discard status.",
-        "logStatusError": "Log messages with fmi2Error status (also the reason of a discarded step).",
-        "logStatusFatal": "Log messages with fmi2Fatal status.",
-        "logInfo": "Informational messages: reduced chain at initialization, runtime package in use.",
-        "logAll": "Log all messages.",
-    }
+    #: the runtime model class (a :class:`~torsionchain.fmu.lifecycle.ModelBase`)
+    MODEL: ClassVar[type[ModelBase]]
+    #: the model's key in :data:`torsionchain.fmu.description.MODELS`
+    NAME: ClassVar[str]
+    author: ClassVar[str] = AUTHOR
+    license: ClassVar[str] = LICENSE
+    version: ClassVar[str] = __version__
+    description: ClassVar[str]
+    log_categories: ClassVar[dict]
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "NAME" in cls.__dict__:          # a base plugging a model in: its metadata from the table
+            cls.description = MODELS[cls.NAME].description
+            cls.log_categories = log_categories(cls.NAME)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -84,17 +102,19 @@ class _GearTrainSlave(Fmi2Slave):
         for v in self.model.variables():
             self._register(v)
         self._names = {vr: var.name for vr, var in self.vars.items()}
+        self._types = {v.name: v.type for v in self.model.variables()}
         _LIVE.add(self)
 
     def _register(self, v):
         name = v.name
         getter = lambda: self.model.get(name)  # noqa: E731
         setter = lambda value: self._set(name, value)  # noqa: E731
-        var = Real(name, causality=_CAUSALITY[v.causality],
-                   variability=(Fmi2Variability.fixed if v.causality == "parameter"
-                                else Fmi2Variability.continuous),
-                   initial={"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated}.get(v.causality),
-                   description=v.description, getter=getter, setter=setter)
+        kind = Integer if v.type == "Integer" else Real
+        variability = (Fmi2Variability.fixed if v.causality == "parameter" else
+                       Fmi2Variability.discrete if v.type == "Integer" else Fmi2Variability.continuous)
+        var = kind(name, causality=_CAUSALITY[v.causality], variability=variability,
+                   initial=_INITIAL.get(v.causality), description=v.description, getter=getter,
+                   setter=setter)
         self.register_variable(var, nested=False)
 
     # ------------------------------------------------------------------ logging / failing
@@ -160,6 +180,7 @@ class _GearTrainSlave(Fmi2Slave):
         except Exception as e:  # noqa: BLE001
             self._fatal(f"fmi2Terminate failed: {e!r}")
 
+    # ------------------------------------------------------------------ variable access
     def _lookup(self, vrs, what):
         try:
             return [self._names[int(vr)] for vr in vrs]
@@ -167,37 +188,54 @@ class _GearTrainSlave(Fmi2Slave):
             bad = [vr for vr in vrs if not isinstance(vr, int) or vr not in self._names]
             self._fatal(f"{what}: invalid value reference(s) {bad} (valid: 0..{len(self._names) - 1})")
 
-    def get_real(self, vrs):
-        names = self._lookup(vrs, "fmi2GetReal")
-        try:
-            return [float(self.model.get(n)) for n in names]
-        except Exception as e:  # noqa: BLE001
-            self._fatal(f"fmi2GetReal failed: {e!r}")
+    def _typed(self, vrs, what, want):
+        """The names of ``vrs``, refused (fmi2Fatal) unless all are of type ``want``."""
+        if len(vrs) and want not in self._types.values():
+            self._fatal(f"{what}: this FMU has only Real variables (value references {list(vrs)})")
+        names = self._lookup(vrs, what)
+        wrong = [(vr, n) for vr, n in zip(vrs, names) if self._types[n] != want]
+        if wrong:
+            self._fatal(f"{what}: value reference(s) {[vr for vr, _ in wrong]} "
+                        f"({', '.join(n for _, n in wrong)}) are not of type {want}")
+        return names
 
-    def set_real(self, vrs, values):
-        names = self._lookup(vrs, "fmi2SetReal")
+    def _get(self, vrs, what, want, cast):
+        names = self._typed(vrs, what, want)
+        try:
+            return [cast(self.model.get(n)) for n in names]
+        except Exception as e:  # noqa: BLE001
+            self._fatal(f"{what} failed: {e!r}")
+
+    def _put(self, vrs, values, what, want, cast):
+        names = self._typed(vrs, what, want)
         try:
             for n, v in zip(names, values):
-                self._set(n, v)
+                self._set(n, cast(v))
         except Exception as e:  # noqa: BLE001
-            self._fatal(f"fmi2SetReal failed: {e!r}")
+            self._fatal(f"{what} failed: {e!r}")
+
+    def get_real(self, vrs):
+        return self._get(vrs, "fmi2GetReal", "Real", float)
+
+    def set_real(self, vrs, values):
+        self._put(vrs, values, "fmi2SetReal", "Real", lambda v: v)
+
+    def get_integer(self, vrs):
+        return self._get(vrs, "fmi2GetInteger", "Integer", int)
+
+    def set_integer(self, vrs, values):
+        self._put(vrs, values, "fmi2SetInteger", "Integer", int)
 
     def _no_such(self, vrs, what):
         if len(vrs):
             self._fatal(f"{what}: this FMU has only Real variables (value references {list(vrs)})")
         return []
 
-    def get_integer(self, vrs):
-        return self._no_such(vrs, "fmi2GetInteger")
-
     def get_boolean(self, vrs):
         return self._no_such(vrs, "fmi2GetBoolean")
 
     def get_string(self, vrs):
         return self._no_such(vrs, "fmi2GetString")
-
-    def set_integer(self, vrs, values):
-        self._no_such(vrs, "fmi2SetInteger")
 
     def set_boolean(self, vrs, values):
         self._no_such(vrs, "fmi2SetBoolean")
@@ -249,7 +287,7 @@ class _GearTrainSlave(Fmi2Slave):
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options=None):
         """The complete modelDescription.xml (the builder calls this; see :mod:`.description`)."""
-        return model_description(self)
+        return model_description(self.modelName)
 
 
 def _pin_entry_module(cls):
@@ -269,19 +307,20 @@ def _runtime_location() -> str:
     return str(getattr(pkg, "__file__", "?"))
 
 
-class GearTrainTorqueBase(_GearTrainSlave):
-    """Free geared drive, torque-driven (eq 11)."""
+def _plug(name: str, model: type, doc: str) -> type:
+    """The slave base of the FMU ``name``: :class:`TorsionchainSlave` with ``model`` plugged in."""
+    return type(f"{name}Base", (TorsionchainSlave,),
+                {"MODEL": model, "NAME": name, "__doc__": doc, "__module__": __name__,
+                 "__qualname__": f"{name}Base"})
 
-    MODEL = TorqueModel
-    description = ("Geared drive with elastic links (Semenov & Semenova), free chain (eq 11): rotor, "
-                   "gear pair, actuating element; torque-driven (M0, Mc); exact zero-order-hold steps")
 
+GearTrainTorqueBase = _plug("GearTrainTorque", TorqueModel, "Free geared drive, torque-driven (eq 11).")
+GearTrainFixedEndBase = _plug("GearTrainFixedEnd", FixedEndModel,
+                              "Geared drive with prescribed rotor motion (eq 13).")
+DCServoMotorBase = _plug("DCServoMotor", DCServoModel, "PI speed-controlled DC servo motor.")
+InductionMotorBase = _plug("InductionMotor", InductionModel,
+                           "Induction motor: Kloss characteristic with an electromagnetic lag.")
 
-class GearTrainFixedEndBase(_GearTrainSlave):
-    """Geared drive with prescribed rotor motion (eq 13)."""
-
-    MODEL = FixedEndModel
-    description = ("Geared drive with elastic links (Semenov & Semenova), chain with fixed left end "
-                   "(eq 13): prescribed rotor motion (phi0, w0, eps0) and drag Mc in, deformations "
-                   "and drive torque M0 out; exact zero-order-hold steps")
-
+#: model name -> the slave base its entry class derives from
+SLAVE_BASES = {b.NAME: b for b in (GearTrainTorqueBase, GearTrainFixedEndBase, DCServoMotorBase,
+                                   InductionMotorBase)}

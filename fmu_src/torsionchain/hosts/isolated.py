@@ -10,7 +10,8 @@ through :func:`run_isolated`:
   ``python -m torsionchain.hosts.isolated MODULE:FUNCTION SPEC RESULT`` there (own session,
   ``TMPDIR`` and working directory = that folder, this package first on ``PYTHONPATH``) and
   waits up to ``timeout`` seconds; on a timeout, a signal or when it returns, the child's
-  whole process group is killed;
+  whole process group is killed (SIGTERM/SIGHUP to the parent: the children's groups are
+  killed, then the parent ends by that signal, :class:`children_end_on_signals`);
 * the child calls ``FUNCTION(spec, workdir)``, which returns a
   :class:`~torsionchain.timeresp.TimeResponse` or a JSON-able dict, writes it atomically
   and ends with ``os._exit`` after flushing (status 0; 1 with the traceback on stderr if the
@@ -27,6 +28,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time as _time
 from pathlib import Path
 from typing import Mapping
@@ -35,7 +37,7 @@ import numpy as np
 
 from ..timeresp import TimeResponse
 
-__all__ = ["IsolatedError", "run_isolated", "child_exit", "package_env", "safe_tempdir"]
+__all__ = ["IsolatedError", "run_isolated", "child_exit", "package_env", "safe_tempdir", "children_end_on_signals"]
 
 #: the folder that holds the ``torsionchain`` package (put first on the child's PYTHONPATH)
 PACKAGE_PARENT = str(Path(__file__).resolve().parents[2])
@@ -91,6 +93,78 @@ def _kill_group(pid: int) -> None:
         pass
 
 
+class _Terminated(BaseException):
+    """Raised by the SIGTERM/SIGHUP handler of :class:`children_end_on_signals` (not an ``Exception``)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+#: process groups of the children running now (any thread), killed on SIGTERM/SIGHUP
+_LIVE: set = set()
+_LIVE_LOCK = threading.Lock()
+
+
+def _kill_live() -> None:
+    with _LIVE_LOCK:
+        groups = list(_LIVE)
+    for pid in groups:
+        _kill_group(pid)
+
+
+class children_end_on_signals:  # noqa: N801 (used as a context manager, like contextlib's)
+    """While inside (main thread only): SIGTERM and SIGHUP end the children, then us.
+
+    The children of :func:`run_isolated` live in their own sessions, so a signal to our
+    process group or to us alone never reaches them.  Inside this block the handler kills
+    every running child's process group (also those started by other threads) and raises;
+    on leaving, the previous handlers are restored and the signal is delivered again
+    (:func:`_redeliver`), so the process ends as it would have without us (by the signal:
+    a shell sees status 128 + signal number) or the caller's own handler runs.  If that
+    handler returns, :class:`IsolatedError` is raised.  Off the main thread (where
+    handlers cannot be installed) nothing is installed.  :func:`run_isolated` uses it;
+    wrap a pool of threads that call :func:`run_isolated` in it as well.
+    """
+
+    SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+    def __init__(self):
+        self.previous: dict = {}
+
+    @staticmethod
+    def _handler(signum, frame):
+        _kill_live()
+        raise _Terminated(signum)
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self.previous[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        for sig, old in self.previous.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+        if exc_type is _Terminated:
+            _kill_live()
+            _redeliver(exc.signum)
+            raise IsolatedError(f"interrupted by signal {signal.Signals(exc.signum).name}") from None
+        return False
+
+
+def _redeliver(signum: int) -> None:
+    """Deliver ``signum`` again to this process, under the handler now installed.
+
+    With the default action the process ends by the signal; where the handler ignores it or
+    returns, this returns.
+    """
+    os.kill(os.getpid(), signum)
+    if signal.getsignal(signum) == signal.SIG_DFL:      # delivered to another thread: wait for it
+        _time.sleep(1.0)
+        os._exit(128 + signum)
+
+
 def run_isolated(target: str, spec: Mapping, *, timeout: float = 600.0, env: Mapping[str, str] | None = None,
                  prefix: str = "tc-run-", files: Mapping[str, bytes] | None = None):
     """Run ``target`` (``"package.module:function"``) on ``spec`` in a fresh process.
@@ -115,7 +189,15 @@ def run_isolated(target: str, spec: Mapping, *, timeout: float = 600.0, env: Map
     TimeResponse or dict
         What the function returned; ``info`` (for a response) or the dict gets ``wall_s``,
         ``stdout`` and ``stderr`` of the child.
+
+    A SIGTERM or SIGHUP while the child runs (called in the main thread) kills the child's
+    process group, then ends this process by the same signal (:class:`children_end_on_signals`).
     """
+    with children_end_on_signals():
+        return _run(target, spec, timeout, env, prefix, files)
+
+
+def _run(target: str, spec: Mapping, timeout: float, env, prefix: str, files):
     with safe_tempdir(prefix) as tmp:
         spec_file, result_file = Path(tmp) / "spec.json", Path(tmp) / "result.npz"
         spec_file.write_text(json.dumps(dict(spec)))
@@ -125,6 +207,8 @@ def run_isolated(target: str, spec: Mapping, *, timeout: float = 600.0, env: Map
         t0 = _time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=package_env(tmp, env), cwd=tmp, start_new_session=True)
+        with _LIVE_LOCK:
+            _LIVE.add(proc.pid)
         try:
             out, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -135,6 +219,9 @@ def run_isolated(target: str, spec: Mapping, *, timeout: float = 600.0, env: Map
             _kill_group(proc.pid)      # grandchildren (Ecos proxies), if any; a signal to us lands here too
             if proc.poll() is None:
                 proc.kill()
+                proc.wait()
+            with _LIVE_LOCK:
+                _LIVE.discard(proc.pid)
         wall = _time.perf_counter() - t0
         if proc.returncode != 0 or not result_file.exists():
             raise IsolatedError(f"{target}: exit {proc.returncode}\n--- stderr ---\n{err[-6000:]}",

@@ -1,0 +1,195 @@
+"""The coupled system as an SSP 1.0 archive: ``SystemStructure.ssd`` + the two FMUs.
+
+The SSD is valid against the SSP 1.0 schema (tests/test_cosim.py validates it with the
+schema fmpy ships) and carries what the common SSP tools need to run it as it is:
+
+* Ecos and libcosim (see :mod:`torsionchain.cosim` for their quirks): the
+  ``ssd:``/``ssc:``/``ssv:`` prefixes spelled out, every connection end a declared
+  ``ssd:Connector``, one parameter set per component named
+  :data:`~torsionchain.cosim.system.SSP_PARAMETER_SET` with the values inline;
+* OMSimulator: its ``org.openmodelica`` annotations -- ``oms:SimulationInformation`` with an
+  ``oms:FixedStepMaster`` of the run's step on the system (its command-line tool refuses a
+  system without it), and the result file on the ``ssd:DefaultExperiment``;
+* libcosim's command-line tools: the ``com.opensimulationplatform`` annotation
+  ``osp:Algorithm/osp:FixedStepAlgorithm baseStepSize`` on the default experiment;
+* every unit named by a connector or a parameter defined in ``ssd:Units`` (SI base
+  exponents; SSP 1.0 requires the references to resolve).
+
+:func:`write_ssp_archive` writes the archive for another tool (``torsionchain cosim
+--write-ssp DIR``); :func:`write_ssp` is the same with the choice of Ecos proxy sources.
+"""
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from .system import GEAR_FMU, SSP_PARAMETER_SET, CoupledSystem, _motor_fmu_model, read_fmus
+
+__all__ = ["ssd_text", "ssp_bytes", "write_ssp", "write_ssp_archive", "UNITS", "OMS_NS", "OSP_NS"]
+
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+#: SI base exponents (kg, m, s, A, rad) of every unit the FMUs' connectors and parameters use
+UNITS = {"1": {}, "s": {"s": 1}, "m": {"m": 1}, "rad": {"rad": 1}, "A": {"A": 1},
+         "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2},
+         "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
+         "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
+         "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+         "kg.m2": {"kg": 1, "m": 2}, "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
+         "V": {"kg": 1, "m": 2, "s": -3, "A": -1}, "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+         "H": {"kg": 1, "m": 2, "s": -2, "A": -2}, "V/rad": {"kg": 1, "m": 2, "s": -3, "A": -1, "rad": -1},
+         "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}}
+
+
+def _units_xml(prefix: str, used, indent: str) -> str:
+    """``<{prefix}:Units>`` defining ``used`` (ssc:Unit with its ssc:BaseUnit exponents)."""
+    rows = []
+    for name in sorted(used):
+        if name not in UNITS:
+            raise ValueError(f"unit {name!r} has no SI definition in torsionchain.cosim.ssp.UNITS")
+        exps = "".join(f' {k}="{v}"' for k, v in UNITS[name].items())
+        rows.append(f'{indent}  <ssc:Unit name={quoteattr(name)}><ssc:BaseUnit{exps}/></ssc:Unit>')
+    return f"{indent}<{prefix}:Units>\n" + "\n".join(rows) + f"\n{indent}</{prefix}:Units>"
+
+
+def _ssv(name: str, value, unit: str | None = None) -> str:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return f'<ssv:Parameter name={quoteattr(name)}><ssv:Integer value="{value}"/></ssv:Parameter>'
+    u = f" unit={quoteattr(unit)}" if unit else ""
+    return f'<ssv:Parameter name={quoteattr(name)}><ssv:Real value="{float(value)!r}"{u}/></ssv:Parameter>'
+
+
+def _component(name: str, source: str, connectors, params, param_units) -> str:
+    conns = "\n".join(f'          <ssd:Connector name="{c}" kind="{k}"><ssc:Real unit="{u}"/></ssd:Connector>'
+                      for c, k, u in connectors)
+    ps = "\n".join(f"                  {p}" for p in params)
+    return f"""      <ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" source={quoteattr(source)}>
+        <ssd:Connectors>
+{conns}
+        </ssd:Connectors>
+        <ssd:ParameterBindings>
+          <ssd:ParameterBinding>
+            <ssd:ParameterValues>
+              <ssv:ParameterSet version="1.0" name="{SSP_PARAMETER_SET}">
+                <ssv:Parameters>
+{ps}
+                </ssv:Parameters>
+{_units_xml("ssv", param_units, " " * 16)}
+              </ssv:ParameterSet>
+            </ssd:ParameterValues>
+          </ssd:ParameterBinding>
+        </ssd:ParameterBindings>
+      </ssd:Component>"""
+
+
+def ssd_text(system: CoupledSystem, motor_source: str, gear_source: str) -> str:
+    """``SystemStructure.ssd`` (SSP 1.0) of the coupled system, parameter values inline."""
+    from ..fmu.model import TorqueModel  # noqa: PLC0415
+
+    munits = {v.name: v.unit for v in _motor_fmu_model(system.motor_type).variables()}
+    gunits = {v.name: v.unit for v in TorqueModel.variables()}
+    reals, ints = system.motor_fmu_values()
+    mu = {k: munits.get(k) for k in reals}
+    gu = {k: gunits.get(k) for k in system.gear} | {"Mc": "N.m"}
+    motor_params = [_ssv(k, v, mu[k]) for k, v in reals.items()] + [_ssv(k, v) for k, v in ints.items()]
+    gear_params = [_ssv(k, v, gu[k]) for k, v in system.gear.items()] + [_ssv("Mc", system.Mc, "N.m")]
+    mconn = [("w0", "input", "rad/s"), ("M0", "output", "N.m")]
+    gconn = [("M0", "input", "N.m"), ("Mc", "input", "N.m"), ("w0", "output", "rad/s")]
+    motor = _component("motor", motor_source, mconn, motor_params, {u for u in mu.values() if u})
+    gear = _component("gear", gear_source, gconn, gear_params, {u for u in gu.values() if u})
+    used = {u for u in (*mu.values(), *gu.values()) if u} | {u for *_, u in mconn + gconn}
+    h, T = repr(system.step), repr(system.stop_time)
+    result = f"MotorGearTrain_{system.motor_type}_res.mat"
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+    xmlns:oms="{OMS_NS}" xmlns:osp="{OSP_NS}"
+    name="MotorGearTrain" version="1.0" generationTool="torsionchain">
+  <ssd:System name="MotorGearTrain" description="{system.motor_type} driving the rotor of {GEAR_FMU}">
+    <ssd:Elements>
+{motor}
+{gear}
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="motor" startConnector="M0" endElement="gear" endConnector="M0"/>
+      <ssd:Connection startElement="gear" startConnector="w0" endElement="motor" endConnector="w0"/>
+    </ssd:Connections>
+    <ssd:Annotations>
+      <ssc:Annotation type="org.openmodelica">
+        <oms:Annotations>
+          <oms:SimulationInformation>
+            <oms:FixedStepMaster description="oms-ma" stepSize="{h}"/>
+          </oms:SimulationInformation>
+        </oms:Annotations>
+      </ssc:Annotation>
+    </ssd:Annotations>
+  </ssd:System>
+{_units_xml("ssd", used, "  ")}
+  <ssd:DefaultExperiment startTime="0.0" stopTime="{T}">
+    <ssd:Annotations>
+      <ssc:Annotation type="org.openmodelica">
+        <oms:Annotations>
+          <oms:SimulationInformation resultFile="{result}" loggingInterval="0.0" bufferSize="1"/>
+        </oms:Annotations>
+      </ssc:Annotation>
+      <ssc:Annotation type="com.opensimulationplatform">
+        <osp:Algorithm>
+          <osp:FixedStepAlgorithm baseStepSize="{h}"/>
+        </osp:Algorithm>
+      </ssc:Annotation>
+    </ssd:Annotations>
+  </ssd:DefaultExperiment>
+</ssd:SystemStructureDescription>
+"""
+
+
+def ssp_bytes(system: CoupledSystem, fmu_dir="build", proxy: bool = False, fmus: dict | None = None) -> bytes:
+    """The SSP archive (``SystemStructure.ssd`` + ``resources/<FMU>.fmu``) as bytes.
+
+    ``proxy``: component sources ``proxyfmu://localhost?file=resources/<FMU>.fmu`` (Ecos runs
+    each FMU in its own process) instead of ``resources/<FMU>.fmu``.  ``fmus``: the FMU files
+    as :func:`~torsionchain.cosim.system.read_fmus` gives them (read from ``fmu_dir`` if None;
+    a missing or broken FMU raises :class:`~torsionchain.params.ParameterError` naming it).
+    """
+    fmus = read_fmus(fmu_dir, system.motor_type) if fmus is None else fmus
+    rel = {k: f"resources/{path.name}" for k, (path, _) in fmus.items()}
+    src = {k: (f"proxyfmu://localhost?file={r}" if proxy else r) for k, r in rel.items()}
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd_text(system, src["motor"], src["gear"]))
+        for k, (_, data) in fmus.items():
+            z.writestr(rel[k], data)
+    return buf.getvalue()
+
+
+def write_ssp(path, system: CoupledSystem, fmu_dir="build", proxy: bool = False) -> Path:
+    """Write :func:`ssp_bytes` to ``path`` atomically; returns the path."""
+    from ..config import atomic_path  # noqa: PLC0415
+
+    data = ssp_bytes(system, fmu_dir, proxy)
+    with atomic_path(path) as tmp:
+        Path(tmp).write_bytes(data)
+    return Path(path)
+
+
+def write_ssp_archive(out, system: CoupledSystem, fmu_dir="build") -> Path:
+    """Write the complete SSP archive, FMUs included, for another SSP tool; returns its path.
+
+    ``out`` is a file name ending in ``.ssp``, or a folder (created if missing) that gets
+    ``MotorGearTrain_<motor_type>.ssp``.  The archive is :func:`ssp_bytes` with plain
+    ``resources/<FMU>.fmu`` sources: Ecos, libcosim and OMSimulator read it as it is, the
+    parameter values apply as the parameter set ``initialValues`` (the first and only set of
+    each component), the step and the stop time are in its annotations and default experiment.
+    """
+    out = Path(out)
+    if out.suffix.lower() != ".ssp":
+        if out.exists() and not out.is_dir():
+            from ..params import ParameterError  # noqa: PLC0415
+
+            raise ParameterError("ssp", str(out), "must be a folder or a file name ending in .ssp")
+        out.mkdir(parents=True, exist_ok=True)
+        out = out / f"MotorGearTrain_{system.motor_type}.ssp"
+    return write_ssp(out, system, fmu_dir, proxy=False)

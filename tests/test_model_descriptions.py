@@ -1,0 +1,91 @@
+"""The FMU interface is frozen: each built FMU's modelDescription.xml against a checked-in copy (issue #16).
+
+``tests/data/model_descriptions/<Model>.xml`` are the descriptions of the pythonfmu FMUs as
+built before the #12 redesign, with the attributes that change on every build or code change
+replaced by placeholders: ``guid``, ``generationDateAndTime`` and the runtime hash inside
+``generationTool``.  Everything else -- variable names, value references, causality,
+variability, units, start values, min/max, display units, descriptions, UnitDefinitions,
+LogCategories, ModelStructure, DefaultExperiment, the capability flags -- must agree element
+by element and attribute by attribute.  To change the interface on purpose, rebuild and copy
+the new description here (with the placeholders), and say so in the change.
+"""
+from __future__ import annotations
+
+import re
+import zipfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+DATA = Path(__file__).parent / "data" / "model_descriptions"
+MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
+#: attributes of fmiModelDescription that differ from build to build (not part of the interface)
+VOLATILE = ("guid", "generationDateAndTime")
+_RUNTIME = re.compile(r"\(runtime [0-9a-z]+\)")
+
+
+def _normalized_root_attrib(el: ET.Element) -> dict:
+    attrib = {k: v for k, v in el.attrib.items() if k not in VOLATILE}
+    if "generationTool" in attrib:
+        attrib["generationTool"] = _RUNTIME.sub("(runtime *)", attrib["generationTool"])
+    return attrib
+
+
+def assert_same_element(got: ET.Element, want: ET.Element, path: str = ""):
+    """Element by element: the same tag, attributes and children in the same order (no text)."""
+    here = f"{path}/{want.tag}"
+    if want.get("name") is not None:
+        here += f"[@name={want.get('name')!r}]"
+    elif want.get("index") is not None:
+        here += f"[@index={want.get('index')}]"
+    assert got.tag == want.tag, here
+    if want.tag == "fmiModelDescription":
+        g, w = _normalized_root_attrib(got), _normalized_root_attrib(want)
+        assert set(VOLATILE) <= set(got.attrib), f"{here}: {set(VOLATILE) - set(got.attrib)} missing"
+    else:
+        g, w = dict(got.attrib), dict(want.attrib)
+    for k in sorted(set(g) | set(w)):
+        assert g.get(k) == w.get(k), f"{here}@{k}: {g.get(k)!r} != {w.get(k)!r} (checked in)"
+    assert [c.tag for c in got] == [c.tag for c in want], f"{here}: children differ"
+    for gc, wc in zip(got, want):
+        assert_same_element(gc, wc, here)
+
+
+def _built(fmu_dir: Path, model: str) -> ET.Element:
+    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_built_fmu_has_the_checked_in_interface(fmu_dir, model):
+    assert_same_element(_built(fmu_dir, model), ET.parse(DATA / f"{model}.xml").getroot())
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_model_description_xml_is_the_built_text(fmu_dir, model):
+    """``model_description_xml`` (what the native FMUs copy) is the text in the built FMU, up to the
+    generation time (and, outside an FMU, the runtime hash in ``guid`` and ``generationTool``)."""
+    from torsionchain.fmu.description import model_description_xml
+
+    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as z:
+        built = z.read("modelDescription.xml").decode("utf-8")
+    digest = re.search(r"\(runtime ([0-9a-f]+)\)", built).group(1)
+    text = model_description_xml(model, runtime_id=digest)
+    time = re.compile(r' generationDateAndTime="[^"]*"')
+    assert time.sub("", text) == time.sub("", built)
+
+
+def test_the_comparison_catches_a_changed_interface():
+    """The checker itself: a changed value reference, unit or start value is reported."""
+    want = ET.parse(DATA / "GearTrainTorque.xml").getroot()
+    for attr, value in (("valueReference", "99"), ("unit", "deg"), ("start", "1.0")):
+        got = ET.parse(DATA / "GearTrainTorque.xml").getroot()
+        var = got.find("ModelVariables/ScalarVariable[@name='M0']")
+        (var if attr == "valueReference" else var[0]).set(attr, value)
+        with pytest.raises(AssertionError, match=attr):
+            assert_same_element(got, want)
+    got = ET.parse(DATA / "GearTrainTorque.xml").getroot()
+    got.set("guid", "{other}")
+    got.set("generationTool", _RUNTIME.sub("(runtime 123456789abc)", got.get("generationTool")))
+    assert_same_element(got, want)          # volatile attributes are ignored
