@@ -1,4 +1,4 @@
-"""Tests of torsionchain.design (issue 8: motion design without residual vibration).
+"""Tests of torsionchain.motion (issue 8: motion design without residual vibration).
 
 Independent references:
 * the core's closed form (``response.transient_error``) and exact steppers (``response.duhamel``,
@@ -22,7 +22,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 from hypothesis import given, settings, strategies as st
 
-from torsionchain import design as D
+import torsionchain.motion as D
+from torsionchain.motion import verify as motion_verify
 from torsionchain.cli import main as cli_main
 from torsionchain.modal import modal_analysis
 from torsionchain.presets import PAPER_PHYSICAL, preset_chain
@@ -30,6 +31,15 @@ from torsionchain.response import duhamel, transient_error
 from torsionchain.stepper import simulate
 
 TWO_PI = 2 * math.pi
+
+# Regression values: read from the code's own output (paper chain, move 90 rad, 30 rad/s, 10 rad/s^2,
+# n1 = 1/s) when the design module was written, not derived independently.  They guard against
+# unnoticed changes of the ranking; the independent checks are the assertions next to them.
+REGRESSION_ZVD_T1_REDUCTION = 5904          # residual theta_2: trapezoid / ZVD-T1 (8.215e-9 rad)
+REGRESSION_ZVD_T1_ROBUST_MAX = 0.0244       # max residual ratio over k1 +-10 %, same perturbed chain
+REGRESSION_ZVD_T1_ROBUST_MAX_NOMINAL = 0.0356   # ... against the nominal trapezoid's residual
+REGRESSION_ZV_ROBUST_MAX = 0.156
+REGRESSION_S_CURVE_REDUCTION = 367
 
 
 # ----------------------------------------------------------------------------- independent helpers
@@ -331,36 +341,46 @@ def test_design_targets_paper(paper_design):
     np.testing.assert_allclose(base.profile.times, [0, 3, 6])
     np.testing.assert_allclose(base.profile.dA, [10, -20, 10])
     assert res.modal.decay[0] == pytest.approx(1.0, rel=1e-12)
-    # baseline residual of theta_2 (measured: 4.850e-5 rad) checked on the core's Fig. 4 transient
+    # baseline residual of theta_2: end state from the core's Fig. 4 transient, amplitudes from scipy's eigh
     r0 = base.residual.amplitude[1]
-    assert r0 == pytest.approx(4.8501e-5, rel=1e-4)
+    tr = transient_error(res.chain.fixed_end(), base.profile.piecewise_constant(), np.array([6.0]))
+    amp0, k_eigh, _ = modal_amplitudes(res.chain, tr.theta[0], tr.theta_dot[0])
+    assert r0 == pytest.approx(amp0[1].sum(), rel=1e-6)
     t = 6.0 + np.linspace(0, res.T1, 4001)
     late = transient_error(res.chain.fixed_end(), base.profile.piecewise_constant(), t).theta[:, 1]
     assert 0.99 * r0 < np.max(np.abs(late)) <= r0
     rec = res.recommendation
     assert rec.name == "zvd-T1" and rec.rank == 1
-    # target 1: residual theta_2 reduced >= 100x (measured 5904x: 8.215e-9 rad, mode 2 dominates)
+    # target 1: residual theta_2 reduced >= 100x, the reduction recomputed the same independent way
     assert rec.reduction >= 100
-    assert rec.reduction == pytest.approx(5904, rel=1e-3)
+    te = rec.profile.end_time
+    trr = transient_error(res.chain.fixed_end(), rec.profile.piecewise_constant(), np.array([te]))
+    amp_r, _, _ = modal_amplitudes(res.chain, trr.theta[0], trr.theta_dot[0])
+    assert rec.reduction == pytest.approx(amp0[1].sum() / amp_r[1].sum(), rel=1e-4)
+    assert rec.reduction == pytest.approx(REGRESSION_ZVD_T1_REDUCTION, rel=1e-3)
     # target 2: the ZVD timed on T1 = 2 pi/k1 makes the move exactly T1 longer
     assert rec.extension == pytest.approx(res.T1, rel=1e-9)
     assert rec.meets["move_extension"]
-    # the ZVD timed on the damped period T_d1 = 1.0000038 T1 is 65 ns over 2 pi/k1, same residual
+    # the ZVD timed on the damped period T_d1 = T1 / sqrt(1 - zeta1^2), zeta1 = n1 / k1 (k1 from eigh)
     zd = by["zvd"]
     assert zd.extension == pytest.approx(res.T1_damped, rel=1e-9)
-    assert zd.extension / res.T1 == pytest.approx(1.0000038, abs=1e-7)
+    zeta1 = 1.0 / k_eigh[0]
+    assert zd.extension / res.T1 == pytest.approx(1.0 / math.sqrt(1.0 - zeta1**2), rel=1e-12)
     assert zd.meets["move_extension_damped_period"] and not zd.meets["move_extension"]
     assert zd.reduction == pytest.approx(rec.reduction, rel=1e-5)
-    # target 3: at k1 +-10 %, residual <= 5 % of the trapezoid's (measured 2.44 %; 3.56 % of the
-    # nominal trapezoid's)
-    assert rec.robust_max <= 0.05 and rec.robust_max == pytest.approx(0.0244, abs=5e-4)
-    assert rec.robust_max_nominal <= 0.05 and rec.robust_max_nominal == pytest.approx(0.0356, abs=5e-4)
+    # target 3: at k1 +-10 %, residual <= 5 % of the trapezoid's (the ratio at the band's ends is
+    # recomputed independently in test_robustness_numbers_independent)
+    assert rec.robust_max <= 0.05 and rec.robust_max == pytest.approx(REGRESSION_ZVD_T1_ROBUST_MAX, abs=5e-4)
+    assert rec.robust_max_nominal <= 0.05 and rec.robust_max_nominal == pytest.approx(
+        REGRESSION_ZVD_T1_ROBUST_MAX_NOMINAL, abs=5e-4)
     assert rec.meets["robustness"] and rec.meets["residual_reduction"] and rec.meets["all"]
-    # the others, as measured
-    assert by["zv"].meets["residual_reduction"] and by["zv"].robust_max == pytest.approx(0.156, abs=2e-3)
-    assert by["s-curve"].reduction == pytest.approx(367, rel=0.01) and not by["s-curve"].meets["robustness"]
+    # the others
+    assert by["zv"].meets["residual_reduction"] and by["zv"].robust_max == pytest.approx(
+        REGRESSION_ZV_ROBUST_MAX, abs=2e-3)
+    assert by["s-curve"].reduction == pytest.approx(REGRESSION_S_CURVE_REDUCTION, rel=0.01)
+    assert not by["s-curve"].meets["robustness"]
     assert by["s-curve"].extension == pytest.approx(res.T1, rel=1e-12)
-    assert by["ei"].reduction == pytest.approx(20, rel=0.01)          # EI leaves Vtol = 5 % by design
+    assert by["ei"].reduction == pytest.approx(1 / 0.05, rel=0.01)   # EI leaves V = vtol = 5 % by design
     assert by["trapezoid-tuned"].reduction < 1.1                     # n1 tp = 3: the minima are shallow
     assert by["cycloidal"].move_time > 7.5 and by["cycloidal"].reduction > 100
     assert by["zvd-zv"].reduction > 1e5
@@ -482,7 +502,7 @@ def test_verify_backends_short_move(paper_damped):
 def test_verify_reports_fmu_unavailable(paper_damped, monkeypatch):
     """Without an importable FMU builder the FMU is reported unavailable and Exudyn still runs."""
     monkeypatch.setitem(sys.modules, "torsionchain.fmu.build", None)   # import -> ImportError
-    monkeypatch.setattr(D, "_FMU_CACHE", {})
+    monkeypatch.setattr(motion_verify, "_FMU_CACHE", {})
     prof = D.trapezoid_profile(0.2, 30.0, 10.0)
     r = D.verify_with_backends(paper_damped, prof)
     assert r["fmu"]["available"] is False and "not importable" in r["fmu"]["reason"]

@@ -1,4 +1,4 @@
-"""Tests of the independent Exudyn model (validation/exudyn_model.py).
+"""Tests of the independent Exudyn model (validation/exudyn_model.py, torsionchain.validation.exudyn_model).
 
 Every expected value is computed here, independently of Exudyn:
 * eigenvalues of the paper's REDUCED chain (eqs. 4, 6) with scipy.linalg.eigh,
@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 
 exudyn = pytest.importorskip("exudyn")
 
-from validation.exudyn_model import (  # noqa: E402
+from torsionchain.validation.exudyn_model import (  # noqa: E402
     PAPER_PHYSICAL, ExudynGearTrain, ExudynResult)
 
 MESHES = ["spring-damper-ext", "generic-ode2"]

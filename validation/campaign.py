@@ -1,6 +1,6 @@
 """Cross-validation campaign: closed form (core) vs FMU (fmpy) vs Exudyn.
 
-Run by ``torsionchain validate``.  The gear train is the ``paper-physical``
+Run by ``torsionchain validate`` (through :func:`torsionchain.validation.run_campaign`).  The gear train is the ``paper-physical``
 preset: real base radii (rb1 = 0.04 m, rb2 = 0.12 m, i12 = 3) whose reduction
 to the motor axis equals the paper's chain.  The core works on the reduced
 chain (eqs 1–14), the FMUs on the same core stepper behind the FMI interface,
@@ -21,15 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-from torsionchain.chain import Chain
-from torsionchain.modal import modal_analysis
-from torsionchain.params import Damping, GearTrain, Load
-from torsionchain.presets import PAPER_PHYSICAL
-from torsionchain.profiles import trapezoid
-from torsionchain.response import harmonic_error, static_error, transient_error
-from torsionchain.stepper import simulate
+from ..chain import Chain
+from ..modal import modal_analysis
+from ..params import GearTrain, Load
+from ..presets import PAPER_PHYSICAL
+from ..profiles import trapezoid
+from ..response import harmonic_error, static_error, transient_error
+from ..stepper import simulate
 
-__all__ = ["Check", "CampaignResult", "run", "write_report"]
+__all__ = ["Check", "CampaignResult", "run", "physical_params", "physical_chain",
+           "reduced_theta", "scalar_motion", "energy_terms", "physics_battery"]
 
 PSI, NU = 0.4, 350.0           # positional damping and harmonic drag (section 3)
 M30, M31 = 10.0, 50.0          # motor-axis drag torques [N m]
@@ -99,11 +100,12 @@ def physical_params(lam: float = 0.0) -> dict:
     return p
 
 
-def _chain(p) -> Chain:
+def physical_chain(p) -> Chain:
+    """The reduced chain (eqs 1-8) of the physical four-mass parameters ``p``."""
     return Chain.from_train(GearTrain.four_mass(**p))
 
 
-def _reduced_theta(chain: Chain, q) -> np.ndarray:
+def reduced_theta(chain: Chain, q) -> np.ndarray:
     """theta_s = i_0s q_s - q_0 (eqs 1, 12) from physical angles (n, 4)."""
     phi = q * chain.ratio
     return phi[:, 1:] - phi[:, :1]
@@ -157,13 +159,29 @@ def physics_battery(res: CampaignResult, backend: str, p: dict, free_run, fixed_
 
 
 # ----------------------------------------------------------------------------- campaign
+class _Context:
+    """What every part of the campaign shares: the result, the FMUs, the Exudyn class, the
+    undamped paper-physical chain (``k1``, ``i12``) and the run-up profile."""
+
+    def __init__(self, res: CampaignResult, fmus, exudyn_cls, quick: bool):
+        self.res, self.fmus, self.Ex, self.quick = res, fmus, exudyn_cls, quick
+        self.p0 = physical_params(0.0)
+        self.ch0 = physical_chain(self.p0)
+        self.k1 = modal_analysis(self.ch0.fixed_end()).k[0]
+        self.i12 = self.ch0.ratio[-1]
+        self.prof = trapezoid(EPS0, TP)
+
+
 def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignResult:
-    """Run all comparisons.  ``quick`` shortens the runs (as in the test suite)."""
-    from exudyn_model import ExudynGearTrain  # validation/ is on sys.path
+    """Run all comparisons.  ``quick`` shortens the runs (as in the test suite).
+
+    Exudyn is the optional ``validation`` extra; without it this raises :class:`ImportError`
+    naming the extra.  A failed FMU build is a failed check (the FMU checks are then left out).
+    """
+    from .exudyn_model import ExudynGearTrain  # noqa: PLC0415 - Exudyn: the optional validation extra
 
     res = CampaignResult(quick=quick)
-    steps = 8 if quick else 9
-    prog = _Progress(steps) if progress else (lambda s: None)
+    prog = _Progress(8 if quick else 9) if progress else (lambda s: None)
     try:
         fmus = _fmus(fmu_dir)
         res.checks.append(Check("FMUs build", "fmu", 0.0, 0.0, 0.0, True, "torsionchain.fmu.build.build_all"))
@@ -171,13 +189,22 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
         fmus = None
         res.checks.append(Check("FMUs build", "fmu", math.inf, math.inf, 0.0, False, f"build failed: {exc}"))
     prog("FMUs built")
+    ctx = _Context(res, fmus, ExudynGearTrain, quick)
+    for part, label in ((_natural_frequencies, "natural frequencies"), (_static_deflection, "static deflection"),
+                        (_harmonic, "steady-state harmonic"), (_transient, "run-up and braking transient"),
+                        (_exudyn_sweep, "Exudyn solver/step sweep"), (_free_run, "torque-driven free run"),
+                        (_battery, "physics battery")):
+        part(ctx)
+        prog(label)
+    if not quick:
+        prog("done")
+    return res
 
-    p0 = physical_params(0.0)
-    ch0 = _chain(p0)
-    md0 = modal_analysis(ch0.fixed_end())
-    k1 = md0.k[0]
 
-    # --- natural frequencies ---------------------------------------------------------------
+
+def _natural_frequencies(c: _Context) -> None:
+    """Exudyn's eigenvalues on physical coordinates vs the reduced chain's."""
+    res, ExudynGearTrain, p0, ch0 = c.res, c.Ex, c.p0, c.ch0
     ex0 = ExudynGearTrain.from_dict(p0)
     for kind in ("fixed-end", "free"):
         kc = modal_analysis(ch0.fixed_end() if kind == "fixed-end" else ch0.free()).k
@@ -186,10 +213,12 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
         _check(res, f"natural frequencies, {kind} system", "exudyn", ke[sl] - kc[sl], kc[sl], 1e-6,
                "Exudyn ComputeODE2Eigenvalues on physical coordinates (connector Jacobian by numerical "
                "differentiation, exact for linear springs up to round-off) vs eigh of the reduced chain")
-    prog("natural frequencies")
 
-    # --- static deflection under M30 ----------------------------------------------------------
-    i12 = ch0.ratio[-1]
+
+def _static_deflection(c: _Context) -> None:
+    """Static deflection under the drag M30: Exudyn's static solver and the damped FMU."""
+    res, fmus, ExudynGearTrain, k1, i12, p0, ch0 = c.res, c.fmus, c.Ex, c.k1, c.i12, c.p0, c.ch0
+    ex0 = ExudynGearTrain.from_dict(p0)
     Mc_static = -M30 * i12                          # physical drag torque on q3 [N m]
     th_cf = static_error(ch0.fixed_end(), [0.0, 0.0, -M30]).theta
     q_cf = np.r_[0.0, th_cf] / ch0.ratio
@@ -200,16 +229,18 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     ps = physical_params(lam_s)
     fr = _run_fixed(fmus, ps, stop=2.0, h=2.0 / 4, eps=lambda t: 0 * t, Mc=Mc_static)
     if fr is not None:
-        q_f = np.array([fr.outputs[f"q{s}"][-1] for s in range(4)])
+        q_f = np.array([fr[f"q{s}"][-1] for s in range(4)])
         _check(res, "static deflection under M30", "fmu", q_f - q_cf, q_cf, 1e-9,
                "fixed-end FMU with damping zeta_1 = 0.5 stepped in 4 exact steps of 0.5 s: the exact "
                "discretization has settled to round-off")
-    prog("static deflection")
 
-    # --- steady-state harmonic error, positional damping ----------------------------------------
+
+def _harmonic(c: _Context) -> None:
+    """Steady-state harmonic error with positional damping (eq 24) on Exudyn and the FMU."""
+    res, fmus, ExudynGearTrain, quick, i12 = c.res, c.fmus, c.Ex, c.quick, c.i12
     lam_h = PSI / (2 * np.pi * NU)
     ph = physical_params(lam_h)
-    chh = _chain(ph)
+    chh = physical_chain(ph)
     he = harmonic_error(chh.fixed_end(), Load(M30=0.0, M31=M31, nu=NU))
     per = 2 * np.pi / NU
     t_end = (3 if quick else 20) * per
@@ -224,7 +255,7 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     q_init = np.r_[0.0, th0] / chh.ratio
     qd_init = np.r_[0.0, thd0] / chh.ratio
     r = exh.simulate_fixed_end(rm0, Mc_h, t_end, h_ex, solver="trapezoidal", q_init=q_init, qdot_init=qd_init)
-    th_ex = _reduced_theta(chh, r.q)
+    th_ex = reduced_theta(chh, r.q)
     th_ref = he(r.time)
     _check(res, "steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "exudyn", th_ex - th_ref,
            th_ref, 2e-4, f"started on the closed-form steady state (eq 24), trapezoidal rule h = {h_ex:g} s: "
@@ -241,18 +272,20 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     fr = _run_fixed(fmus, ph, stop=n_f * h_f, h=h_f, eps=lambda t: 0 * t, Mc=lambda t: i12 * M31 * np.sin(NU * t),
                     theta0=th0z, dtheta0=thd0z)
     if fr is not None:
-        th_f = np.column_stack([fr.outputs[f"theta{s}"] for s in (1, 2, 3)])
+        th_f = np.column_stack([fr[f"theta{s}"] for s in (1, 2, 3)])
         ref_zoh = he.amplitude * gain * np.sin(NU * (fr.time[:, None] - delay) + he.phase)
         _check(res, "steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "fmu", th_f - ref_zoh,
                ref_zoh, 1e-4, f"FMU with zero-order-hold input at h = {h_f:g} s, started on eq 24 corrected "
                "for the hold (delay h/2, gain sinc(nu h/2)); what remains is the response to the hold's "
                "harmonics at 2 pi/h +- nu, above all modes (tolerance 1e-4)")
-    prog("steady-state harmonic")
 
-    # --- run-up and braking transient (Fig. 4) ---------------------------------------------------
+
+def _transient(c: _Context) -> None:
+    """The paper's run-up and braking (Fig. 4): FMU and Exudyn vs Duhamel's integral (eq 26)."""
+    res, fmus, ExudynGearTrain, quick, k1, prof = c.res, c.fmus, c.Ex, c.quick, c.k1, c.prof
     lam_t = 2 * N1 / k1**2
     pt = physical_params(lam_t)
-    cht = _chain(pt)
+    cht = physical_chain(pt)
     prof = trapezoid(EPS0, TP)
     t_stop = 0.2 if quick else 8.0
     h_f = 1e-3
@@ -266,17 +299,17 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     res.series["closed form"] = tr.theta
     fr = _run_fixed(fmus, pt, stop=t_stop, h=h_f, eps=prof.eps, Mc=0.0, prof=prof)
     if fr is not None:
-        th_f = np.column_stack([fr.outputs[f"theta{s}"] for s in (1, 2, 3)])
+        th_f = np.column_stack([fr[f"theta{s}"] for s in (1, 2, 3)])
         res.series["fmu"] = th_f
-        res.timings["fmu (fmpy, run-up, 1 ms steps)"] = fr.wall_time_s
+        res.timings["fmu (fmpy, run-up, 1 ms steps)"] = fr.info["wall_s"]
         _check(res, "run-up and braking transient theta_s(t) (Fig. 4)", "fmu", th_f - tr_cf.theta,
                tr_cf.theta, 1e-9, "exact discretization with the piecewise-constant acceleration held "
                "over 1 ms steps aligned with tp and tT vs Duhamel's integral in closed form (eq 26)")
     h_ex = 1e-5
     ex_t = ExudynGearTrain.from_dict(pt)
-    r = ex_t.simulate_fixed_end(_scalar_motion(prof), 0.0, t_stop, h_ex, solver="trapezoidal")
+    r = ex_t.simulate_fixed_end(scalar_motion(prof), 0.0, t_stop, h_ex, solver="trapezoidal")
     res.timings[f"exudyn (trapezoidal, run-up, h = {h_ex:g} s)"] = r.wall_time_s
-    th_ex = _reduced_theta(cht, r.q)
+    th_ex = reduced_theta(cht, r.q)
     stride = int(round(h_f / h_ex))
     th_ex_s = th_ex[::stride][: tt.size]
     res.series["exudyn"] = th_ex_s
@@ -286,9 +319,15 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
            tr_cf.theta, tol, f"trapezoidal rule h = {h_ex:g} s: the first-mode phase error k1 t (k1 h)^2/12 "
            f"accumulates over the life of each excited oscillation, t = min(run, 1/n1) = {t_life:g} s; "
            "tolerance 3x that + 2e-5 for the stiff modes")
-    prog("run-up and braking transient")
 
-    # --- Exudyn error vs solver and step ----------------------------------------------------------
+
+def _exudyn_sweep(c: _Context) -> None:
+    """Exudyn's error against solver and step on the run-up (a table, no check)."""
+    res, ExudynGearTrain, quick, k1, prof = c.res, c.Ex, c.quick, c.k1, c.prof
+    h_f = 1e-3                      # the run-up's output grid (see _transient)
+    pt = physical_params(2 * N1 / k1**2)
+    cht = physical_chain(pt)
+    ex_t = ExudynGearTrain.from_dict(pt)
     t_sw = 0.1 if quick else 0.5
     nn = int(round(t_sw / h_f))
     ts = np.arange(nn + 1) * h_f
@@ -297,20 +336,22 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
         (s, h) for s in ("trapezoidal", "generalized-alpha", "RK44") for h in (5e-5, 2e-5, 1e-5, 5e-6)]
     for solver, hh in grid:
         try:
-            rr = ex_t.simulate_fixed_end(_scalar_motion(prof), 0.0, t_sw, hh, solver=solver)
-            th = _reduced_theta(cht, rr.q)[:: int(round(h_f / hh))][: ts.size]
+            rr = ex_t.simulate_fixed_end(scalar_motion(prof), 0.0, t_sw, hh, solver=solver)
+            th = reduced_theta(cht, rr.q)[:: int(round(h_f / hh))][: ts.size]
             err = _rel(th - ref, ref)
             res.exudyn_sweep.append({"solver": solver, "step_size_s": hh, "max_rel_error": err,
                                      "wall_time_s": rr.wall_time_s, "k3_h": 29048.0 * hh})
         except Exception as exc:  # noqa: BLE001 - an unstable or failing setting is a result
             res.exudyn_sweep.append({"solver": solver, "step_size_s": hh, "max_rel_error": None,
                                      "wall_time_s": None, "k3_h": 29048.0 * hh, "failed": str(exc)[:200]})
-    prog("Exudyn solver/step sweep")
 
-    # --- torque-driven free system: torque step and sinusoidal drag -------------------------------
+
+def _free_run(c: _Context) -> None:
+    """Torque-driven free system (torque step, sinusoidal drag): FMU and Exudyn vs the exact stepper."""
+    res, fmus, ExudynGearTrain, quick, k1, i12 = c.res, c.fmus, c.Ex, c.quick, c.k1, c.i12
     lam_f = 2 * 0.05 / k1     # zeta_1 = 5 %
     pf = physical_params(lam_f)
-    chf = _chain(pf)
+    chf = physical_chain(pf)
     t_stop = 0.2 if quick else 1.0
     h_f = 1e-4
     n_f = int(round(t_stop / h_f))
@@ -321,13 +362,13 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     t0 = time.perf_counter()
     sim = simulate(chf.free(), tg, u, hold="zoh")
     res.timings["core exact stepper (free run)"] = time.perf_counter() - t0
-    q_cf, qd_cf = chf.to_physical(sim.x), chf.to_physical(sim.xdot)
+    q_cf = chf.to_physical(sim.x)
     fr = _run_torque(fmus, pf, stop=t_stop, h=h_f, M0=M0v, Mc=Mcv, t=tg)
     if fr is not None:
-        q_f = np.column_stack([fr.outputs[f"q{s}"] for s in range(4)])
-        res.timings["fmu (fmpy, free run)"] = fr.wall_time_s
+        q_f = np.column_stack([fr[f"q{s}"] for s in range(4)])
+        res.timings["fmu (fmpy, free run)"] = fr.info["wall_s"]
         _check(res, "torque-driven free run: torque step and sinusoidal drag", "fmu",
-               _reduced_theta(chf, q_f) - _reduced_theta(chf, q_cf), _reduced_theta(chf, q_cf), 1e-9,
+               reduced_theta(chf, q_f) - reduced_theta(chf, q_cf), reduced_theta(chf, q_cf), 1e-9,
                "both hold the inputs over the step; FMU through fmpy vs the core's exact stepper")
     h_ex = 1e-5
     exf = ExudynGearTrain.from_dict(pf)
@@ -337,14 +378,16 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     res.timings[f"exudyn (trapezoidal, free run, h = {h_ex:g} s)"] = rf.wall_time_s
     stride = int(round(h_f / h_ex))
     q_ex = rf.q[::stride][: tg.size]
-    d_ex, d_cf = _reduced_theta(chf, q_ex), _reduced_theta(chf, q_cf)
+    d_ex, d_cf = reduced_theta(chf, q_ex), reduced_theta(chf, q_cf)
     _check(res, "torque-driven free run: torque step and sinusoidal drag", "exudyn", d_ex - d_cf, d_cf, 1e-3,
            f"deformations theta_s; Exudyn sees the same held inputs; trapezoidal rule at h = {h_ex:g} s "
            "has phase error (k h)^2/12 on the mesh modes (k h = 0.29 at 29 000 rad/s), which the "
            "step excites, damped at zeta_1 = 5 %; tolerance 1e-3 of the peak deformation")
-    prog("torque-driven free run")
 
-    # --- physics battery on every backend ------------------------------------------------------------
+
+def _battery(c: _Context) -> None:
+    """The physics battery (:func:`physics_battery`) on the closed form, the FMU and Exudyn."""
+    res, fmus, ExudynGearTrain, quick, k1, i12, prof = c.res, c.fmus, c.Ex, c.quick, c.k1, c.i12, c.prof
     t_stop_b = 0.3 if quick else 1.5
     h_b = 1e-4
     nb = int(round(t_stop_b / h_b))
@@ -352,14 +395,13 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     M0c, Mcc = 300.0, -150.0
     lam_b = 2 * 0.3 / k1
     pb = physical_params(lam_b)
-    chb = _chain(pb)
+    chb = physical_chain(pb)
     cfb = simulate(chb.free(), tb, np.column_stack([np.full(tb.size, M0c), np.full(tb.size, Mcc / i12)]), hold="zoh")
     q_b, qd_b = chb.to_physical(cfb.x), chb.to_physical(cfb.xdot)
     rest = simulate(chb.free(), tb[:100], np.zeros((100, 2)), hold="zoh")
     t_fix = 0.3
     t_run = np.arange(int(round(t_fix / 1e-3)) + 1) * 1e-3
     trb = transient_error(chb.fixed_end(), prof, t_run)
-    phi0 = prof.phi(t_run)
     T01 = chb.link_forces(np.column_stack([np.zeros_like(t_run), trb.theta]))[:, 0]
     M0d = chb.fixed_end().drive_torque(trb.theta[:, 0], trb.theta_dot[:, 0], prof.eps(t_run))
     physics_battery(res, "closed form", pb, (tb, q_b, qd_b, M0c, Mcc), (t_run, None, T01, M0d),
@@ -369,26 +411,21 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     fr0 = _run_torque(fmus, pb, stop=0.01, h=h_b, M0=np.zeros(101), Mc=np.zeros(101), t=np.arange(101) * h_b)
     frr = _run_fixed(fmus, pb, stop=t_fix, h=1e-3, eps=prof.eps, Mc=0.0, prof=prof, extra=["T01", "M0"])
     if frb is not None and fr0 is not None and frr is not None:
-        qf = np.column_stack([frb.outputs[f"q{s}"] for s in range(4)])
-        qdf = np.column_stack([frb.outputs[f"w{s}"] for s in range(4)])
-        rest_f = max(float(np.abs(fr0.outputs[f"q{s}"]).max()) for s in range(4))
+        qf = np.column_stack([frb[f"q{s}"] for s in range(4)])
+        qdf = np.column_stack([frb[f"w{s}"] for s in range(4)])
+        rest_f = max(float(np.abs(fr0[f"q{s}"]).max()) for s in range(4))
         physics_battery(res, "fmu", pb, (frb.time, qf, qdf, M0c, Mcc),
-                        (frr.time, None, frr.outputs["T01"], frr.outputs["M0"]), rest_f, h_b)
+                        (frr.time, None, frr["T01"], frr["M0"]), rest_f, h_b)
     exb = ExudynGearTrain.from_dict(pb)
     h_e = 1e-5
     reb = exb.simulate_free(M0c, Mcc, t_stop_b, h_e, solver="trapezoidal")
     re0 = exb.simulate_free(0.0, 0.0, 0.01, h_e, solver="trapezoidal")
-    rer = exb.simulate_fixed_end(_scalar_motion(prof), 0.0, t_fix, h_e, solver="trapezoidal")
+    rer = exb.simulate_fixed_end(scalar_motion(prof), 0.0, t_fix, h_e, solver="trapezoidal")
     T01e = pb["c01"] * (rer.q[:, 1] - rer.q[:, 0])
     physics_battery(res, "exudyn", pb, (reb.time, reb.q, reb.qdot, M0c, Mcc), (rer.time, None, T01e, None),
                     float(np.abs(re0.q).max()), h_e)
-    prog("physics battery")
-    if not quick:
-        prog("done")
-    return res
 
-
-def _scalar_motion(prof):
+def scalar_motion(prof):
     """A fast scalar ``t -> (phi0, w0, eps0)`` of a piecewise-constant acceleration (for Exudyn's
     per-step user functions)."""
     times = [float(x) for x in prof.times]
@@ -410,7 +447,7 @@ def _scalar_motion(prof):
 # ----------------------------------------------------------------------------- FMU plumbing
 def _fmus(fmu_dir):
     """Build the FMUs (or use ``fmu_dir``); returns {name: path} or None if not buildable."""
-    from torsionchain.fmu.build import build_all
+    from ..fmu.build import build_all  # noqa: PLC0415
 
     if fmu_dir is None:
         import tempfile
@@ -427,7 +464,7 @@ def _start_values(p, extra=None):
 
 
 def _run_fixed(fmus, p, stop, h, eps, Mc, prof=None, theta0=None, dtheta0=None, extra=()):
-    from fmu_runner import run_fmu
+    from .fmu_runner import run_fmu  # noqa: PLC0415
 
     if fmus is None:
         return None
@@ -448,94 +485,10 @@ def _run_fixed(fmus, p, stop, h, eps, Mc, prof=None, theta0=None, dtheta0=None, 
 
 
 def _run_torque(fmus, p, stop, h, M0, Mc, t, extra=()):
-    from fmu_runner import run_fmu
+    from .fmu_runner import run_fmu  # noqa: PLC0415
 
     if fmus is None:
         return None
     outs = [f"q{s}" for s in range(4)] + list(extra)
     return run_fmu(fmus["GearTrainTorque"], stop, h, outs, _start_values(p), {"time": t, "M0": M0, "Mc": Mc})
 
-
-# ----------------------------------------------------------------------------- report
-def write_report(res: CampaignResult, out_dir) -> list:
-    """Markdown summary and PNG plots, each written atomically.  Returns the paths."""
-    from torsionchain.config import atomic_write_text
-    from torsionchain.plots import _plt, plot_compliance, plot_modes, save
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    lines = ["# torsionchain cross-validation report", "",
-             f"Variant: {'quick' if res.quick else 'full'}. Gear train: paper-physical preset "
-             "(rb1 = 0.04 m, rb2 = 0.12 m, i12 = 3; reduced values equal the paper's chain).", "",
-             "| check | backend | max abs error | max rel error | tolerance | passed |",
-             "|---|---|---|---|---|---|"]
-    for c in res.checks:
-        lines.append(f"| {c.name} | {c.backend} | {c.max_abs_error:.3e} | {c.max_rel_error:.3e} | "
-                     f"{c.tolerance:.1e} | {'yes' if c.passed else '**NO**'} |")
-    lines += ["", "## Tolerances", ""]
-    seen = set()
-    for c in res.checks:
-        key = (c.name, c.backend)
-        if key not in seen:
-            seen.add(key)
-            lines.append(f"- **{c.name}** ({c.backend}): {c.note}")
-    lines += ["", "## Exudyn error against solver and step (fixed-end run-up, theta_s vs closed form)", "",
-              "| solver | h [s] | k3 h | max rel error | wall time [s] |", "|---|---|---|---|---|"]
-    for s in res.exudyn_sweep:
-        e = "failed" if s.get("max_rel_error") is None else f"{s['max_rel_error']:.2e}"
-        w = "-" if s.get("wall_time_s") is None else f"{s['wall_time_s']:.2f}"
-        lines.append(f"| {s['solver']} | {s['step_size_s']:g} | {s['k3_h']:.3f} | {e} | {w} |")
-    lines += ["", "## Wall time of each backend", "", "| run | wall time [s] |", "|---|---|"]
-    for k, v in res.timings.items():
-        lines.append(f"| {k} | {v:.3f} |")
-    lines += ["", f"Overall: {'PASSED' if res.passed else 'FAILED'} "
-                  f"({sum(c.passed for c in res.checks)}/{len(res.checks)} checks)."]
-    md = out / "summary.md"
-    atomic_write_text(md, "\n".join(lines) + "\n")
-    paths.append(md)
-
-    # theta_s(t) overlay and differences
-    if "time" in res.series:
-        plt = _plt()
-        t = res.series["time"]
-        fig, axes = plt.subplots(3, 1, figsize=(9, 9))
-        styles = {"closed form": "-", "fmu": "--", "exudyn": ":"}
-        # a window of a few first-mode periods after the first switching time, where the
-        # three curves can be told apart
-        t_sw = TP if t[-1] > TP else 0.0
-        win = (t >= t_sw - 0.01) & (t <= t_sw + 0.05)
-        for name, st in styles.items():
-            if name in res.series:
-                th = res.series[name]
-                for s in range(th.shape[1]):
-                    axes[0].plot(t, th[:, s] * 1e6, st, lw=0.8, label=f"{name}, theta{s + 1}")
-                    axes[1].plot(t[win], th[win, s] * 1e6, st, lw=1.0, label=f"{name}, theta{s + 1}")
-        for name in ("fmu", "exudyn"):
-            if name in res.series:
-                d = res.series[name] - res.series["closed form"]
-                for s in range(d.shape[1]):
-                    axes[2].plot(t, d[:, s] * 1e6, lw=0.7, label=f"{name} - closed form, theta{s + 1}")
-        axes[0].set_ylabel(r"$\theta_s$ [$\mu$rad]")
-        axes[1].set_ylabel(r"$\theta_s$ [$\mu$rad], zoom")
-        axes[2].set_ylabel(r"difference [$\mu$rad]")
-        for a in axes:
-            a.set_xlabel("t [s]")
-        axes[0].set_title("run-up and braking: closed form vs FMU vs Exudyn")
-        for a in axes:
-            a.grid(alpha=0.3)
-            a.legend(fontsize=6, ncol=3)
-        fig.tight_layout()
-        pth = out / "theta_backends.png"
-        save(fig, pth)
-        paths.append(pth)
-    ch = _chain(physical_params(PSI / (2 * np.pi * NU)))
-    fx = ch.fixed_end()
-    mdd = modal_analysis(fx)
-    pth = out / "compliance.png"
-    plot_compliance(fx, mdd, pth)
-    paths.append(pth)
-    pth = out / "modes.png"
-    plot_modes(mdd, pth)
-    paths.append(pth)
-    return paths

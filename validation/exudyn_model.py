@@ -101,27 +101,17 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
-import exudyn as exu
-import exudyn.itemInterface as eii
+from ..params import FOUR_MASS_KEYS
+from ..presets import PAPER_PHYSICAL   # the one copy: rb1 = 0.04 m, rb2 = 0.12 m, reduction = paper's chain
+
+try:
+    import exudyn as exu
+    import exudyn.itemInterface as eii
+except ImportError as _exc:  # the validation extra
+    raise ImportError("torsionchain.validation.exudyn_model needs Exudyn, the optional 'validation' extra: "
+                      "pip install 'torsionchain[validation]'") from _exc
 
 __all__ = ["PAPER_PHYSICAL", "ExudynResult", "ExudynGearTrain"]
-
-#: physical (unreduced) preset whose motor-axis reduction equals the paper's
-#: example: J* = (0.6, 2.9e-3, 1.5e-2, 2.7), c* = (8e5, 1.44e6, 1.2e6)
-PAPER_PHYSICAL: dict = dict(
-    J0=0.6,        # kg m^2, engine rotor
-    J1=2.9e-3,     # kg m^2, gear 1
-    J2=0.135,      # kg m^2, gear 2   (J2* = J2/i12^2 = 1.5e-2)
-    J3=24.3,       # kg m^2, actuating element (J3* = 2.7)
-    c01=8.0e5,     # N m/rad
-    c12=9.0e8,     # N/m   (c2* = rb1^2 c12 = 1.44e6 N m/rad)
-    c23=1.08e7,    # N m/rad (c3* = c23/i12^2 = 1.2e6)
-    b01=0.0,       # N m s/rad
-    b12=0.0,       # N s/m
-    b23=0.0,       # N m s/rad
-    rb1=0.04,      # m
-    rb2=0.12,      # m  (i12 = 3)
-)
 
 _SOLVERS = {
     "generalized-alpha": exu.DynamicSolverType.GeneralizedAlpha,
@@ -169,9 +159,7 @@ class ExudynGearTrain:
 
     @classmethod
     def from_dict(cls, d, **kwargs):
-        keys = ("J0", "J1", "J2", "J3", "c01", "c12", "c23",
-                "b01", "b12", "b23", "rb1", "rb2")
-        return cls(**{k: d[k] for k in keys if k in d}, **kwargs)
+        return cls(**{k: d[k] for k in FOUR_MASS_KEYS if k in d}, **kwargs)
 
     @property
     def i12(self) -> float:
@@ -259,6 +247,12 @@ class ExudynGearTrain:
             markers[k] = mbs.AddMarker(eii.MarkerNodeCoordinate(nodeNumber=nk,
                                                                 coordinate=0))
 
+        self._add_links(mbs, mGround, markers, nodes, omit_rotor, rotor_motion)
+        self._add_drive(mbs, mGround, markers, fixed and not omit_rotor, rotor_motion, static, M0, Mc)
+        return SC, mbs, nodes
+
+    def _add_links(self, mbs, mGround, markers, nodes, omit_rotor, rotor_motion):
+        """Shaft 0-1 (ground to q1 with the prescribed rotor when ``omit_rotor``), the mesh, shaft 2-3."""
         # ---- shaft 0-1
         if omit_rotor:
             c01, b01 = self.c01, self.b01
@@ -299,8 +293,10 @@ class ExudynGearTrain:
             markerNumbers=[markers[2], markers[3]], stiffness=self.c23,
             damping=self.b23))
 
+    def _add_drive(self, mbs, mGround, markers, prescribed, rotor_motion, static, M0, Mc):
+        """The prescribed rotor (a coordinate constraint; implicit, static, eigenvalues) and the torques."""
         # ---- prescribed rotor (implicit / static / eigenvalues)
-        if fixed and not omit_rotor:
+        if prescribed:
             kw = {}
             if rotor_motion is not None and not static:
                 kw = dict(
@@ -322,7 +318,6 @@ class ExudynGearTrain:
             else:
                 mbs.AddLoad(eii.LoadCoordinate(markerNumber=markers[k],
                                                load=float(M)))
-        return SC, mbs, nodes
 
     # ----------------------------------------------------------- eigenvalues
     def natural_frequencies(self, system: str = "fixed-end") -> np.ndarray:

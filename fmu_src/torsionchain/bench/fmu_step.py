@@ -1,26 +1,28 @@
-"""FMU step cost against the wrapper's floor (``torsionchain bench``, item 3).
+"""FMU step cost against the wrapper's floor (fmpy and libcosim).
 
 The floor is an FMU built by the same pythonfmu from the same slave class, with the same
 variables, whose ``do_step`` does nothing.  Both are driven the way a master drives them: set
-the inputs, ``doStep``, get the outputs, once per step.  Each measurement runs in a fresh process
-(pythonfmu FMUs share one interpreter per process; the process ends with ``os._exit``).
+the inputs, ``doStep``, get the outputs, once per step.  Each fmpy measurement runs in a fresh
+process (:func:`torsionchain.hosts.isolated.run_isolated`: pythonfmu FMUs share one interpreter
+per process).
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
-import subprocess
-import sys
 import tempfile
+import time
 from pathlib import Path
 
-__all__ = ["build_null_fmu", "bench_fmu_step"]
+from ..hosts.isolated import run_isolated, safe_tempdir
+
+__all__ = ["build_null_fmu", "bench_fmu_step", "fmpy_step_child"]
+
+_OUTPUTS = ("q0", "q1", "q2", "q3", "w0", "theta1", "theta2", "theta3", "T01", "F12", "T23", "err3")
 
 _NULL_ENTRY = '''"""Floor FMU for benchmarks: GearTrainTorque's variables, a do_step that does nothing."""
+from {pkg}.fmu.description import model_description
 from {pkg}.fmu.slave import GearTrainTorqueBase as _Base
-
-_DICT_PINS = [globals()] * 4
 
 
 class GearTrainTorqueNull(_Base):
@@ -28,46 +30,53 @@ class GearTrainTorqueNull(_Base):
 
     def do_step(self, current_time, step_size):
         return True
+
+    def to_xml(self, model_options=None):
+        root = model_description("GearTrainTorque")      # the same variables, renamed
+        root.set("modelName", "GearTrainTorqueNull")
+        for cs in root.iter("CoSimulation"):
+            cs.set("modelIdentifier", "GearTrainTorqueNull")
+        return root
 '''
 
-_CHILD = r"""
-import json, os, sys, time
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-path, n = sys.argv[1], int(sys.argv[2])
-md = read_model_description(path)
-d = extract(path)
-vr = {v.name: v.valueReference for v in md.modelVariables}
-fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName="bench")
-fmu.instantiate()
-fmu.setupExperiment(startTime=0.0)
-fmu.enterInitializationMode()
-fmu.exitInitializationMode()
-vin = [vr["M0"], vr["Mc"]]
-vout = [vr[k] for k in ("q0", "q1", "q2", "q3", "w0", "theta1", "theta2", "theta3", "T01", "F12", "T23", "err3")]
-h = 1e-4
-t = 0.0
-for k in range(200):   # warm-up: caches, first discretization
-    fmu.setReal(vin, [100.0, -30.0]); fmu.doStep(t, h); fmu.getReal(vout); t += h
-t0 = time.perf_counter()
-for k in range(n):
-    fmu.setReal(vin, [100.0, -30.0])
-    fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-    fmu.getReal(vout)
-    t += h
-wall = time.perf_counter() - t0
-print(json.dumps({"per_step_s": wall / n, "steps": n}))
-sys.stdout.flush()
-os._exit(0)
-"""
+
+def fmpy_step_child(spec, workdir) -> dict:
+    """In a fresh process: seconds per set-inputs/doStep/get-outputs cycle of ``spec["fmu"]`` via fmpy."""
+    from fmpy import extract, read_model_description  # noqa: PLC0415
+    from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
+
+    path, n = spec["fmu"], int(spec["steps"])
+    md = read_model_description(path)
+    d = extract(path, unzipdir=os.path.join(workdir, "fmu"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="bench")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    vin = [vr["M0"], vr["Mc"]]
+    vout = [vr[k] for k in _OUTPUTS]
+    h, t = 1e-4, 0.0
+    for _ in range(200):   # warm-up: caches, first discretization
+        fmu.setReal(vin, [100.0, -30.0])
+        fmu.doStep(t, h)
+        fmu.getReal(vout)
+        t += h
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fmu.setReal(vin, [100.0, -30.0])
+        fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        fmu.getReal(vout)
+        t += h
+    return {"per_step_s": (time.perf_counter() - t0) / n, "steps": n}
 
 
 def build_null_fmu(out_dir) -> Path:
     """Build ``GearTrainTorqueNull.fmu`` (same variables, empty ``do_step``) into ``out_dir``."""
     from pythonfmu import FmuBuilder  # noqa: PLC0415
 
-    from .build import REQUIREMENTS, _write_runtime, runtime_hash, runtime_sources  # noqa: PLC0415
+    from ..fmu.build import REQUIREMENTS, _write_runtime, runtime_hash, runtime_sources  # noqa: PLC0415
 
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -92,11 +101,9 @@ def build_null_fmu(out_dir) -> Path:
 
 
 def _per_step_fmpy(fmu: Path, n: int) -> float:
-    p = subprocess.run([sys.executable, "-c", _CHILD, str(fmu), str(n)], capture_output=True, text=True,
-                       timeout=600)
-    if p.returncode != 0:
-        raise RuntimeError(f"fmpy bench of {fmu.name} failed: {p.stderr[-1000:]}")
-    return json.loads(p.stdout.strip().splitlines()[-1])["per_step_s"]
+    res = run_isolated("torsionchain.bench.fmu_step:fmpy_step_child", {"fmu": str(fmu), "steps": n},
+                       timeout=600, prefix="tc-bench-step-")
+    return res["per_step_s"]
 
 
 def _per_step_libcosim(fmu: Path, n: int) -> float:
@@ -104,8 +111,6 @@ def _per_step_libcosim(fmu: Path, n: int) -> float:
     from ..hosts import run_libcosim  # noqa: PLC0415
 
     def wall(steps):
-        import time  # noqa: PLC0415
-
         t0 = time.perf_counter()
         run_libcosim(fmu, inputs={"M0": 100.0, "Mc": -30.0}, outputs=["q0", "theta2"],
                      stop_time=steps * 1e-4, step_size=1e-4)
@@ -120,11 +125,11 @@ def bench_fmu_step(quick: bool = False, log=print) -> dict:
 
     Each host runs the two FMUs alternately (three times each unless ``quick``), best of each.
     """
-    from .build import build_all  # noqa: PLC0415
+    from ..fmu.build import build_all  # noqa: PLC0415
 
     n = 5000 if quick else 50000
     repeats = 1 if quick else 3
-    with tempfile.TemporaryDirectory(prefix="tc_bench_") as tmp:
+    with safe_tempdir("tc_bench_") as tmp:
         real = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainTorque"]
         null = build_null_fmu(tmp)
         out = {"steps": n}

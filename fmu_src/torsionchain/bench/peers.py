@@ -1,0 +1,143 @@
+"""Peers: the core's batch path against Exudyn and scipy ``solve_ivp``, and the numpy floor.
+
+The paper's 8 s run-up and braking at dt = 1e-5 s (800 001 samples) by
+:func:`torsionchain.response.batch_response`, against Exudyn on the same physical model and
+``solve_ivp`` (Radau, LSODA), each at the coarsest setting that reaches 1e-6 relative error
+against the exact solution (eq 26); the floor is numpy filling an output array of that size.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["setup_case", "bench_peers", "best_of", "T_END", "DT", "TARGET_ACC"]
+
+T_END, DT = 8.0, 1e-5
+TARGET_ACC = 1e-6
+
+
+def setup_case():
+    """The paper's chain with first-mode decay n1 = 1/s, the run-up (eps0 = 10, tp = 3 s) and ``lambda``."""
+    from ..modal import modal_analysis  # noqa: PLC0415
+    from ..params import Damping  # noqa: PLC0415
+    from ..presets import preset_chain  # noqa: PLC0415
+    from ..profiles import trapezoid  # noqa: PLC0415
+
+    ch = preset_chain("paper")
+    k1 = modal_analysis(ch.fixed_end()).k[0]
+    lam = 2 * 1.0 / k1**2
+    chd = ch.with_damping(Damping("proportional", lam=lam))
+    return chd, trapezoid(10.0, 3.0), lam
+
+
+def _solve_ivp_peer(fx, prof, t, ref, t_end, method, log) -> dict:
+    """scipy ``solve_ivp`` on the same fixed-end ODE, ``rtol`` refined until the accuracy is reached."""
+    from scipy.integrate import solve_ivp  # noqa: PLC0415
+
+    A, Bu = fx.state_space()
+    jac = lambda tt, x: A
+    res = None
+    for rtol in (1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+        t0 = time.perf_counter()
+        # integrate piecewise between the switching times (the RHS is discontinuous there)
+        xs, x0 = [], np.zeros(A.shape[0])
+        edges = [0.0] + [float(x) for x in prof.times[1:] if x < t_end] + [t_end]
+        for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+            last = k == len(edges) - 2
+            te = t[(t >= a) & ((t <= b) if last else (t < b))]
+            lvl = float(prof.eps(a))
+            sol = solve_ivp(lambda tt, x, lvl=lvl: A @ x + Bu[:, 0] * lvl, (a, b), x0, method=method,
+                            t_eval=np.append(te, b) if te[-1] < b else te, rtol=rtol,
+                            atol=rtol * 1e-5, jac=jac)
+            xs.append(sol.y.T[: te.size])
+            x0 = sol.y[:, -1]
+        wall = time.perf_counter() - t0
+        x = np.vstack(xs)[:, :fx.n_dof]
+        err = _relerr(x, ref)
+        res = {"method": method, "rtol": rtol, "wall_time_s": wall, "max_rel_error": err}
+        log(f"solve_ivp {method} rtol {rtol:g}: {wall:.2f} s, error {err:.1e}")
+        if err <= TARGET_ACC:
+            break
+    return res
+
+
+def _exudyn_peer(fx, prof, lam, t, ref, t_end, log) -> dict:
+    """Exudyn on the physical model (:mod:`torsionchain.validation.exudyn_model`), RK44 step refined."""
+    from ..response import transient_error  # noqa: PLC0415
+
+    try:
+        from ..validation.campaign import physical_chain, physical_params, reduced_theta, scalar_motion  # noqa: PLC0415
+        from ..validation.exudyn_model import ExudynGearTrain  # noqa: PLC0415
+
+        pp = physical_params(lam)
+        chp = physical_chain(pp)
+        ex = ExudynGearTrain.from_dict(pp)
+        motion = scalar_motion(prof)
+        res = None
+        for solver, h in (("RK44", 2e-5), ("RK44", 1e-5), ("RK44", 5e-6)):
+            r = ex.simulate_fixed_end(motion, 0.0, t_end, h, solver=solver)
+            th_all = reduced_theta(chp, r.q)
+            if h > DT:  # coarser than the output grid: compare on the Exudyn grid
+                err = _relerr(th_all, transient_error(fx, prof, r.time).theta)
+            else:
+                th_e = th_all[:: int(round(DT / h))][: t.size]
+                err = _relerr(th_e, ref[: th_e.shape[0]])
+            res = {"solver": solver, "step_size_s": h, "wall_time_s": r.wall_time_s, "max_rel_error": err}
+            log(f"exudyn {solver} h {h:g}: {r.wall_time_s:.2f} s, error {err:.1e}")
+            if err <= TARGET_ACC:
+                break
+        return res
+    except Exception as exc:  # noqa: BLE001 - a missing peer is reported, not hidden
+        return {"error": str(exc)[:300]}
+
+
+def best_of(f, n=3):
+    """Best wall time of ``n`` calls of ``f`` and its last result."""
+    best = np.inf
+    out = None
+    for _ in range(n):
+        t0 = time.perf_counter()
+        out = f()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def _relerr(x, ref):
+    return float(np.max(np.abs(x - ref)) / np.max(np.abs(ref)))
+
+
+def bench_peers(quick: bool = False, log=print) -> dict:
+    """Wall time and error of the core batch path and its peers; speed-up and ratio to the floor."""
+    from ..response import batch_response, transient_error  # noqa: PLC0415
+
+    ch, prof, lam = setup_case()
+    fx = ch.fixed_end()
+    t_end = 1.0 if quick else T_END
+    n = int(round(t_end / DT))
+    t = np.arange(n + 1) * DT
+    eps = prof.eps(t)
+    ref = transient_error(fx, prof, t).theta            # exact closed form (eq 26)
+    batch_response(fx, t[:1000], eps[:1000], hold="zoh")  # imports, warm-up
+    t_core, th = best_of(lambda: batch_response(fx, t, eps, hold="zoh"), n=5)
+    out = {"samples": int(t.size), "t_end_s": t_end, "dt_s": DT,
+           "core_batch": {"wall_time_s": t_core, "max_rel_error": _relerr(th, ref)}}
+    log(f"core batch: {t_core:.4f} s, error {out['core_batch']['max_rel_error']:.1e}")
+
+    for method in ("Radau", "LSODA"):
+        out[f"solve_ivp_{method}"] = _solve_ivp_peer(fx, prof, t, ref, t_end, method, log)
+
+    out["exudyn"] = _exudyn_peer(fx, prof, lam, t, ref, t_end, log)
+
+    peers = [v["wall_time_s"] for k, v in out.items()
+             if k in ("exudyn", "solve_ivp_Radau", "solve_ivp_LSODA") and isinstance(v, dict)
+             and v.get("max_rel_error") is not None and v["max_rel_error"] <= TARGET_ACC]
+    out["speedup_vs_fastest_peer"] = (min(peers) / t_core) if peers else None
+    out["speedup_target"] = 100.0
+
+    # the floor: numpy fills an output array of the same size
+    t_floor, _ = best_of(lambda: np.full((t.size, fx.n_dof), 1.0), n=5)
+    out["floor_fill_s"] = t_floor
+    out["ratio_to_floor"] = t_core / t_floor
+    out["floor_target"] = 5.0
+    return out
