@@ -18,10 +18,12 @@ import pytest
 import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
+from torsionchain.timeresp import TimeResponse
+
 exudyn = pytest.importorskip("exudyn")
 
 from torsionchain.validation.exudyn_model import (  # noqa: E402
-    PAPER_PHYSICAL, ExudynGearTrain, ExudynResult)
+    PAPER_PHYSICAL, STATE_LABELS, ExudynGearTrain)
 
 MESHES = ["spring-damper-ext", "generic-ode2"]
 SOLVERS = ["generalized-alpha", "trapezoidal", "RK44"]
@@ -216,7 +218,7 @@ def test_single_mode_matches_exact_discrete_solution(solver, kw, mode):
     h, T = 1e-5, 0.01
     res = ExudynGearTrain.from_dict(p).simulate_fixed_end(
         lambda t: (0.0, 0.0, 0.0), 0.0, T, h, solver=solver, q_init=q0, **kw)
-    x = res.q[:, 1:] / q0[1:]
+    x = res.states[:, :4][:, 1:] / q0[1:]
     n = np.arange(len(res.time))
     z = w * h
     if solver == "RK44":
@@ -226,7 +228,7 @@ def test_single_mode_matches_exact_discrete_solution(solver, kw, mode):
         xd = np.cos(n * 2.0 * np.arctan(z / 2.0))
     err = np.abs(x - xd[:, None]).max()
     assert err < 1e-8, err
-    np.testing.assert_array_equal(res.q[:, 0], 0.0)
+    np.testing.assert_array_equal(res.states[:, :4][:, 0], 0.0)
 
 
 # ----------------------------------------------------------- fixed-end run
@@ -244,9 +246,9 @@ def fixed_end_reference():
 
 
 def _run_error(res, t_eval, q_ref, i):
-    idx = np.rint(t_eval / res.step_size).astype(int)
+    idx = np.rint(t_eval / res.info["step_size"]).astype(int)
     np.testing.assert_allclose(res.time[idx], t_eval, atol=1e-12)
-    D, Dr = deflections(res.q[idx], i), deflections(q_ref, i)
+    D, Dr = deflections(res.states[:, :4][idx], i), deflections(q_ref, i)
     return np.max(np.abs(D - Dr).max(axis=0) / np.abs(Dr).max(axis=0))
 
 
@@ -263,14 +265,14 @@ def test_fixed_end_runup_vs_solve_ivp(fixed_end_reference, solver):
     model = ExudynGearTrain.from_dict(p)
     res = model.simulate_fixed_end(_rotor_const_acc, lambda t: -200.0,
                                    0.05, 1e-5, solver=solver)
-    assert isinstance(res, ExudynResult)
-    assert res.solver == solver and res.step_size == 1e-5
-    assert res.q.shape == res.qdot.shape == (5001, 4)
+    assert isinstance(res, TimeResponse) and res.state_labels == STATE_LABELS
+    assert res.info["solver"] == solver and res.info["step_size"] == 1e-5
+    assert res.states[:, :4].shape == res.states[:, 4:].shape == (5001, 4)
     assert res.time.shape == (5001,)
     np.testing.assert_allclose(res.time, np.arange(5001) * 1e-5, atol=1e-12)
     # prescribed rotor motion is reproduced
-    np.testing.assert_allclose(res.q[:, 0], 5.0 * res.time**2, atol=1e-12)
-    werr = np.abs(res.qdot[:, 0] - 10.0 * res.time)
+    np.testing.assert_allclose(res.states[:, :4][:, 0], 5.0 * res.time**2, atol=1e-12)
+    werr = np.abs(res.states[:, 4:][:, 0] - 10.0 * res.time)
     if solver == "generalized-alpha":
         # index-3 generalized-alpha (rho_inf = 0.8) enforces the constraint on
         # position level only; the rotor velocity shows the known, decaying
@@ -281,11 +283,11 @@ def test_fixed_end_runup_vs_solve_ivp(fixed_end_reference, solver):
         assert werr.max() < 1e-8
     err = _run_error(res, t_eval, q_ref, model.i12)
     print(f"fixed-end {solver} h=1e-5: rel. deflection error {err:.2e}, "
-          f"wall {res.wall_time_s:.3f} s")
+          f"wall {res.info['wall_s']:.3f} s")
     assert err < TOL_H1E5[solver]
     # absolute angles as well
     idx = np.rint(t_eval / 1e-5).astype(int)
-    assert np.abs(res.q[idx] - q_ref).max() < 1e-7
+    assert np.abs(res.states[:, :4][idx] - q_ref).max() < 1e-7
 
 
 @pytest.mark.parametrize("solver", ["generalized-alpha", "trapezoidal"])
@@ -302,7 +304,7 @@ def test_fixed_end_mesh_models_agree(fixed_end_reference):
     p, t_eval, q_ref = fixed_end_reference
     r = [ExudynGearTrain.from_dict(p, mesh=m).simulate_fixed_end(
         _rotor_const_acc, -200.0, 0.05, 1e-5) for m in MESHES]
-    assert np.abs(r[0].q - r[1].q).max() < 1e-10
+    assert np.abs(r[0].states - r[1].states).max() < 1e-10
 
 
 # ---------------------------------------------------------------- free run
@@ -335,25 +337,25 @@ def test_free_torque_step_vs_solve_ivp(free_reference, solver):
     model = ExudynGearTrain.from_dict(p)
     i = model.i12
     res = model.simulate_free(_M0, _Mc, 0.05, 1e-5, solver=solver)
-    assert res.q.shape == (5001, 4)
+    assert res.states[:, :4].shape == (5001, 4)
     err = _run_error(res, t_eval, q_ref, i)
     print(f"free {solver} h=1e-5: rel. deflection error {err:.2e}, "
-          f"wall {res.wall_time_s:.3f} s")
+          f"wall {res.info['wall_s']:.3f} s")
     assert err < TOL_FREE_H1E5[solver]
     idx = np.rint(t_eval / 1e-5).astype(int)
-    assert np.abs(res.q[idx] - q_ref).max() < 1e-6
+    assert np.abs(res.states[:, :4][idx] - q_ref).max() < 1e-6
 
     # rigid-body motion: sum_s J_s* phi_s'' = M0 + Mc / i12 holds exactly for
     # the physical equations (internal link torques cancel), so the inertia
     # weighted mean angle on the motor axis moves with constant acceleration
     _, Jr, _, _ = reduced(p)
     a = (M0_STEP + MC_CONST / i) / Jr.sum()
-    phi = np.column_stack([res.q[:, 0], res.q[:, 1], i * res.q[:, 2],
-                           i * res.q[:, 3]])
+    phi = np.column_stack([res.states[:, :4][:, 0], res.states[:, :4][:, 1], i * res.states[:, :4][:, 2],
+                           i * res.states[:, :4][:, 3]])
     phic = phi @ Jr / Jr.sum()
     assert np.abs(phic - 0.5 * a * res.time**2).max() < 1e-9 * 0.5 * a * 0.05**2
-    wc = np.column_stack([res.qdot[:, 0], res.qdot[:, 1], i * res.qdot[:, 2],
-                          i * res.qdot[:, 3]]) @ Jr / Jr.sum()
+    wc = np.column_stack([res.states[:, 4:][:, 0], res.states[:, 4:][:, 1], i * res.states[:, 4:][:, 2],
+                          i * res.states[:, 4:][:, 3]]) @ Jr / Jr.sum()
     assert np.abs(wc - a * res.time).max() < 1e-8 * a * 0.05
 
     # gear kinematics: q1 ~ i12 q2 up to the (small) mesh deflection, whose
@@ -361,8 +363,8 @@ def test_free_torque_step_vs_solve_ivp(free_reference, solver):
     # phi1 - phi2 = (M0 - (J0* + J1*) a) / c2*   (free body of masses 0, 1)
     _, _, c, _ = reduced(p)
     d12_qs = (M0_STEP - (Jr[0] + Jr[1]) * a) / c[1]
-    d12 = res.q[:, 1] - i * res.q[:, 2]
-    assert np.abs(d12).max() < 0.01 * res.q[-1, 1]
+    d12 = res.states[:, :4][:, 1] - i * res.states[:, :4][:, 2]
+    assert np.abs(d12).max() < 0.01 * res.states[:, :4][-1, 1]
     late = res.time > 0.04
     assert np.mean(d12[late]) == pytest.approx(d12_qs, rel=0.05)
 
@@ -375,7 +377,7 @@ def test_no_files_written_and_calls_independent(tmp_path, monkeypatch):
     model.natural_frequencies()
     model.static_deflection(10.0)
     r2 = model.simulate_free(100.0, 0.0, 1e-3, 1e-5)
-    np.testing.assert_array_equal(r1.q, r2.q)
+    np.testing.assert_array_equal(r1.states, r2.states)
     assert os.listdir(tmp_path) == []
 
 

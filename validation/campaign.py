@@ -255,7 +255,7 @@ def _harmonic(c: _Context) -> None:
     q_init = np.r_[0.0, th0] / chh.ratio
     qd_init = np.r_[0.0, thd0] / chh.ratio
     r = exh.simulate_fixed_end(rm0, Mc_h, t_end, h_ex, solver="trapezoidal", q_init=q_init, qdot_init=qd_init)
-    th_ex = reduced_theta(chh, r.q)
+    th_ex = reduced_theta(chh, r.states[:, :4])
     th_ref = he(r.time)
     _check(res, "steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "exudyn", th_ex - th_ref,
            th_ref, 2e-4, f"started on the closed-form steady state (eq 24), trapezoidal rule h = {h_ex:g} s: "
@@ -308,8 +308,8 @@ def _transient(c: _Context) -> None:
     h_ex = 1e-5
     ex_t = ExudynGearTrain.from_dict(pt)
     r = ex_t.simulate_fixed_end(scalar_motion(prof), 0.0, t_stop, h_ex, solver="trapezoidal")
-    res.timings[f"exudyn (trapezoidal, run-up, h = {h_ex:g} s)"] = r.wall_time_s
-    th_ex = reduced_theta(cht, r.q)
+    res.timings[f"exudyn (trapezoidal, run-up, h = {h_ex:g} s)"] = r.info["wall_s"]
+    th_ex = reduced_theta(cht, r.states[:, :4])
     stride = int(round(h_f / h_ex))
     th_ex_s = th_ex[::stride][: tt.size]
     res.series["exudyn"] = th_ex_s
@@ -337,10 +337,10 @@ def _exudyn_sweep(c: _Context) -> None:
     for solver, hh in grid:
         try:
             rr = ex_t.simulate_fixed_end(scalar_motion(prof), 0.0, t_sw, hh, solver=solver)
-            th = reduced_theta(cht, rr.q)[:: int(round(h_f / hh))][: ts.size]
+            th = reduced_theta(cht, rr.states[:, :4])[:: int(round(h_f / hh))][: ts.size]
             err = _rel(th - ref, ref)
             res.exudyn_sweep.append({"solver": solver, "step_size_s": hh, "max_rel_error": err,
-                                     "wall_time_s": rr.wall_time_s, "k3_h": 29048.0 * hh})
+                                     "wall_time_s": rr.info["wall_s"], "k3_h": 29048.0 * hh})
         except Exception as exc:  # noqa: BLE001 - an unstable or failing setting is a result
             res.exudyn_sweep.append({"solver": solver, "step_size_s": hh, "max_rel_error": None,
                                      "wall_time_s": None, "k3_h": 29048.0 * hh, "failed": str(exc)[:200]})
@@ -375,9 +375,9 @@ def _free_run(c: _Context) -> None:
     zoh = lambda f: (lambda t: f(math.floor(t / h_f + 1e-9) * h_f))
     rf = exf.simulate_free(zoh(lambda t: 300.0), zoh(lambda t: -150.0 + 60.0 * math.sin(NU * t)), t_stop, h_ex,
                            solver="trapezoidal")
-    res.timings[f"exudyn (trapezoidal, free run, h = {h_ex:g} s)"] = rf.wall_time_s
+    res.timings[f"exudyn (trapezoidal, free run, h = {h_ex:g} s)"] = rf.info["wall_s"]
     stride = int(round(h_f / h_ex))
-    q_ex = rf.q[::stride][: tg.size]
+    q_ex = rf.states[:, :4][::stride][: tg.size]
     d_ex, d_cf = reduced_theta(chf, q_ex), reduced_theta(chf, q_cf)
     _check(res, "torque-driven free run: torque step and sinusoidal drag", "exudyn", d_ex - d_cf, d_cf, 1e-3,
            f"deformations theta_s; Exudyn sees the same held inputs; trapezoidal rule at h = {h_ex:g} s "
@@ -421,9 +421,9 @@ def _battery(c: _Context) -> None:
     reb = exb.simulate_free(M0c, Mcc, t_stop_b, h_e, solver="trapezoidal")
     re0 = exb.simulate_free(0.0, 0.0, 0.01, h_e, solver="trapezoidal")
     rer = exb.simulate_fixed_end(scalar_motion(prof), 0.0, t_fix, h_e, solver="trapezoidal")
-    T01e = pb["c01"] * (rer.q[:, 1] - rer.q[:, 0])
-    physics_battery(res, "exudyn", pb, (reb.time, reb.q, reb.qdot, M0c, Mcc), (rer.time, None, T01e, None),
-                    float(np.abs(re0.q).max()), h_e)
+    T01e = pb["c01"] * (rer.states[:, :4][:, 1] - rer.states[:, :4][:, 0])
+    physics_battery(res, "exudyn", pb, (reb.time, reb.states[:, :4], reb.states[:, 4:], M0c, Mcc), (rer.time, None, T01e, None),
+                    float(np.abs(re0.states[:, :4]).max()), h_e)
 
 def scalar_motion(prof):
     """A fast scalar ``t -> (phi0, w0, eps0)`` of a piecewise-constant acceleration (for Exudyn's

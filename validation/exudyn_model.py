@@ -96,12 +96,12 @@ set to 1e-10.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
 from ..params import FOUR_MASS_KEYS
+from ..timeresp import TimeResponse
 from ..presets import PAPER_PHYSICAL   # the one copy: rb1 = 0.04 m, rb2 = 0.12 m, reduction = paper's chain
 
 try:
@@ -111,7 +111,7 @@ except ImportError as _exc:  # the validation extra
     raise ImportError("torsionchain.validation.exudyn_model needs Exudyn, the optional 'validation' extra: "
                       "pip install 'torsionchain[validation]'") from _exc
 
-__all__ = ["PAPER_PHYSICAL", "ExudynResult", "ExudynGearTrain"]
+__all__ = ["PAPER_PHYSICAL", "STATE_LABELS", "ExudynGearTrain"]
 
 _SOLVERS = {
     "generalized-alpha": exu.DynamicSolverType.GeneralizedAlpha,
@@ -124,14 +124,16 @@ _MESH_MODELS = ("spring-damper-ext", "generic-ode2")
 Scalar = Union[float, Callable[[float], float]]
 
 
-@dataclass
-class ExudynResult:
-    time: np.ndarray        # (n,)
-    q: np.ndarray           # (n, 4) absolute physical angles q0..q3 [rad]
-    qdot: np.ndarray        # (n, 4) [rad/s]
-    wall_time_s: float      # wall time of the Exudyn solve (incl. assembly)
-    solver: str
-    step_size: float
+#: state labels of a run: absolute physical angles q0..q3 [rad], then their rates w0..w3 [rad/s]
+STATE_LABELS = ("q0", "q1", "q2", "q3", "w0", "w1", "w2", "w3")
+
+
+def _response(kind: str, time, q, qdot, wall: float, solver: str, step_size: float) -> TimeResponse:
+    """A run as a :class:`~torsionchain.timeresp.TimeResponse`: ``states`` = ``[q, qdot]``
+    (:data:`STATE_LABELS`); ``info``: ``wall_s`` (solve incl. assembly), ``solver``, ``step_size``."""
+    return TimeResponse(time, states=np.hstack([q, qdot]), state_labels=STATE_LABELS,
+                        title=f"Exudyn {kind} gear train", info=dict(wall_s=wall, solver=solver,
+                                                                     step_size=float(step_size)))
 
 
 class ExudynGearTrain:
@@ -394,13 +396,12 @@ class ExudynGearTrain:
             for j, tj in enumerate(tt):
                 phi, w, _ = rm(float(tj))
                 q[j, 0], qd[j, 0] = phi, w
-        return ExudynResult(time=tt, q=q, qdot=qd, wall_time_s=wall,
-                            solver=solver, step_size=float(step_size))
+        return _response(system, tt, q, qd, wall, solver, step_size)
 
     def simulate_fixed_end(self, rotor_motion, Mc, t_end, step_size,
                            solver="generalized-alpha", q_init=None,
                            qdot_init=None, *, spectral_radius: float = 0.8
-                           ) -> ExudynResult:
+                           ) -> TimeResponse:
         """Fixed-end system: rotor motion prescribed by
         ``rotor_motion(t) -> (phi0, w0, eps0)`` [rad, rad/s, rad/s^2]; drag
         torque ``Mc(t)`` [N m] on q3 (a constant number is accepted too).
@@ -418,7 +419,7 @@ class ExudynGearTrain:
 
     def simulate_free(self, M0, Mc, t_end, step_size,
                       solver="generalized-alpha", q_init=None, qdot_init=None,
-                      *, spectral_radius: float = 0.8) -> ExudynResult:
+                      *, spectral_radius: float = 0.8) -> TimeResponse:
         """Torque-driven free system: ``M0(t)`` on q0, ``Mc(t)`` on q3 [N m]
         (constants accepted)."""
         return self._run("free", solver, t_end, step_size, spectral_radius,

@@ -77,14 +77,14 @@ def _exudyn_peer(fx, prof, lam, t, ref, t_end, log) -> dict:
         res = None
         for solver, h in (("RK44", 2e-5), ("RK44", 1e-5), ("RK44", 5e-6)):
             r = ex.simulate_fixed_end(motion, 0.0, t_end, h, solver=solver)
-            th_all = reduced_theta(chp, r.q)
+            th_all = reduced_theta(chp, r.states[:, :4])
             if h > DT:  # coarser than the output grid: compare on the Exudyn grid
                 err = _relerr(th_all, transient_error(fx, prof, r.time).theta)
             else:
                 th_e = th_all[:: int(round(DT / h))][: t.size]
                 err = _relerr(th_e, ref[: th_e.shape[0]])
-            res = {"solver": solver, "step_size_s": h, "wall_time_s": r.wall_time_s, "max_rel_error": err}
-            log(f"exudyn {solver} h {h:g}: {r.wall_time_s:.2f} s, error {err:.1e}")
+            res = {"solver": solver, "step_size_s": h, "wall_time_s": r.info["wall_s"], "max_rel_error": err}
+            log(f"exudyn {solver} h {h:g}: {r.info['wall_s']:.2f} s, error {err:.1e}")
             if err <= TARGET_ACC:
                 break
         return res

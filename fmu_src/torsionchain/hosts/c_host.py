@@ -22,6 +22,7 @@ import numpy as np
 from ..timeresp import TimeResponse
 from .env import fmu_host_env, merged_env
 from .fmu_files import HostError, default_outputs, extract_fmu, input_table_rows, model_description, resolve
+from .isolated import safe_tempdir
 
 __all__ = ["compile_c_host", "run_c_host", "c_host_source",
            "C_HOST_OK", "C_HOST_USAGE", "C_HOST_FMI_ERROR", "C_HOST_CHECK_FAILED"]
@@ -162,7 +163,7 @@ def run_c_host(fmu_path: str | os.PathLike,
     outputs = list(outputs) if outputs is not None else default_outputs(md)
     vrs = {"out": resolve(md, outputs, "outputs"), "in": resolve(md, list(inputs), "inputs"),
            "set": resolve(md, list(parameters), "parameters")}
-    with tempfile.TemporaryDirectory(prefix="fmi2_host_") as own_tmp:
+    with safe_tempdir("fmi2_host_") as own_tmp:
         work = Path(workdir if workdir is not None else own_tmp)
         work.mkdir(parents=True, exist_ok=True)
         fmu_dir = extract_fmu(fmu_path, None if Path(fmu_path).is_dir() else tempfile.mkdtemp(prefix="fmu_", dir=work))

@@ -7,7 +7,7 @@ package -- the fmpy and libcosim runners, the co-simulation engines, the benchma
 through :func:`run_isolated`:
 
 * the parent writes the ``spec`` (JSON) into a private temporary folder, starts
-  ``python -m torsionchain.hosts.isolated MODULE:FUNCTION SPEC RESULT`` there (own session,
+  ``python -c '<_child of this module>' MODULE:FUNCTION SPEC RESULT`` there (own session,
   ``TMPDIR`` and working directory = that folder, this package first on ``PYTHONPATH``) and
   waits up to ``timeout`` seconds; on a timeout, a signal or when it returns, the child's
   whole process group is killed (SIGTERM/SIGHUP to the parent: the children's groups are
@@ -37,7 +37,11 @@ import numpy as np
 
 from ..timeresp import TimeResponse
 
-__all__ = ["IsolatedError", "run_isolated", "child_exit", "package_env", "safe_tempdir", "children_end_on_signals"]
+__all__ = ["IsolatedError", "run_isolated", "child_exit", "package_env", "safe_base", "safe_tempdir",
+           "children_end_on_signals"]
+
+#: the child's entry: ``_child(argv)`` of this module
+_CHILD_ENTRY = "import sys; from torsionchain.hosts.isolated import _child; _child(sys.argv[1:])"
 
 #: the folder that holds the ``torsionchain`` package (put first on the child's PYTHONPATH)
 PACKAGE_PARENT = str(Path(__file__).resolve().parents[2])
@@ -53,17 +57,22 @@ class IsolatedError(RuntimeError):
         self.stderr = stderr
 
 
-def safe_tempdir(prefix: str) -> tempfile.TemporaryDirectory:
-    """A temporary folder whose path is plain ASCII with no ``%`` or ``#``.
+def safe_base() -> str:
+    """A folder for temporary files whose path is plain ASCII with no ``%`` or ``#``.
 
     pythonfmu 0.7.0 crashes on FMU resource paths with other characters (it decodes only
     ``%20`` of the URI fmpy percent-encodes), so a ``TMPDIR`` with an accent falls back to
-    ``/tmp`` (or the working directory's ``build/`` where even that is unsafe).
+    ``/tmp`` (or the working directory where even that is unsafe).
     """
     base = tempfile.gettempdir()
     if not _path_is_safe(base):
         base = "/tmp" if _path_is_safe("/tmp") and os.access("/tmp", os.W_OK) else str(Path.cwd())
-    return tempfile.TemporaryDirectory(prefix=prefix, dir=base)
+    return base
+
+
+def safe_tempdir(prefix: str) -> tempfile.TemporaryDirectory:
+    """A temporary folder under :func:`safe_base`, removed when the ``with`` block ends."""
+    return tempfile.TemporaryDirectory(prefix=prefix, dir=safe_base())
 
 
 def _path_is_safe(path: str) -> bool:
@@ -203,7 +212,8 @@ def _run(target: str, spec: Mapping, timeout: float, env, prefix: str, files):
         spec_file.write_text(json.dumps(dict(spec)))
         for name, data in (files or {}).items():
             (Path(tmp) / name).write_bytes(data)
-        cmd = [sys.executable, "-m", "torsionchain.hosts.isolated", target, str(spec_file), str(result_file)]
+        # -c, not -m: hosts/__init__ imports this module, and runpy would warn about running it twice
+        cmd = [sys.executable, "-c", _CHILD_ENTRY, target, str(spec_file), str(result_file)]
         t0 = _time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env=package_env(tmp, env), cwd=tmp, start_new_session=True)

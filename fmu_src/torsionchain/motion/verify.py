@@ -108,7 +108,9 @@ def _fixed_end_fmu(fmu, fmu_dir):
     if key not in _FMU_CACHE:
         import tempfile  # noqa: PLC0415
 
-        d = Path(fmu_dir) if fmu_dir else Path(tempfile.mkdtemp(prefix="tc_design_fmu_"))
+        from ..hosts.isolated import safe_base  # noqa: PLC0415
+
+        d = Path(fmu_dir) if fmu_dir else Path(tempfile.mkdtemp(prefix="tc_design_fmu_", dir=safe_base()))
         try:
             paths = [Path(p) for p in build_all(d)]
         except Exception as exc:  # noqa: BLE001
@@ -189,7 +191,7 @@ def _verify_exudyn(case: _Case, step: float) -> dict:
         t_stop = int(math.ceil(case.t_stop / h)) * h
         ex = ExudynGearTrain.from_dict(case.p)
         r = ex.simulate_fixed_end(case.profile.scalar_motion(), 0.0, t_stop, h, solver="trapezoidal")
-        phi = r.q * case.chain.ratio
+        phi = r.states[:, :4] * case.chain.ratio
         th_e = phi[:, 1:] - phi[:, :1]
         # compare on a 0.1 ms subgrid (the closed form is exact at any time) plus every post-move sample
         stride = max(1, int(round(1e-4 / h)))
@@ -199,7 +201,7 @@ def _verify_exudyn(case: _Case, step: float) -> dict:
         post = r.time[idx] >= te
         fit = case.fit(r.time, th_e[:, body])
         scale = float(np.max(np.abs(exact))) or 1.0
-        eo.update(available=True, step_s=h, solver="trapezoidal", wall_time_s=r.wall_time_s,
+        eo.update(available=True, step_s=h, solver="trapezoidal", wall_time_s=r.info["wall_s"],
                   max_abs_diff_vs_exact_rad=diff, rel_diff_vs_exact=diff / scale,
                   residual_fit_per_mode_rad=fit, residual_fit_rad=float(fit.sum()),
                   post_move_peak_rad=float(np.max(np.abs(th_e[idx][post, body]))),
