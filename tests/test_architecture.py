@@ -22,7 +22,7 @@ RANK = {
     "__init__": 0, "timeresp": 0, "linalg": 0, "params": 0,
     "chain": 1, "profiles": 1,
     "presets": 2, "modal": 2, "stepper": 2, "motor": 2,
-    "response": 3, "config": 3,
+    "response": 3, "config": 3, "nonlinear": 3,
     "plots": 4, "paper": 4.5,
     "hosts": 5,
     "fmu": 6, "native": 6.5,

@@ -271,6 +271,7 @@ def design_dict(res: DesignResult) -> dict:
             "peak_speed_rad_s": c.peaks["peak_speed_rad_s"],
             "peak_acceleration_rad_s2": c.peaks["peak_acceleration_rad_s2"],
             "robust_max_ratio": c.robust_max, "robust_max_ratio_vs_nominal": c.robust_max_nominal,
+            "robustness": max(c.robust_max, c.robust_max_nominal),  # the one measure the CLI prints (docs)
             "robust_ratio": c.robust_ratio, "meets": c.meets,
             "parameters": {k: v for k, v in c.profile.params.items()},
         })

@@ -213,7 +213,7 @@ def _verify_exudyn(case: _Case, step: float) -> dict:
 
 def verify_with_backends(chain_or_params, profile: Profile, *, backends=("fmu", "exudyn"), fmu=None,
                          fmu_dir=None, fmu_step: float = 5e-5, exudyn_step: float = 1e-5,
-                         window: float | None = None, body: int = 1) -> dict:
+                         window: float | None = None, body: int = 1, progress=None) -> dict:
     """Run ``profile`` on the fixed-end FMU (fmpy) and on the Exudyn model; compare with the core.
 
     Parameters
@@ -227,6 +227,9 @@ def verify_with_backends(chain_or_params, profile: Profile, *, backends=("fmu", 
         comparison, and the residual is also compared with the closed form of the exact profile.
     exudyn_step : Exudyn TrapezoidalIndex2 step [s] (the prescribed rotor motion is exact).
     window : fit window after the move end (default 3 T1).
+    progress : callable(str), optional
+        Called with one line before each backend starts and when it ends (the CLI prints them
+        on stderr: each backend takes tens of seconds).
 
     Returns a dict with ``closed_form`` (residual of ``theta_{body+1}``), ``fmu`` and ``exudyn``
     (``available``, ``reason``, ``residual_fit_rad`` per mode / total, ``max_abs_diff_rad`` vs
@@ -238,8 +241,12 @@ def verify_with_backends(chain_or_params, profile: Profile, *, backends=("fmu", 
     out = {"profile": profile.name, "move_time_s": case.te, "physical_params": p, "body": body + 1,
            "closed_form": {"residual_rad": r_cf.amplitude[body], "residual_per_mode_rad": r_cf.per_mode[body],
                            "residual_all_rad": r_cf.amplitude}}
+    say = progress or (lambda line: None)
     if "fmu" in backends:
+        say(f"verify {profile.name}: fixed-end FMU in fmpy, step {fmu_step:g} s ...")
         out["fmu"] = _verify_fmu(case, fmu, fmu_dir, fmu_step)
+        say(f"verify {profile.name}: FMU {'done' if out['fmu'].get('available') else 'unavailable'}")
     if "exudyn" in backends:
+        say(f"verify {profile.name}: Exudyn, step {exudyn_step:g} s ...")
         out["exudyn"] = _verify_exudyn(case, exudyn_step)
     return out
