@@ -81,7 +81,10 @@ def test_reduction_preserves_energies_and_link_loads(train, seed):
 def test_round_trip_and_ratios(train, seed):
     ch = Chain.from_train(train)
     q, _ = vectors(train.n_bodies, seed)
-    np.testing.assert_allclose(ch.ratio, physical_ratios(train), rtol=1e-14)
+    # the library's ratios describe a rigid rotation: phi = 1 maps to q with every link undeformed
+    q_lib = ch.to_physical(np.ones(train.n_bodies))
+    np.testing.assert_allclose(link_vectors(train) @ q_lib, 0.0, atol=1e-13 * np.abs(q_lib).max())
+    np.testing.assert_allclose(q_lib[0], 1.0, rtol=0)                  # the rotor is the reference axis
     np.testing.assert_allclose(ch.to_physical(ch.to_reduced(q)), q, rtol=1e-14)
     np.testing.assert_allclose(ch.to_reduced(ch.to_physical(q)), q, rtol=1e-14)
     # rigid rotation of the whole train: q_s = Omega / i_0s (every link undeformed) <-> phi = Omega 1

@@ -11,11 +11,15 @@ from hypothesis import given, settings
 
 from conftest import (chain_of, fixed_end_forcing, fixed_end_matrices, flexibility, free_matrices,
                       reduced_chains, state_matrix, sturm_eigenvalues)
+from references import exact_static, link_quadratic_form
 from torsionchain.chain import Chain
 from torsionchain.modal import frequency_equation, modal_analysis, natural_frequencies
 from torsionchain.response import static_error
 
 EPS = np.finfo(float).eps
+#: regression bound, not a derived one: the worst relative error of k_m observed for the EXTREME
+#: chains below is 2.4e-4 (the 1.8e12 stiffness ratio); the warning's a-priori bound is far looser
+REGRESSION_EXTREME_K_RTOL = 1e-3
 
 
 def quiet_modal(system):
@@ -99,16 +103,21 @@ def test_orthogonality_and_modal_parameters(sample):
     dC = np.sqrt(np.outer(np.diag(HCH), np.diag(HCH)))
     np.testing.assert_allclose(HCH / dC, np.eye(H.shape[1]), atol=1e-8)
     np.testing.assert_allclose(md.H_mass.T @ Jm @ md.H_mass, np.eye(H.shape[1]), atol=1e-10)
-    np.testing.assert_allclose(md.alpha, np.diag(HJH), rtol=1e-12)
-    np.testing.assert_allclose(md.gamma, np.diag(HCH), rtol=1e-9)
+    # modal inertia, stiffness and damping from the link-wise energies of the shapes (eqs 3, 5, 7),
+    # not from the assembled matrices
+    alpha_e, gamma_e = link_quadratic_form(J, c, H)
+    _, beta_e = link_quadratic_form(J, b, H)
+    np.testing.assert_allclose(md.alpha, alpha_e, rtol=1e-12)
+    np.testing.assert_allclose(md.gamma, np.diag(gamma_e), rtol=1e-9)
+    np.testing.assert_allclose(md.beta, beta_e, rtol=1e-9, atol=1e-12 * np.abs(beta_e).max())
     np.testing.assert_allclose(md.gamma, md.k**2 * md.alpha, rtol=1e-8)            # gamma = k^2 alpha
-    np.testing.assert_allclose(md.g, (J[1:, None] * H).sum(axis=0), rtol=1e-12,   # g_m = sum J_r h_mr
-                               atol=1e-13 * (J[1:, None] * np.abs(H)).sum(axis=0).max())
-    np.testing.assert_allclose(md.rho, H * md.g / md.gamma, rtol=1e-12)
-    np.testing.assert_allclose(md.beta, H.T @ Bm @ H, rtol=1e-12, atol=1e-14 * np.abs(H.T @ Bm @ H).max())
     assert md.orthogonality_error < 1e-8
-    # sum_m h_m g_m / alpha_m = 1 (completeness: J 1 expanded in the modes)
+    # sum_m h_m g_m / alpha_m = 1 (completeness: J 1 expanded in the modes); H is a basis, so this
+    # fixes g given alpha
     np.testing.assert_allclose((H * md.g / md.alpha).sum(axis=1), 1.0, rtol=1e-8)
+    # sum_m rho_s^(m) = sigma_s(0): each link carries the inertia beyond it (series springs, eq 25)
+    beyond = np.cumsum(J[1:][::-1])[::-1]
+    np.testing.assert_allclose(md.rho.sum(axis=1), np.cumsum(beyond / c), rtol=1e-7)
 
 
 @given(reduced_chains())
@@ -261,9 +270,7 @@ def test_extreme_chains_accurate_or_warned(name, free):
         assert rel.max() <= bound, (rel, msgs)
     else:
         assert rel.max() <= 1e-6, rel
-    # achieved (observed <= 2.4e-4, the worst being the 1.8e12 stiffness ratio; the warning's
-    # a-priori bound is far more pessimistic)
-    assert rel.max() <= 1e-3, rel
+    assert rel.max() <= REGRESSION_EXTREME_K_RTOL, rel
     # the highest mode is always accurate
     assert rel[-1] <= 1e-10
 
@@ -271,7 +278,7 @@ def test_extreme_chains_accurate_or_warned(name, free):
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 @pytest.mark.parametrize("name", list(EXTREME))
 def test_extreme_chains_static_error_exact(name):
-    """theta_s = -M30 sum_{i<=s} 1/c_i (springs in series), to rounding, however stiff the chain."""
+    """The statics to rounding however stiff the chain (reference: C theta = M in exact arithmetic)."""
     J, c = EXTREME[name]
     fx = Chain.reduced(J, c).fixed_end()
     with warnings.catch_warnings():
@@ -280,7 +287,7 @@ def test_extreme_chains_static_error_exact(name):
             st = static_error(fx, np.r_[np.zeros(len(c) - 1), -10.0])
         except ValueError:
             pytest.skip("modal analysis refused (documented)")
-    np.testing.assert_allclose(st.theta, -10.0 * np.cumsum(1.0 / np.array(c)), rtol=1e-14)
+    np.testing.assert_allclose(st.theta, exact_static(c, np.r_[np.zeros(len(c) - 1), -10.0]), rtol=1e-14)
 
 
 def test_no_warning_for_the_paper_chain(paper_params):

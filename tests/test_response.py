@@ -1,18 +1,22 @@
-"""Closed-form responses (response.py, eqs 21-27) against direct solves, scipy's ODE solvers
-and the exact stepper.
+"""Closed-form responses (response.py, eqs 21-27) against independent references.
+
+References: Holzer's transfer method and Cramer's rule written out (frequency domain), the
+equation of motion itself (the harmonic steady state is plugged into it), exact rational statics,
+scipy's Radau solver, the first mode integrated by hand, and -- as a second method of the library
+-- the exact stepper.
 """
 from __future__ import annotations
 
-import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from conftest import (chain_of, fixed_end_forcing, fixed_end_matrices, flexibility, reduced_chains,
                       state_matrix, three_mass_by_hand)
+from references import exact_static, holzer_compliance, holzer_response, two_dof_compliance_by_hand
 from torsionchain.chain import Chain
 from torsionchain.modal import modal_analysis
 from torsionchain.params import Damping, Load
@@ -26,14 +30,23 @@ pytestmark = [pytest.mark.filterwarnings("ignore:eigenvalue spread:RuntimeWarnin
 
 
 def direct_compliance(J, c, b, nu):
-    """``(C - nu^2 J + j nu B)^-1`` with the matrices written in the test (numpy inv)."""
+    """``(C - nu^2 J + j nu B)^-1`` with the matrices written in the test (numpy inv).
+
+    The same formula as :func:`dynamic_compliance`: used only as the reference of the *modal*
+    sum (another method), never of ``dynamic_compliance`` itself.
+    """
     Jm, Bm, Cm = fixed_end_matrices(J, c, b)
     return np.array([np.linalg.inv(Cm - w**2 * Jm + 1j * w * Bm) for w in np.atleast_1d(nu)])
 
 
 def probe_frequencies(k):
-    """0, below, between (geometric midpoints) and above the natural frequencies."""
-    mids = np.sqrt(k[:-1] * k[1:])
+    """0, below, between and above the natural frequencies.
+
+    The points between are ``k_m^0.4 k_{m+1}^0.6``, not the geometric midpoints: in symmetric
+    chains (J = 1, 1, 1; c = c, c) the midpoint is exactly a resonance of a sub-chain, where
+    Holzer's recursion divides 0 by 0.
+    """
+    mids = k[:-1] ** 0.4 * k[1:] ** 0.6
     return np.concatenate([[0.0, 0.3 * k[0]], mids, [3.0 * k[-1]]])
 
 
@@ -50,10 +63,12 @@ def test_modal_compliance_equals_direct_solve_or_refuses(sample):
     fx = chain_of(sample).fixed_end()
     md = modal_analysis(fx)
     nu = probe_frequencies(md.k)
-    e_ref = direct_compliance(J, c, b, nu)
+    e_ref = holzer_compliance(J, c, b, nu)                 # Holzer's method, not a matrix inverse
     e_lib = dynamic_compliance(fx, nu)
     scale = np.abs(e_ref).max(axis=(1, 2))[:, None, None]
     np.testing.assert_allclose(e_lib, e_ref, rtol=0, atol=1e-9 * scale.max())
+    # reciprocity (Maxwell-Betti): e_sr = e_rs
+    np.testing.assert_allclose(e_lib, np.swapaxes(e_lib, 1, 2), rtol=0, atol=1e-12 * scale.max())
     if kind == "general" and len(c) >= 2:
         assert not md.decoupled
         with pytest.raises(ValueError, match="couples the modes"):
@@ -64,13 +79,27 @@ def test_modal_compliance_equals_direct_solve_or_refuses(sample):
         assert np.all(np.abs(e_mod - e_ref) <= 1e-8 * scale)
 
 
+@given(reduced_chains(min_bodies=2, max_bodies=3), st.floats(0.0, 3.0))
+def test_compliance_one_and_two_dof_closed_form(sample, ratio):
+    """1 dof: ``e = 1 / (c1 - nu^2 J1 + j nu b1)``; 2 dof: Cramer's rule (references.py)."""
+    J, c, b, _ = sample
+    fx = chain_of(sample).fixed_end()
+    k_top = np.sqrt((c[0] + (c[1] if len(c) > 1 else 0.0)) / J[1:].min()) * 1.3
+    nu = ratio * k_top
+    e = dynamic_compliance(fx, nu)[0]
+    ref = (np.array([[1.0 / (c[0] - nu**2 * J[1] + 1j * nu * b[0])]]) if len(c) == 1
+           else two_dof_compliance_by_hand(J, c, b, nu))
+    np.testing.assert_allclose(e, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
 @given(reduced_chains())
 def test_kinematic_transfer_and_static_limit(sample):
     J, c, b, _ = sample
     fx = chain_of(sample).fixed_end()
     nu = probe_frequencies(modal_analysis(fx).k)
     sig = kinematic_transfer(fx, nu)
-    ref = direct_compliance(J, c, b, nu) @ J[1:]                   # sigma = e J 1 (eq 23)
+    # sigma = e J 1 (eq 23): the response to the loads J 1, by Holzer's method
+    ref = np.array([holzer_response(J, c, b, w, J[1:]) for w in nu])
     np.testing.assert_allclose(sig, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
     # nu = 0: each link carries the inertia beyond it, sigma_s(0) = sum_{i<=s} (sum_{j>=i} J_j) / c_i
     beyond = np.cumsum(J[1:][::-1])[::-1]
@@ -87,14 +116,15 @@ def test_static_error_closed_form(sample, M30, seed):
     fx = chain_of(sample).fixed_end()
     M = np.r_[np.zeros(len(c) - 1), -M30]
     st_ = static_error(fx, M)
-    np.testing.assert_allclose(st_.theta, -M30 * np.cumsum(1 / c), rtol=1e-13, atol=1e-300)
+    # C theta = M solved in exact rational arithmetic (the library sums series springs)
+    np.testing.assert_allclose(st_.theta, exact_static(c, M), rtol=1e-13, atol=1e-300)
     md = modal_analysis(fx)
-    np.testing.assert_allclose(st_.z, -M30 * md.H[-1] / md.gamma, rtol=1e-12, atol=1e-300)
-    # theta = sum_m h_m z_m0
+    # the principal coordinates rebuild theta = sum_m h_m z_m0 (H is a basis: this fixes z)
     np.testing.assert_allclose(md.H @ st_.z, st_.theta, rtol=1e-7, atol=1e-9 * abs(M30) * np.sum(1 / c))
-    # any load vector: theta = F M with the series-spring flexibility
+    # any load vector
     Mr = np.random.default_rng(seed).normal(size=len(c))
-    np.testing.assert_allclose(static_error(fx, Mr).theta, flexibility(c) @ Mr, rtol=1e-9,
+    ref = exact_static(c, Mr)
+    np.testing.assert_allclose(static_error(fx, Mr).theta, ref, rtol=1e-12,
                                atol=1e-12 * np.abs(flexibility(c)).max() * np.abs(Mr).max())
 
 
@@ -106,20 +136,25 @@ def test_harmonic_error_vs_direct_solve(sample, ratio):
     nu = ratio * md.k[0] * 1.0001
     load = Load(M30=7.0, M31=25.0, nu=nu)
     he = harmonic_error(fx, load)
-    e = direct_compliance(J, c, b, nu)[0][:, -1]
-    np.testing.assert_allclose(he.static, -7.0 * np.cumsum(1 / c), rtol=1e-13)
+    e = holzer_response(J, c, b, nu, np.eye(len(c))[-1])         # unit load on the last mass
+    np.testing.assert_allclose(he.static, exact_static(c, np.r_[np.zeros(len(c) - 1), -7.0]), rtol=1e-13)
     np.testing.assert_allclose(he.amplitude * np.exp(1j * he.phase), 25.0 * e, rtol=1e-8,
                                atol=1e-10 * 25.0 * np.abs(e).max())
-    # the time function: theta(t) = static + Im(M31 e e^{j nu t})
+    # the time function solves the equation of motion (eq 14) with M_N = -M30 + M31 sin(nu t):
+    # J theta'' + B theta' + C theta = M, derivatives of static + amp sin(nu t + phase) by hand
     t = np.linspace(0, 3 / nu, 7)
-    np.testing.assert_allclose(he(t), he.static + np.imag(25.0 * e[None, :] * np.exp(1j * nu * t)[:, None]),
-                               rtol=1e-8, atol=1e-9 * np.abs(he.static).max())
+    Jm, Bm, Cm = fixed_end_matrices(J, c, b)
+    arg = nu * t[:, None] + he.phase
+    th, thd, thdd = he(t), nu * he.amplitude * np.cos(arg), -nu**2 * he.amplitude * np.sin(arg)
+    load_t = np.zeros((t.size, len(c)))
+    load_t[:, -1] = -7.0 + 25.0 * np.sin(nu * t)
+    terms = (thdd @ Jm, thd @ Bm, th @ Cm, load_t)
+    resid = terms[0] + terms[1] + terms[2] - terms[3]
+    np.testing.assert_allclose(resid, 0.0, atol=1e-8 * max(np.abs(x).max() for x in terms))
     if md.decoupled:
         assert he.method == "modal"
         zc = he.z_amplitude * np.exp(1j * he.z_phase)
-        den = md.alpha * (1j * nu) ** 2 + np.diag(md.beta) * 1j * nu + md.gamma
-        np.testing.assert_allclose(zc, 25.0 * md.H[-1] / den, rtol=1e-9)
-        # theta~_s = sum_m h_ms z~_m (section 3)
+        # theta~_s = sum_m h_ms z~_m (section 3): the principal coordinates rebuild the direct answer
         np.testing.assert_allclose(md.H @ zc, 25.0 * e, rtol=1e-6, atol=1e-8 * 25.0 * np.abs(e).max())
     else:
         assert he.method == "direct"
@@ -169,8 +204,7 @@ def grid_profile(T1, h, seed):
 def test_transient_closed_form_vs_radau(sample, seed):
     J, c, b, _ = sample
     T1, k = slowest_period(J, c)
-    if k[-1] / k[0] > 30:
-        return  # keep Radau cheap: the undamped fast modes must be resolved
+    assume(k[-1] / k[0] <= 30)  # keep Radau cheap: the fast modes must be resolved (rejects about 1 in 3)
     h = T1 / 50
     prof = grid_profile(T1, h, seed)
     t = np.arange(0, int(3 * T1 / h) + 1) * h
@@ -221,18 +255,19 @@ def test_duhamel_vs_exact_foh_stepper(sample, seed):
 
 @settings(max_examples=8)
 @given(reduced_chains(max_bodies=4, damping=("proportional", "general"), zeta=(0.05, 0.3)), st.integers(0, 2**31))
-def test_duhamel_vs_radau_smooth_input(sample, seed):
+def test_duhamel_vs_solve_ivp_smooth_input(sample, seed):
     J, c, b, _ = sample
     T1, k = slowest_period(J, c)
-    if k[-1] / k[0] > 30:
-        return
+    assume(k[-1] / k[0] <= 30)  # keep the reference cheap (rejects about 1 in 3)
     w = np.random.default_rng(seed).uniform(0.5, 2.0) * 2 * np.pi / T1
     t = np.linspace(0.0, 3 * T1, 6001)          # fine grid: the linear interpolant of sin is ~1e-7 off
     eps_fn = lambda s: 5.0 * np.sin(w * s) ** 2  # starts at 0 with zero slope
     du = duhamel(chain_of(sample).fixed_end(), t, eps_fn(t))
     f, A = rhs_fixed_end(J, c, b, eps_fn)
-    sol = solve_ivp(f, (0, t[-1]), np.zeros(2 * len(c)), method="Radau", rtol=1e-10, atol=1e-16,
-                    jac=lambda s, y: A, t_eval=t)
+    # explicit DOP853, ~10x cheaper than Radau here (the spread k_max / k_1 <= 30 keeps it non-stiff);
+    # its error in theta (~1e-9 relative, dense output included) is far below the 2e-6 asserted
+    sol = solve_ivp(f, (0, t[-1]), np.zeros(2 * len(c)), method="DOP853", rtol=1e-11, atol=1e-16, t_eval=t)
+    assert sol.success
     np.testing.assert_allclose(du.theta, sol.y[:len(c)].T, atol=2e-6 * np.abs(sol.y[:len(c)]).max())
 
 
@@ -273,7 +308,8 @@ def test_first_mode_approximation_paper_chain(paper_params):
     ref, rho, _ = first_mode_by_hand(J, c, n1, prof, t)
     np.testing.assert_allclose(tr.theta_first_mode, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     # the other modes are tiny: rho_s^(m) falls off with m (section 4)
-    np.testing.assert_allclose(tr.first_mode_error, np.abs(tr.theta - tr.theta_first_mode).max(axis=0))
+    np.testing.assert_allclose(tr.first_mode_error, np.abs(tr.theta - ref).max(axis=0), rtol=0,
+                               atol=2e-10 * np.abs(ref).max())
     assert np.all(tr.first_mode_error < 1e-2 * np.abs(ref).max(axis=0))
     # quasi-static level in run-up: theta -> -eps0 sigma(0) = -eps0 sum_i<=s (sum_j>=i J_j)/c_i
     beyond = np.cumsum(J[1:][::-1])[::-1]
@@ -320,7 +356,7 @@ def test_extreme_chain_compliance(name):
     ref = direct_compliance(J, c, np.zeros_like(c), nu)[0]
     assert np.abs(dynamic_compliance_modal(md, nu)[0] - ref).max() <= tol * np.abs(ref).max()
     he = harmonic_error(fx, Load(M30=3.0, M31=1.0, nu=nu))
-    np.testing.assert_allclose(he.static, -3.0 * np.cumsum(1 / c), rtol=1e-14)
+    np.testing.assert_allclose(he.static, exact_static(c, np.r_[np.zeros(len(c) - 1), -3.0]), rtol=1e-14)
 
 
 @pytest.mark.slow

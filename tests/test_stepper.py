@@ -1,12 +1,13 @@
 """The exact stepper (linalg.expm, stepper.discretize / ExactStepper / simulate).
 
-References: scipy.linalg.expm, scipy.integrate.solve_ivp, energy conservation written in the
-test, the closed-form steady states of response.py checked elsewhere against direct solves, and
-the closed-form dissipated energy of a zero-order-hold step (Van Loan's integral with scipy).
+References: scipy.linalg.expm, scipy.integrate.solve_ivp, one scipy exponential of a differently
+assembled block (the input rate as a state, references.augmented_step), energy conservation and
+the energy balance, exact rational statics, the closed-form steady states of response.py (a
+second method, checked elsewhere against Holzer's method), and the closed-form dissipated energy
+of a zero-order-hold step (Van Loan's integral with scipy).
 """
 from __future__ import annotations
 
-import warnings
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from scipy.integrate import solve_ivp
 
 from conftest import (chain_of, fixed_end_forcing, fixed_end_matrices, free_matrices, reduced_chains,
                       state_matrix)
+from references import augmented_step, exact_static
 from torsionchain.chain import Chain
 from torsionchain.linalg import expm
 from torsionchain.params import Load
@@ -227,7 +229,8 @@ def test_converges_to_static_error_and_quasi_static_runup(sample, M30, eps0):
     beyond = np.cumsum(J[1:][::-1])[::-1]
     quasi = -eps0 * np.cumsum(beyond / c)
     ref = -M30 * np.cumsum(1 / c) + quasi
-    np.testing.assert_allclose(st_.theta, -M30 * np.cumsum(1 / c), rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(st_.theta, exact_static(c, np.r_[np.zeros(len(c) - 1), -M30]), rtol=1e-12,
+                               atol=1e-300)
     np.testing.assert_allclose(sim.x[-1], ref, rtol=0, atol=1e-9 * (np.abs(ref).max() + 1e-300))
     np.testing.assert_allclose(sim.xdot[-1], 0.0, atol=1e-9 * np.abs(ref).max() * np.sqrt(c.max() / J.min()))
 
@@ -292,9 +295,9 @@ def test_energy_balance_free_system(sample, seed):
         assert dissipated == 0.0
     else:
         assert dissipated > 0
-    # the library's energy functions agree with the quadratic forms written here
-    np.testing.assert_allclose(ch.kinetic_energy(v) + ch.potential_energy(x), energy, rtol=1e-9,
-                               atol=1e-12 * energy.max())
+    # the same balance with the library's energy functions (eqs 3, 5)
+    stored = ch.kinetic_energy(v) + ch.potential_energy(x)
+    assert work == pytest.approx(stored[-1] - stored[0] + dissipated, abs=1e-8 * scale)
     # and its dissipation_rate, integrated by the trapezoid rule on a 64x finer grid, gives the same loss
     # (trapezoid error ~ (k h)^2 / 3 for an integrand oscillating at up to 2 k_max)
     sub = 64
@@ -318,10 +321,19 @@ def test_stepper_cache_and_steps():
     st_.discretization(3e-4)                                 # evicts the oldest (h)
     assert len(st_._cache) == 2 and st_.discretization(h) is not d1
     A, Bu = fx.state_space()
-    ref = discretize(A, Bu, h, "foh")
     x = np.r_[np.full(3, 1e-5), np.full(3, 1e-3)]
-    np.testing.assert_allclose(st_.step(x, [1.0, 2.0], [3.0, 4.0], h),
-                               ref.Phi @ x + ref.G0 @ [1.0, 2.0] + ref.G1 @ [3.0, 4.0], rtol=1e-14)
+    # reference: one scipy exponential with the input rate as a state (no Van Loan split, no
+    # balancing), of the matrices written in the test from the chain's J and c
+    Jc, cc = fx.chain.J, fx.chain.c
+    Ar, Bur = state_matrix(*fixed_end_matrices(Jc, cc), fixed_end_forcing(Jc))
+    x1 = augmented_step(Ar, Bur, x, [1.0, 2.0], [3.0, 4.0], h)
+    y1 = st_.step(x, [1.0, 2.0], [3.0, 4.0], h)
+    n = A.shape[0] // 2
+    for part in (slice(0, n), slice(n, 2 * n)):
+        np.testing.assert_allclose(y1[part], x1[part], rtol=0, atol=1e-9 * np.abs(x1[part]).max())
+    z0 = ExactStepper(fx, hold="zoh").step(x, [1.0, 2.0], [9.0, 9.0], h)      # zoh ignores u1
+    np.testing.assert_allclose(z0, augmented_step(Ar, Bur, x, [1.0, 2.0], [1.0, 2.0], h), rtol=0,
+                               atol=1e-9 * np.abs(x1).max())
     with pytest.raises(ValueError, match="hold"):
         ExactStepper(fx, hold="rk4")
     with pytest.raises(ValueError, match="hold"):

@@ -23,9 +23,11 @@ import numpy as np
 from .fmu_step import bench_fmu_step, build_null_fmu
 from .memory import bench_memory
 from .peers import DT, T_END, TARGET_ACC, bench_peers, setup_case
+from .ratios import paired_ratio, targets
 from .sweep import bench_sweep
 
-__all__ = ["run", "format_report", "run_bench", "bench_peers", "bench_memory", "bench_sweep", "bench_fmu_step",
+__all__ = ["run", "format_report", "targets", "missed", "paired_ratio", "bench_peers", "bench_memory",
+           "bench_sweep", "bench_fmu_step",
            "build_null_fmu", "setup_case", "T_END", "DT", "TARGET_ACC"]
 
 
@@ -48,7 +50,8 @@ def run(quick: bool = False, log=print) -> dict:
     """Run every benchmark; the ``bench --json`` document.
 
     Keys: ``machine``, ``versions``, ``peers``, ``memory``, ``sweep``, ``fmu_step`` (a part that
-    cannot run holds ``{"error": ...}``).  ``log`` receives one line per measurement.
+    cannot run holds ``{"error": ...}``), and ``targets``: every target in one flat list
+    (:func:`.ratios.targets`).  ``log`` receives one line per measurement.
     """
     info = _machine()
     info["peers"] = bench_peers(quick=quick, log=log)
@@ -61,7 +64,13 @@ def run(quick: bool = False, log=print) -> dict:
         info["fmu_step"] = bench_fmu_step(quick=quick, log=log)
     except Exception as exc:  # noqa: BLE001
         info["fmu_step"] = {"error": str(exc)[:300]}
+    info["targets"] = targets(info)
     return info
+
+
+def missed(doc: dict) -> list[str]:
+    """Names of the targets a :func:`run` document misses (``bench --check`` fails on any)."""
+    return [t["name"] for t in doc.get("targets", targets(doc)) if not t["met"]]
 
 
 def _met(ok) -> str:
@@ -87,8 +96,10 @@ def _fmu_step_lines(fs: dict) -> list:
         if "error" in d or not d:
             lines.append(f"fmu step via {host}: unavailable: {d.get('error', 'not measured')}")
         else:
+            spread = d.get("ratio_spread") or [d["ratio"], d["ratio"]]
             lines.append(f"fmu step via {host}: {d['per_step_s'] * 1e6:.1f} us vs floor "
                          f"{d['floor_per_step_s'] * 1e6:.1f} us, ratio {d['ratio']:.2f} "
+                         f"(spread {spread[0]:.2f}..{spread[1]:.2f}) "
                          f"(target <= {d['target_ratio']:g}: {_met(d['ratio'] <= d['target_ratio'])}; "
                          f"{fs['steps']} steps)")
     return lines
@@ -106,18 +117,14 @@ def format_report(doc: dict) -> str:
     lines.append(f"speed-up vs the fastest peer at <= {TARGET_ACC:g} error: "
                  f"{'n/a' if sp is None else f'{sp:.0f}x'} (target >= 100x: {_met(sp and sp >= 100)})")
     r = p["ratio_to_floor"]
-    lines.append(f"ratio to the numpy fill floor: {r:.1f}x (target <= 5x: {_met(r <= 5)})")
+    spread = p.get("ratio_to_floor_spread")
+    sp_txt = f", spread {spread[0]:.1f}..{spread[1]:.1f}" if spread else ""
+    lines.append(f"ratio to the numpy fill floor: {r:.1f}x (median of alternating runs{sp_txt}; "
+                 f"target <= 5x: {_met(r <= 5)})")
     lines.append(f"memory: (peak - baseline) / output = {mem['ratio']:.2f} (target <= 2: {_met(mem['ratio'] <= 2)})")
     lines.append(_sweep_line(doc["sweep"]))
     lines += _fmu_step_lines(doc["fmu_step"])
+    miss = missed(doc)
+    lines.append(f"targets: {len(doc.get('targets', [])) - len(miss)} met, "
+                 f"{len(miss)} missed{': ' + ', '.join(miss) if miss else ''}")
     return "\n".join(lines)
-
-
-def run_bench(quick: bool = False, json_out: bool = False) -> int:
-    """Print :func:`run`'s document as JSON or :func:`format_report` (kept for the command line)."""
-    import json  # noqa: PLC0415
-
-    log = (lambda s: print(s, file=sys.stderr)) if json_out else print
-    doc = run(quick=quick, log=log)
-    print(json.dumps(doc, indent=2, default=float) if json_out else "\n" + format_report(doc))
-    return 0

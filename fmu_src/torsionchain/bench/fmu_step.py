@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from ..hosts.isolated import run_isolated, safe_tempdir
+from .ratios import paired_ratio
 
 __all__ = ["build_null_fmu", "bench_fmu_step", "fmpy_step_child"]
 
@@ -123,23 +124,25 @@ def _per_step_libcosim(fmu: Path, n: int) -> float:
 def bench_fmu_step(quick: bool = False, log=print) -> dict:
     """Per-step cost of GearTrainTorque vs the null FMU through fmpy and libcosim; ratios.
 
-    Each host runs the two FMUs alternately (three times each unless ``quick``), best of each.
+    Each host runs the two FMUs alternately, 5 pairs (2 with ``quick``); ``ratio`` is the
+    median of the pair ratios, ``ratio_spread`` their [min, max] (:func:`.ratios.paired_ratio`).
     """
     from ..fmu.build import build_all  # noqa: PLC0415
 
     n = 5000 if quick else 50000
-    repeats = 1 if quick else 3
+    pairs = 2 if quick else 5
     with safe_tempdir("tc_bench_") as tmp:
         real = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainTorque"]
         null = build_null_fmu(tmp)
         out = {"steps": n}
         for host, f in (("fmpy", _per_step_fmpy), ("libcosim", _per_step_libcosim)):
             try:
-                # alternating runs, the best of each: the two are measured under the same conditions
-                runs = [(f(real, n), f(null, n)) for _ in range(repeats)]
-                r, z = min(a for a, _ in runs), min(b for _, b in runs)
-                out[host] = {"per_step_s": r, "floor_per_step_s": z, "ratio": r / z, "target_ratio": 1.5}
-                log(f"fmu step via {host}: {r * 1e6:.1f} us vs floor {z * 1e6:.1f} us, ratio {r / z:.2f}")
+                # alternating pairs: the two FMUs are measured under the same conditions
+                m = paired_ratio(lambda: f(real, n), lambda: f(null, n), pairs)
+                out[host] = {"per_step_s": m["a_s"], "floor_per_step_s": m["b_s"], "ratio": m["ratio"],
+                             "ratio_spread": m["ratio_spread"], "ratio_runs": m["ratio_runs"], "target_ratio": 1.5}
+                log(f"fmu step via {host}: {m['a_s'] * 1e6:.1f} us vs floor {m['b_s'] * 1e6:.1f} us, ratio "
+                    f"{m['ratio']:.2f} (median of {pairs}, {m['ratio_spread'][0]:.2f}..{m['ratio_spread'][1]:.2f})")
             except Exception as exc:  # noqa: BLE001 - an unavailable host is a result
                 out[host] = {"error": str(exc)[:300]}
     return out

@@ -11,6 +11,8 @@ import time
 
 import numpy as np
 
+from .ratios import paired_ratio, timed
+
 __all__ = ["setup_case", "bench_peers", "best_of", "T_END", "DT", "TARGET_ACC"]
 
 T_END, DT = 8.0, 1e-5
@@ -135,9 +137,11 @@ def bench_peers(quick: bool = False, log=print) -> dict:
     out["speedup_vs_fastest_peer"] = (min(peers) / t_core) if peers else None
     out["speedup_target"] = 100.0
 
-    # the floor: numpy fills an output array of the same size
-    t_floor, _ = best_of(lambda: np.full((t.size, fx.n_dof), 1.0), n=5)
-    out["floor_fill_s"] = t_floor
-    out["ratio_to_floor"] = t_core / t_floor
+    # the floor: numpy fills an output array of the same size; core and floor in alternating pairs
+    m = paired_ratio(lambda: timed(lambda: batch_response(fx, t, eps, hold="zoh")),
+                     lambda: timed(lambda: np.full((t.size, fx.n_dof), 1.0)), pairs=5)
+    out["floor_fill_s"] = m["b_s"]
+    out["ratio_to_floor"] = m["ratio"]
+    out["ratio_to_floor_spread"] = m["ratio_spread"]
     out["floor_target"] = 5.0
     return out
