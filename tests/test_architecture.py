@@ -27,7 +27,7 @@ RANK = {
     "hosts": 5,
     "fmu": 6, "native": 6.5,
     "validation": 7, "sweep": 7,
-    "cosim": 8, "motion": 8,
+    "cosim": 8, "motion": 8, "tolerance": 8.5,
     "bench": 9,
     "cli": 10,
 }
