@@ -448,3 +448,24 @@ def test_motor_fmus_refuse_bad_parameters_naming_the_variable(fmu_dir, tmp_path)
         assert good["statuses"][-1] >= 1                             # NaN input: discarded
         assert any("step size must be > 0" in m for m in good["messages"])
         assert any("non-finite input" in m for m in good["messages"])
+
+
+def test_dc_servo_without_integrator_closed_form():
+    """Ki = 0 (P control; allowed by validation) with a constant reference and w0 held: the armature
+    is first order, L i' = Kp e - R i - kt w0, so i(t) = i_inf + (i0 - i_inf) exp(-R t / L).
+    With a voltage limit the saturated branch is the same with Kp e replaced by +-U_max."""
+    import math
+
+    from torsionchain.motor import DCServoMotor
+
+    for U_max in (0.0, 20.0):
+        m = DCServoMotor(R=0.2, L=2e-3, kt=4.0, Kp=5.0, Ki=0.0, U_max=U_max, profile="constant", w_const=10.0)
+        w0, h = 2.0, 1e-3
+        e = 10.0 - w0
+        u = 5.0 * e if U_max == 0.0 else math.copysign(min(abs(5.0 * e), U_max), e)
+        i_inf = (u - 4.0 * w0) / 0.2
+        x = np.array([0.0, 0.0])
+        for k in range(1, 51):
+            x = m.step(x, (k - 1) * h, h, w0)
+            i_exact = i_inf * (1.0 - math.exp(-0.2 * k * h / 2e-3))
+            assert abs(x[0] - i_exact) <= 1e-10 * abs(i_inf)

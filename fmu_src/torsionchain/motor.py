@@ -222,9 +222,27 @@ class DCServoMotor:
             A[_Z, _E] = 1.0                       # z' = e
         else:
             A[_I, _US] = 1.0 / p.L                # u = us = +-U_max
-            if mode == MODE_SLIDING:
-                A[_Z, _G] = -p.Kp / p.Ki          # keeps Kp e + Ki z = us
+            if mode == MODE_SLIDING and p.Ki > 0:
+                A[_Z, _G] = -p.Kp / p.Ki          # keeps Kp e + Ki z = us (Ki = 0: no integrator to move)
         return A
+
+    def _exact_rows(self, E: np.ndarray, mode: str, d: float) -> None:
+        """Write the rows of ``expm(A d)`` that are polynomials in ``d`` exactly (in place).
+
+        Only the current's row needs the exponential; ``e(t) = e + g t``, ``g``, ``w0`` and ``us``
+        are constant, and ``z(t) = z + e t + g t^2/2`` (linear mode), ``z`` (saturated) or
+        ``z - (Kp/Ki) g t`` (sliding).  Written exactly they do not pick up the round-off that
+        scaling and squaring doubles at each squaring, so long runs do not drift.
+        """
+        A = self._A[mode]
+        for r in (_Z, _E, _G, _W, _US):
+            E[r, :] = 0.0
+            E[r, r] = 1.0
+        E[_E, _G] = d
+        if mode == MODE_LINEAR:
+            E[_Z, _E], E[_Z, _G] = d, 0.5 * d * d
+        else:
+            E[_Z, _G] = A[_Z, _G] * d
 
     def transition(self, mode: str, d: float) -> np.ndarray:
         """``expm(A_mode d)``, cached per ``(mode, d)`` (the value never depends on the cache)."""
@@ -232,6 +250,7 @@ class DCServoMotor:
         E = self._cache.get(key)
         if E is None:
             E = expm(self._A[mode] * float(d))
+            self._exact_rows(E, mode, float(d))
             if len(self._cache) >= 64:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = E
@@ -342,7 +361,7 @@ class DCServoMotor:
             u, dz = self.voltage_demand(z, e), e
         else:
             u = sigma * p.U_max
-            dz = 0.0 if mode == MODE_SATURATED else -p.Kp * (g - w0dot) / p.Ki
+            dz = 0.0 if mode == MODE_SATURATED or p.Ki == 0 else -p.Kp * (g - w0dot) / p.Ki
         di = (u - p.R * i - p.kt * float(w0)) / p.L
         return np.array([di, dz])
 
