@@ -303,6 +303,8 @@ def test_shipped_reference_csv_reproduced(fmus, tmp_path):
     """The extra/ reference: closed form; the FMU reproduces it from the shipped inputs, also via fmpy."""
     from fmpy.util import read_csv
 
+    from torsionchain.fmu import reference
+
     for key, model in (("fixed", "GearTrainFixedEnd"), ("torque", "GearTrainTorque")):
         with zipfile.ZipFile(fmus[key]) as z:
             z.extract(f"{LS_REF}/{model}_out.csv", tmp_path)
@@ -312,22 +314,19 @@ def test_shipped_reference_csv_reproduced(fmus, tmp_path):
         inp = read_csv(inp_csv)
         t = out["time"]
         np.testing.assert_array_equal(t, grid(1e-3, 8.0))
-        # inputs at t (after the switch where a time appears twice)
-        last = {tv: i for i, tv in enumerate(inp["time"])}
-        U = {n: np.interp(t, inp["time"], inp[n]) for n in inp.dtype.names if n != "time"}
-        for n in U:
-            for tv, i in last.items():
-                if tv in (3.0, 6.0):
-                    U[n][np.searchsorted(t, tv)] = inp[n][i]
+        # one row per communication point (no time twice): the rows are the inputs at t
+        np.testing.assert_array_equal(inp["time"], t)
+        U = {n: inp[n] for n in inp.dtype.names if n != "time"}
         if key == "fixed":
             np.testing.assert_allclose(U["phi0"], trapezoid(10, 3).phi(t), rtol=1e-15, atol=1e-13)
             tr = transient_error(chain_of(P).fixed_end(), trapezoid(10, 3), t)
             assert rel(out["theta3"], tr.theta[:, 2]) < 1e-12
-        res = simulate(fmus[key], t, U)["out"]
+        res = simulate(fmus[key], t, U)["out"]        # outputs read after the inputs of t are set
         for n in out.dtype.names[1:]:
-            assert rel(res[n], out[n]) < 1e-9, (model, n)
+            if n not in reference.FEEDTHROUGH[model]:   # the reference records them before
+                assert rel(res[n], out[n]) < 1e-9, (model, n)
         # a standard master: fmpy.simulate_fmu with the shipped input file (outputs without feedthrough)
-        names = [n for n in out.dtype.names[1:] if n.startswith(("theta", "dtheta", "T", "F", "err"))]
+        names = list(out.dtype.names[1:])           # every output, recorded as fmpy records
         r = run_job({"kind": "fmpy", "fmu": fmus[key], "start": 0.0, "stop": 8.0, "step": 1e-3,
                      "input_csv": inp_csv, "outputs": names})["out"]
         np.testing.assert_array_equal(r["time"], t)

@@ -12,7 +12,8 @@ Layout of each FMU (besides what pythonfmu adds: ``binaries/``, ``resources/pyth
     resources/<model>_<hash>.py               entry module pythonfmu imports by name
     resources/_tc_rt_<hash>/                  the bundled runtime (:data:`RUNTIME_CORE`, :data:`RUNTIME_FMU`)
     resources/requirements.txt                numpy only
-    extra/org.fmi-standard.fmi-ls-ref/        gear train only: fmi-ls-manifest.xml, <model>_out.csv, <model>_in.csv
+    extra/org.fmi-standard.fmi-ls-ref/        fmi-ls-manifest.xml, <model>_out.csv, <model>_in.csv
+                                              (every model; computed by .reference)
 
 pythonfmu imports the entry module *by name* and every FMU in a process shares one
 interpreter, so both names carry ``<hash>``, the SHA-256 (12 hex digits) of the
@@ -36,8 +37,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from .reference import csv_text, fixed_end_default, fixed_end_input_table, grid, torque_default, \
-    torque_input_table
+from .reference import LS_REF_DIR, manifest_xml
+from .reference import reference_files as _reference_files
 
 __all__ = ["build", "build_all", "build_motor_fmus", "build_all_with_motors", "runtime_sources",
            "runtime_hash", "motor_runtime_hash", "entry_module_name", "main", "FMU_MODELS", "FMU_NAMES",
@@ -54,7 +55,6 @@ MOTOR_FMU_NAMES = ("DCServoMotor", "InductionMotor")
 #: every model the builder knows -> the slave base (in ``fmu/slave.py``) its entry class derives from
 FMU_MODELS = {m: f"{m}Base" for m in FMU_NAMES + MOTOR_FMU_NAMES}
 REQUIREMENTS = "numpy>=1.24\n"
-LS_REF_DIR = "extra/org.fmi-standard.fmi-ls-ref"
 #: absolute imports the bundled runtime may use (anything else would not be in the FMU)
 _ALLOWED_IMPORTS = {"__future__", "abc", "numpy", "math", "dataclasses", "typing", "json", "hashlib",
                     "importlib", "uuid", "datetime", "xml", "weakref", "sys", "warnings", "pythonfmu"}
@@ -157,44 +157,15 @@ def _entry_script(model: str, pkg: str, digest: str) -> str:
 
 
 def manifest(model: str) -> str:
-    """The fmi-ls-manifest.xml of a gear-train FMU's ``extra/`` reference results (output and input CSV)."""
-    lines = [
-        '<?xml version="1.0" encoding="UTF-8"?>',
-        "<fmiReferences",
-        '    xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"',
-        '    xmlns:fmi-ls="http://fmi-standard.org/fmi-ls-manifest"',
-        '    fmi-ls:fmi-ls-name="org.fmi-standard.fmi-ls-ref"',
-        '    fmi-ls:fmi-ls-version="1.0.0-alpha.1">',
-        f'    <Related type="text/csv" source="{model}_out.csv" role="result" description="Output of the '
-        "default experiment (0..8 s, step 1 ms) from the closed form (not from the FMU); outputs at t use "
-        'the inputs at t (after the switch at 3 s and 6 s)"/>',
-    ]
-    lines.append(f'    <Related type="text/csv" source="{model}_in.csv" role="input" description="Input '
-                 "signals of the default experiment; a switching time appears twice (value before, "
-                 'value after); linear interpolation between rows reproduces them exactly on the grid"/>')
-    lines.append("</fmiReferences>")
-    return "\n".join(lines) + "\n"
+    """The fmi-ls-manifest.xml of ``model``'s ``extra/`` reference results: the output and the input
+    CSV, each saying how it is to be read (:func:`torsionchain.fmu.reference.manifest_xml`)."""
+    return manifest_xml(model)
 
 
 def reference_files(model: str) -> dict:
-    """``{zip path: bytes}``: the ``extra/`` reference results of a gear-train FMU (closed form, see
-    :mod:`.reference`) with their manifest; none for a motor."""
-    if model not in FMU_NAMES:
-        return {}
-    t = grid()
-    if model == "GearTrainFixedEnd":
-        _, outputs = fixed_end_default(t=t)
-        inputs = fixed_end_input_table(t=t)
-    else:
-        _, outputs = torque_default(t=t)
-        inputs = torque_input_table()
-    from .model import MODELS  # noqa: PLC0415
-
-    cols = {"time": t}
-    cols.update({v.name: outputs[v.name] for v in MODELS[model].OUTPUTS})
-    return {f"{LS_REF_DIR}/fmi-ls-manifest.xml": manifest(model).encode(),
-            f"{LS_REF_DIR}/{model}_out.csv": csv_text(cols).encode(),
-            f"{LS_REF_DIR}/{model}_in.csv": csv_text(inputs).encode()}
+    """``{zip path: bytes}``: the ``extra/`` reference results of ``model`` (any of the four; computed
+    independently of the FMU, see :mod:`.reference`) with their manifest."""
+    return _reference_files(model)
 
 
 def _finish_zip(raw: Path, final: Path, extra: dict):
