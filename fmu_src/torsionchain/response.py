@@ -30,6 +30,8 @@ from .linalg import phi1 as _phi1, phi2 as _phi2
 from .modal import ModalModel, modal_analysis
 from .params import Load
 from .profiles import PiecewiseConstantAcceleration
+from .stepper import discretize, propagate
+from .threads import single_blas_thread
 
 __all__ = [
     "StaticError",
@@ -345,15 +347,15 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
     Inputs are sampled on a uniform grid and interpolated linearly (``hold="foh"``) or held over
     each step (``"zoh"``; exact for piecewise-constant inputs switching on the grid), starting at
     rest.  It is the exact discretization of :mod:`torsionchain.stepper` (one matrix
-    exponential, any damping), run by :func:`torsionchain.stepper.propagate`: blocks of steps
-    as matrix products, no Python loop over steps.
+    exponential, any damping), run by :func:`torsionchain.stepper.propagate`: blocks of 16
+    steps as one matrix product each, no Python loop over steps, no copy of a 1-D ``eps``.
+    The products run on one BLAS thread (:func:`torsionchain.threads.single_blas_thread`):
+    they are small, and BLAS threads only cost, most of all on a busy machine (#15).
 
     Returns
     -------
     theta : ndarray (n, dof) [rad], and ``theta'`` [rad/s] if ``rates``.
     """
-    from .stepper import discretize, propagate  # noqa: PLC0415
-
     t = np.asarray(time, float)
     if t.ndim != 1 or t.size < 2:
         raise ValueError(f"time: needs a 1-D grid of at least 2 samples, got shape {t.shape}")
@@ -361,22 +363,55 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
     if not h > 0 or abs((t[-1] - t[0]) - h * (t.size - 1)) > 1e-9 * abs(t[-1] - t[0]):
         raise ValueError("time: must be a uniform, increasing grid")
     n = system.n_dof
-    cols = [np.broadcast_to(np.asarray(v, float), t.shape) for v in ((eps,) if M_N is None else (eps, M_N))]
-    m = len(cols)
-    u = np.empty((t.size, m))
-    # keep decaying states out of the subnormal range (10-100x slower arithmetic): an input
-    # offset of 1e-250 of the peak changes the result by a relative 1e-250
-    peaks = [max(float(c.max()), -float(c.min())) for c in cols]      # NaN propagates
-    for name, pk in zip(("eps", "M_N"), peaks):
-        if not np.isfinite(pk):
-            raise ValueError(f"{name}: inputs must be finite (peak {pk!r})")
-    offset = 1e-250 * max(max(peaks), 1e-300)
-    for j, c in enumerate(cols):
-        np.add(c, offset, out=u[:, j])
     A, Bu = system.state_space()
-    d = discretize(A, Bu[:, :m], h, hold)
-    y = propagate(d, u, np.eye(2 * n)[: (2 * n if rates else n)])
+    with single_blas_thread():                     # small blocks: BLAS threads only cost (#15)
+        u, offset = _batch_inputs(t.size, eps, M_N)
+        d = _cached_discretization(A, Bu[:, :u.shape[1]], h, hold)
+        y = propagate(d, u, np.eye(2 * n)[: (2 * n if rates else n)], u_offset=offset)
     return (y[:, :n], y[:, n:]) if rates else y
+
+
+_DISCRETIZATIONS: dict = {}
+
+
+def _cached_discretization(A, Bu, h: float, hold: str):
+    """:func:`torsionchain.stepper.discretize`, cached for repeated runs of the same system and
+    step (it also carries the cached block maps of :func:`~torsionchain.stepper.propagate`)."""
+    key = (A.shape, A.tobytes(), Bu.shape, Bu.tobytes(), h, hold)
+    d = _DISCRETIZATIONS.get(key)
+    if d is None:
+        if len(_DISCRETIZATIONS) >= 8:
+            _DISCRETIZATIONS.pop(next(iter(_DISCRETIZATIONS)))
+        d = _DISCRETIZATIONS[key] = discretize(A, Bu, h, hold)
+    return d
+
+
+def _batch_inputs(N: int, eps, M_N):
+    """The input samples ``(N, m)`` (a view of ``eps`` where it can be) and the offset that keeps
+    decaying states out of the subnormal range (10-100x slower arithmetic).
+
+    The offset is ``1e-250`` of the inputs' RMS, added by :func:`torsionchain.stepper.propagate`
+    without a copy; it changes the result by a relative 1e-250.  Non-finite inputs raise.
+    """
+    names = ("eps",) if M_N is None else ("eps", "M_N")
+    cols = [np.broadcast_to(np.asarray(v, float), (N,)) for v in ((eps,) if M_N is None else (eps, M_N))]
+    if len(cols) == 1:
+        u = np.ascontiguousarray(cols[0]).reshape(N, 1)
+    else:
+        u = np.empty((N, len(cols)))
+        for j, c in enumerate(cols):
+            u[:, j] = c
+    scale = 0.0
+    for j, (name, c) in enumerate(zip(names, cols)):
+        with np.errstate(over="ignore", invalid="ignore"):
+            rms = float(np.sqrt(np.dot(u[:, j], u[:, j]) / N))     # one BLAS pass
+        if not np.isfinite(rms):                   # NaN/inf, or squares past the range: look closer
+            rms = max(float(c.max()), -float(c.min()))     # NaN propagates
+            if not np.isfinite(rms):
+                raise ValueError(f"{name}: inputs must be finite (peak {rms!r})")
+        scale = max(scale, rms)
+    offset = 1e-250 * scale
+    return u, (offset if offset > 0 else None)
 
 
 def duhamel(system, time, eps, M_N=None) -> TransientError:
@@ -393,8 +428,9 @@ def duhamel(system, time, eps, M_N=None) -> TransientError:
     if M_N is not None:
         u[:, 1] = M_N
     pf = pole_form(system)
-    keep, weight, q = _filter_poles(pf, t, u)
-    th = _real_combine(pf.Cx, keep, weight, q)
-    thd = _real_combine(pf.Cv, keep, weight, q)
-    th1 = _real_combine(pf.Cx, keep, weight, q, pf.group[keep] == 0)
+    with single_blas_thread():                     # (N, modes) @ (modes, n) products (#15)
+        keep, weight, q = _filter_poles(pf, t, u)
+        th = _real_combine(pf.Cx, keep, weight, q)
+        thd = _real_combine(pf.Cv, keep, weight, q)
+        th1 = _real_combine(pf.Cx, keep, weight, q, pf.group[keep] == 0)
     return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method)

@@ -218,19 +218,25 @@ def simulate(system, time, inputs, x0=None, v0=None, hold: str = "foh") -> TimeR
     return TimeResponse(t, out[:, :n], out[:, n:], u, system)
 
 
-def _block_maps(d: Discretization, C: np.ndarray, L: int):
-    """Maps of one block of ``L`` steps (see :func:`propagate`).
+def _maps(d: Discretization, C: np.ndarray, L: int):
+    """The maps of one block of ``L`` steps (see :func:`propagate`), cached on ``d``.
 
     With ``s = x_{jL}`` and the block's inputs ``U = [u_{jL}, ..., u_{jL+L-1}]`` (row-major),
     the block's outputs are ``[s | U] @ W`` and the next block's start is
-    ``Phi^L s + U @ Gs + G1 u_{(j+1)L}``.
+    ``Phi^L s + U @ Gs + G1 u_{(j+1)L}``.  Returns ``(Phi^L, W, Gs, inner)``, ``inner`` being
+    the discretization ``s_{j+1} = Phi^L s_j + g_j`` of the block starts.
     """
+    cache = d.__dict__.setdefault("_block_cache", {})
+    key = (L, C.shape, C.tobytes())
+    hit = cache.get(key)
+    if hit is not None:
+        return hit
     n2, m = d.G0.shape
     p = C.shape[0]
     P = np.empty((L + 1, n2, n2))
     P[0] = np.eye(n2)
     for i in range(L):
-        P[i + 1] = d.Phi @ P[i]
+        np.matmul(d.Phi, P[i], out=P[i + 1])
     K0 = P[:L] @ d.G0                 # K0[k] = Phi^k G0
     K1 = P[:L] @ d.G1                 # K1[k] = Phi^k G1
     i = np.arange(L + 1)[:, None]
@@ -245,18 +251,36 @@ def _block_maps(d: Discretization, C: np.ndarray, L: int):
     W[:n2] = (C @ P[:L]).transpose(2, 0, 1).reshape(n2, L * p)      # free response C Phi^i
     W[n2:] = CM.transpose(1, 3, 0, 2).reshape(L * m, L * p)         # forced response
     Gs = M[L].transpose(0, 2, 1).reshape(L * m, n2)
-    return P[L], W, Gs
+    inner = Discretization(d.h * L, d.hold, P[L], np.eye(n2), np.zeros((n2, n2)))
+    if len(cache) >= 8:
+        cache.pop(next(iter(cache)))
+    cache[key] = hit = (P[L], W, Gs, inner)
+    return hit
 
 
-def propagate(d: Discretization, u, C=None, x0=None, block: int = 16, chunk: int = 1024,
-              inner_block: int = 16) -> np.ndarray:
+def _plain_loop(d: Discretization, u, C, x, offset) -> np.ndarray:
+    """``y_k = C x_k`` by the recursion itself, one step at a time (short runs)."""
+    N = u.shape[0]
+    v = u if offset is None else u + offset
+    forced = v[:-1] @ d.G0.T + v[1:] @ d.G1.T
+    xs = np.empty((N, x.size))
+    for k in range(N):
+        xs[k] = x
+        if k < N - 1:
+            x = d.Phi @ x + forced[k]
+    return xs if C is None else xs @ C.T
+
+
+def propagate(d: Discretization, u, C=None, x0=None, block: int = 16, chunk: int = 512,
+              inner_block: int = 8, u_offset=None) -> np.ndarray:
     """Outputs ``y_k = C x_k`` (k = 0..N-1) of ``x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}``.
 
     The same recursion as stepping ``d``, without a Python loop over steps: the steps are
     grouped into blocks of ``block``; inside a block the outputs are one matrix product of
     the block's start state and inputs (a block-Toeplitz map of the powers of ``Phi``), and
     the block start states obey the same kind of recursion with ``Phi^block``, solved the
-    same way, level by level, until a few hundred steps are left for a plain loop.
+    same way, level by level, until a few steps are left for a plain loop.  The block maps
+    are cached on ``d``; the input is read in place (no copy of ``u``).
 
     Parameters
     ----------
@@ -268,57 +292,62 @@ def propagate(d: Discretization, u, C=None, x0=None, block: int = 16, chunk: int
     x0 : array (2n,), optional
         Initial state; rest by default.
     block, chunk : int
-        Steps per block; blocks per matrix product (bounds the working memory).
+        Steps per block; blocks per matrix product (the product's rows stay in cache).
     inner_block : int
         Steps per block in the levels that solve for the block start states.
+    u_offset : array (m,), optional
+        A constant added to every input sample, without copying ``u``.
 
     Returns
     -------
     ndarray (N, p)
     """
-    u = np.ascontiguousarray(u, dtype=float)
+    u = np.asarray(u, dtype=float)
     if u.ndim != 2 or u.shape[1] != d.G0.shape[1]:
         raise ValueError(f"u: shape {u.shape}, expected (N, {d.G0.shape[1]})")
+    u = np.ascontiguousarray(u)                         # no copy when it already is
     n2 = d.Phi.shape[0]
-    C = np.eye(n2) if C is None else np.asarray(C, dtype=float)
     x = np.zeros(n2) if x0 is None else np.asarray(x0, dtype=float).copy()
     N, m = u.shape
+    off = None if u_offset is None else np.broadcast_to(np.asarray(u_offset, float), (m,))
+    L = max(int(block), 2)
+    if N <= 2 * L:
+        return _plain_loop(d, u, None if C is None else np.asarray(C, float), x, off)
+    C = np.eye(n2) if C is None else np.asarray(C, dtype=float)
     p = C.shape[0]
-    y = np.empty((N, p))
-    L = int(block)
-    if N <= 16 * L:
-        forced = u[:-1] @ d.G0.T + u[1:] @ d.G1.T
-        for k in range(N):
-            y[k] = C @ x
-            if k < N - 1:
-                x = d.Phi @ x + forced[k]
-        return y
     nb, rem = divmod(N, L)
-    PL, W, Gs = _block_maps(d, C, L)
+    PL, W, Gs, inner = _maps(d, C, L)
     U = u[: nb * L].reshape(nb, L * m)                  # a view: block j is row j
+    g = U @ Gs                                          # block start states: s_{j+1} = PL s_j + g_j
     foh = bool(np.any(d.G1))
-    g = np.empty((nb, n2))                              # block start states: s_{j+1} = PL s_j + g_j
-    for j0 in range(0, nb, chunk):                      # chunks stay in cache
-        j1 = min(j0 + chunk, nb)
-        np.matmul(U[j0:j1], Gs, out=g[j0:j1])
     if foh:
         g[:-1] += u[L: nb * L: L] @ d.G1.T
         if rem:
             g[-1] += d.G1 @ u[nb * L]
-    S = propagate(Discretization(d.h * L, d.hold, PL, np.eye(n2), np.zeros((n2, n2))), g, x0=x,
-                  block=inner_block, chunk=chunk)
+    K = n2 + L * m
+    if off is not None:                                 # the offset's share, as one more column
+        w_off = np.tile(off, L)
+        g += w_off @ Gs
+        if foh:
+            g[: nb if rem else nb - 1] += d.G1 @ off
+        W = np.vstack([W, w_off @ W[n2:]])
+    S = propagate(inner, g, x0=x, block=inner_block, chunk=chunk, inner_block=inner_block)
+    y = np.empty((N, p))
     Y = y[: nb * L].reshape(nb, L * p)                  # a view of the result
-    Z = np.empty((min(chunk, nb), n2 + L * m))
-    for j0 in range(0, nb, chunk):
-        j1 = min(j0 + chunk, nb)
+    c = max(min(int(chunk), nb), 1)
+    Z = np.empty((c, W.shape[0]))                       # [s | U | 1] of a chunk of blocks
+    Z[:, K:] = 1.0
+    for j0 in range(0, nb, c):
+        j1 = min(j0 + c, nb)
         z = Z[: j1 - j0]
         z[:, :n2] = S[j0:j1]
-        z[:, n2:] = U[j0:j1]
+        z[:, n2:K] = U[j0:j1]
         np.matmul(z, W, out=Y[j0:j1])
     if rem:                                             # the last, partial block
-        s_end = PL @ S[-1] + g[-1]
-        z = np.zeros(n2 + L * m)
-        z[:n2] = s_end
+        z = np.zeros(W.shape[0])
+        z[:n2] = PL @ S[-1] + g[-1]
         z[n2:n2 + rem * m] = u[nb * L:].reshape(-1)     # later inputs do not reach earlier outputs
-        y[nb * L:] = (z @ W)[: rem * p].reshape(rem, p)
+        if off is not None:
+            z[n2:n2 + rem * m] += np.tile(off, rem)
+        y[nb * L:] = (z[:K] @ W[:K])[: rem * p].reshape(rem, p)
     return y

@@ -1,0 +1,117 @@
+"""BLAS thread use of the batch path (#15): one thread inside, the caller's setting outside,
+the same numbers either way, and nothing of it in the FMU runtime."""
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+threadpoolctl = pytest.importorskip("threadpoolctl")
+
+import torsionchain.response as response  # noqa: E402
+from torsionchain import threads  # noqa: E402
+from torsionchain.presets import preset_chain  # noqa: E402
+from torsionchain.profiles import trapezoid  # noqa: E402
+from torsionchain.stepper import discretize, propagate  # noqa: E402
+
+PKG = Path(response.__file__).parent
+
+
+def _blas_threads():
+    """Thread counts of the loaded BLAS pools, as threadpoolctl reports them (independent of
+    :mod:`torsionchain.threads`)."""
+    return [p["num_threads"] for p in threadpoolctl.threadpool_info() if p["user_api"] == "blas"]
+
+
+def _case(n=60001):
+    fx = preset_chain("paper").fixed_end()
+    t = np.arange(n) * 1e-5
+    return fx, t, trapezoid(10.0, 0.2).eps(t)
+
+
+def test_batch_runs_with_one_blas_thread_and_restores_the_pool(monkeypatch):
+    fx, t, eps = _case(5001)
+    seen = []
+
+    def spy(*args, **kw):
+        seen.append(_blas_threads())
+        return propagate(*args, **kw)
+
+    monkeypatch.setattr(response, "propagate", spy)
+    with threadpoolctl.threadpool_limits(2, "blas"):     # a pool with threads, as by default on 2+ cores
+        before = _blas_threads()
+        response.batch_response(fx, t, eps, hold="zoh")
+        after = _blas_threads()
+    assert seen and all(n == 1 for n in seen[0]), seen
+    assert after == before
+
+
+def test_results_bit_identical_with_and_without_the_limit():
+    fx, t, eps = _case()
+    A, Bu = fx.state_space()
+    d = discretize(A, Bu[:, :1], 1e-5, "zoh")
+    u = eps[:, None]
+    C = np.eye(6)[:3]
+    with threadpoolctl.threadpool_limits(2, "blas"):
+        free = propagate(d, u, C, u_offset=1e-250)
+    with threadpoolctl.threadpool_limits(1, "blas"):
+        one = propagate(d, u, C, u_offset=1e-250)
+    np.testing.assert_array_equal(free, one)
+    with threadpoolctl.threadpool_limits(2, "blas"):
+        y2 = response.batch_response(fx, t, eps, hold="zoh")
+    with threadpoolctl.threadpool_limits(1, "blas"):
+        y1 = response.batch_response(fx, t, eps, hold="zoh")
+    np.testing.assert_array_equal(y1, y2)
+
+
+def test_single_blas_thread_nests_and_restores():
+    with threadpoolctl.threadpool_limits(2, "blas"):
+        outer = _blas_threads()
+        with threads.single_blas_thread():
+            assert set(_blas_threads()) == {1}
+            with threads.single_blas_thread():
+                assert set(_blas_threads()) == {1}
+            assert set(_blas_threads()) == {1}
+        assert _blas_threads() == outer
+
+
+def test_sees_a_blas_loaded_after_first_use():
+    """scipy brings its own OpenBLAS: pools loaded after the first use are limited too."""
+    with threads.single_blas_thread():
+        pass
+    import scipy.linalg  # noqa: F401, PLC0415
+
+    with threadpoolctl.threadpool_limits(2, "blas"), threads.single_blas_thread():
+        assert set(_blas_threads()) == {1}
+        assert threads.blas_threads() == _blas_threads()
+
+
+def test_no_op_without_threadpoolctl(monkeypatch):
+    monkeypatch.setattr(threads, "_Controller", None)
+    monkeypatch.setattr(threads, "_controller", None)
+    with threads.single_blas_thread():
+        pass
+    assert threads.blas_threads() == []
+    fx, t, eps = _case(3001)
+    ref = propagate(discretize(*[m[:, :1] if i else m for i, m in enumerate(fx.state_space())], 1e-5, "zoh"),
+                    eps[:, None], np.eye(6)[:3], u_offset=None)
+    np.testing.assert_allclose(response.batch_response(fx, t, eps, hold="zoh"), ref, rtol=1e-12, atol=0)
+
+
+def _imports(path: Path) -> set:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            names.add("." * node.level + (node.module or ""))
+    return names
+
+
+@pytest.mark.parametrize("module", ["stepper.py", "linalg.py"])
+def test_fmu_runtime_modules_do_not_import_threadpoolctl(module):
+    """The FMUs bundle these with numpy only (``fmu/build.py``): the limit lives in the callers."""
+    names = _imports(PKG / module)
+    assert not any("threadpoolctl" in n or n.endswith("threads") for n in names), names
+    build = (PKG / "fmu" / "build.py").read_text()
+    assert f'"{module}"' in build and '"threads.py"' not in build
