@@ -25,6 +25,7 @@ from torsionchain.params import Load
 from torsionchain.presets import preset_chain
 from torsionchain.response import harmonic_error, static_error
 from torsionchain.stepper import Discretization, ExactStepper, discretize, propagate, simulate
+from torsionchain.timeresp import TimeResponse
 
 pytestmark = [pytest.mark.filterwarnings("ignore:eigenvalue spread:RuntimeWarning"),
               pytest.mark.filterwarnings("ignore:a mode has a first component:RuntimeWarning")]
@@ -379,6 +380,12 @@ def test_simulate_validation_and_initial_state():
     np.testing.assert_allclose(r.x[:, 0], 0.3 * np.cos(2.0 * tt), atol=1e-13)
     np.testing.assert_allclose(r.xdot[:, 0], -0.6 * np.sin(2.0 * tt), atol=1e-12)
     np.testing.assert_allclose(r.states, np.hstack([r.x, r.xdot]))
+    # the one result type: named signals, in the FMUs' naming
+    assert isinstance(r, TimeResponse) and r.state_labels == ("theta1", "dtheta1")
+    np.testing.assert_allclose(r["theta1"], 0.3 * np.cos(2.0 * tt), atol=1e-13)
+    assert r.input_labels == ("eps0", "M_N")
+    assert simulate(Chain.reduced([1.0, 2.0], [8.0]).free(), tt[:3], np.zeros((3, 2))).state_labels == (
+        "phi0", "phi1", "dphi0", "dphi1")
     # inputs may be given transposed (m, n)
     r2 = simulate(one, tt, np.zeros((2, tt.size)), x0=[0.3])
     np.testing.assert_allclose(r2.x, r.x, rtol=1e-15)

@@ -23,8 +23,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .linalg import expm
+from .timeresp import TimeResponse
 
-__all__ = ["Discretization", "discretize", "ExactStepper", "TimeResponse", "simulate"]
+__all__ = ["Discretization", "discretize", "ExactStepper", "ChainResponse", "simulate"]
 
 HOLDS = ("zoh", "foh")
 
@@ -153,32 +154,38 @@ class ExactStepper:
         return d.Phi @ x + d.G0 @ np.asarray(u0, float) + d.G1 @ np.asarray(u1, float)
 
 
-@dataclass
-class TimeResponse:
-    """A simulated response.
+class ChainResponse(TimeResponse):
+    """A simulated response of a chain system: a :class:`~torsionchain.timeresp.TimeResponse`
+    whose ``states`` are ``[x, xdot]``.
 
-    Attributes
-    ----------
-    time : ndarray (n,)
-    x : ndarray (n, dof)
-        Coordinates (``theta`` for the fixed-end system, ``phi`` for the free one) [rad].
-    xdot : ndarray (n, dof) [rad/s]
-    inputs : ndarray (n, m)
-    system : the system simulated
+    ``x`` are the coordinates (``theta1..N`` of the fixed-end system, ``phi0..N`` of the free
+    one) [rad], ``xdot`` their rates [rad/s] (labels ``dtheta1..N`` / ``dphi0..N``); ``inputs``
+    are labelled with the system's ``input_names``; ``system`` is the system simulated.
     """
 
-    time: np.ndarray
-    x: np.ndarray
-    xdot: np.ndarray
-    inputs: np.ndarray
-    system: object
+    def __init__(self, time, x, xdot, inputs, system):
+        n = x.shape[1]
+        fixed = getattr(system, "kind", "") == "fixed-end"
+        first, name = (1, "theta") if fixed else (0, "phi")
+        labels = [f"{name}{s}" for s in range(first, first + n)] + [f"d{name}{s}" for s in range(first, first + n)]
+        super().__init__(time, states=np.hstack([x, xdot]), state_labels=labels, inputs=inputs,
+                         input_labels=system.input_names, title=type(system).__name__)
+        #: the system simulated
+        self.system = system
+        self._n = n
 
     @property
-    def states(self) -> np.ndarray:
-        return np.hstack([self.x, self.xdot])
+    def x(self) -> np.ndarray:
+        """Coordinates, shape (n_time, dof) [rad]."""
+        return self.states[:, : self._n]
+
+    @property
+    def xdot(self) -> np.ndarray:
+        """Their rates, shape (n_time, dof) [rad/s]."""
+        return self.states[:, self._n:]
 
 
-def simulate(system, time, inputs, x0=None, v0=None, hold: str = "foh") -> TimeResponse:
+def simulate(system, time, inputs, x0=None, v0=None, hold: str = "foh") -> ChainResponse:
     """Simulate ``system`` exactly at the samples ``time`` with sampled ``inputs`` (n, m).
 
     The input is held constant (``"zoh"``) or interpolated linearly (``"foh"``)
@@ -215,7 +222,7 @@ def simulate(system, time, inputs, x0=None, v0=None, hold: str = "foh") -> TimeR
         for k, h in enumerate(dts):
             x = stepper.step(x, u[k], u[k + 1], h)
             out[k + 1] = x
-    return TimeResponse(t, out[:, :n], out[:, n:], u, system)
+    return ChainResponse(t, out[:, :n], out[:, n:], u, system)
 
 
 def _maps(d: Discretization, C: np.ndarray, L: int):

@@ -24,6 +24,7 @@ from .fmu_step import bench_fmu_step, build_null_fmu
 from .memory import bench_memory
 from .peers import DT, T_END, TARGET_ACC, bench_peers, setup_case
 from .ratios import paired_ratio, targets
+from .scaling import plot_scaling, scaling
 from .sweep import bench_sweep
 
 __all__ = ["run", "format_report", "targets", "missed", "paired_ratio", "bench_peers", "bench_memory",
@@ -46,16 +47,21 @@ def _machine() -> dict:
     return info
 
 
-def run(quick: bool = False, log=print) -> dict:
+def run(quick: bool = False, log=print, plot=None) -> dict:
     """Run every benchmark; the ``bench --json`` document.
 
     Keys: ``machine``, ``versions``, ``peers``, ``memory``, ``sweep``, ``fmu_step`` (a part that
     cannot run holds ``{"error": ...}``), and ``targets``: every target in one flat list
-    (:func:`.ratios.targets`).  ``log`` receives one line per measurement.
+    (:func:`.ratios.targets`), and ``scaling``: the batch path's cost against the number of
+    samples and of masses with the fitted exponents (:mod:`.scaling`; plotted to ``plot``, a
+    PNG path, when given).  ``log`` receives one line per measurement.
     """
     info = _machine()
     info["peers"] = bench_peers(quick=quick, log=log)
     info["memory"] = bench_memory()
+    info["scaling"] = scaling(quick=quick, log=log)
+    if plot:
+        plot_scaling(info["scaling"], plot)
     try:
         info["sweep"] = bench_sweep(quick=quick, log=log)
     except Exception as exc:  # noqa: BLE001 - a part that cannot run is reported
@@ -122,6 +128,10 @@ def format_report(doc: dict) -> str:
     lines.append(f"ratio to the numpy fill floor: {r:.1f}x (median of alternating runs{sp_txt}; "
                  f"target <= 5x: {_met(r <= 5)})")
     lines.append(f"memory: (peak - baseline) / output = {mem['ratio']:.2f} (target <= 2: {_met(mem['ratio'] <= 2)})")
+    sc = doc.get("scaling")
+    if sc:
+        lines.append(f"cost growth: time ~ samples^{sc['samples']['exponent']:.2f}, "
+                     f"~ masses^{sc['masses']['exponent']:.2f} (batch path)")
     lines.append(_sweep_line(doc["sweep"]))
     lines += _fmu_step_lines(doc["fmu_step"])
     miss = missed(doc)

@@ -46,7 +46,7 @@ __all__ = ["build", "build_all", "build_motor_fmus", "build_all_with_motors", "r
 
 _PKG_DIR = Path(__file__).resolve().parents[1]          # .../torsionchain
 #: the core modules and the ``fmu/`` modules every FMU carries (one runtime, one hash, for all four)
-RUNTIME_CORE = ("params.py", "chain.py", "linalg.py", "stepper.py", "presets.py", "profiles.py", "motor.py")
+RUNTIME_CORE = ("params.py", "chain.py", "linalg.py", "timeresp.py", "stepper.py", "presets.py", "profiles.py", "motor.py")
 RUNTIME_FMU = ("variables.py", "lifecycle.py", "model.py", "motor_model.py", "slave.py", "description.py")
 #: the gear-train FMUs :func:`build_all` makes, in order
 FMU_NAMES = ("GearTrainTorque", "GearTrainFixedEnd")
