@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from . import plots
 from .modal import frequency_equation, modal_analysis
 from .params import Damping, Load
 from .presets import preset_chain
@@ -284,28 +285,39 @@ def format_table(rows) -> str:
     return "\n".join(out)
 
 
-def plot_fig4(example: PaperExample, path) -> None:
-    """Reproduce Fig. 4 (theta_2(t) in run-up and braking) as a PNG, written atomically."""
-    import matplotlib
+def plot_fig4(example: PaperExample, path):
+    """Reproduce Fig. 4 (theta_2(t) in run-up and braking) as a PNG, written atomically.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .config import atomic_path
-
+    Top: all modes (eq 26) over the whole move (the 58 Hz oscillation is a band there); middle:
+    a zoom of six first-mode periods around ``tp``, all modes solid and the first mode only
+    (eq 27) dashed; bottom: their difference, which is below a line width at the top's scale.
+    Returns the figure.
+    """
+    plt = plots._plt()
     tr = example.transient
-    fig, ax = plt.subplots(figsize=(8, 4.2))
-    ax.plot(tr.time, tr.theta[:, 1] * 1e6, lw=0.8, label=r"$\theta_2(t)$, all modes (eq 26)")
-    ax.plot(tr.time, tr.theta_first_mode[:, 1] * 1e6, "--", lw=0.8, label="first mode only (eq 27)")
-    for tx in (TP, TT):
-        ax.axvline(tx, color="0.6", lw=0.6)
-    ax.set_xlabel("t [s]")
+    th, th1 = tr.theta[:, 1] * 1e6, tr.theta_first_mode[:, 1] * 1e6
+    T1 = 2 * np.pi / example.modal.k[0]
+    fig, (ax, az, ad) = plt.subplots(3, 1, figsize=(8, 7.5), height_ratios=(2, 1.4, 1))
+    ax.plot(tr.time, th, lw=0.6, color="C0", label=r"$\theta_2(t)$, all modes (eq 26)")
+    z0, z1 = TP - 2 * T1, TP + 4 * T1
+    tz = np.linspace(z0, z1, 1200)                # the zoom recomputed finely (eq 26, 27)
+    fxd = preset_chain("paper").with_damping(Damping("proportional", lam=example.damping_lambda)).fixed_end()
+    trz = transient_error(fxd, trapezoid(EPS0, TP, TT), tz)
+    az.plot(tz, trz.theta[:, 1] * 1e6, lw=2.2, color="C0", label="all modes (eq 26)")
+    az.plot(tz, trz.theta_first_mode[:, 1] * 1e6, "--", lw=1.0, color="C3", label="first mode only (eq 27)")
+    ad.plot(tr.time, th - th1, lw=0.8, color="k", label="all modes - first mode")
+    ax.axvspan(z0, z1, color="C1", alpha=0.25, lw=0, label="zoom below")
+    for a in (ax, ad):
+        for tx in (TP, TT):
+            a.axvline(tx, color="0.6", lw=0.6)
+    for a in (ax, az, ad):
+        a.grid(alpha=0.3)
+        a.set_xlabel("t [s]")
+        plots.legend_outside(a)
     ax.set_ylabel(r"$\theta_2$ [$\mu$rad]")
+    az.set_ylabel(r"$\theta_2$ [$\mu$rad]")
+    ad.set_ylabel(r"difference [$\mu$rad]")
     ax.set_title(r"Fig. 4: dynamic error of gear 2, run-up and braking ($\varepsilon_0$=10 s$^{-2}$, "
                  r"$t_p$=3 s, $n_1$=1 s$^{-1}$)", fontsize=9)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
+    return plots.save(fig, path)

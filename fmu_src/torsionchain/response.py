@@ -30,6 +30,7 @@ from .linalg import phi1 as _phi1, phi2 as _phi2
 from .modal import ModalModel, modal_analysis
 from .params import Load
 from .profiles import PiecewiseConstantAcceleration
+from .timeresp import TimeResponse
 from .stepper import discretize, propagate
 from .threads import single_blas_thread
 
@@ -92,25 +93,41 @@ class FrequencyResponse:
     sigma: np.ndarray
 
 
-@dataclass
-class TransientError:
-    """Transient deformation under a prescribed rotor acceleration (eq 26).
+class TransientError(TimeResponse):
+    """Transient deformation under a prescribed rotor acceleration (eq 26), a
+    :class:`~torsionchain.timeresp.TimeResponse`: ``states`` are ``theta1..N`` and ``dtheta1..N``
+    (the full modal sum), ``outputs`` the first-mode approximation ``theta1_first_mode..`` (eq 27).
 
     Attributes
     ----------
     time : (n,)
-    theta, theta_dot : (n, dof) — the full modal sum
-    theta_first_mode : (n, dof) — eq 27, the first mode only
+    theta, theta_dot : (n, dof) — the full modal sum (views of ``states``)
+    theta_first_mode : (n, dof) — eq 27, the first mode only (``outputs``)
     first_mode_error : (dof,) — ``max_t |theta - theta_first_mode|``
-    method : "modal" (decoupled, eq 26) or "complex-modes"
+    method : "modal" (decoupled, eq 26) or "complex-modes" (also ``info["method"]``)
     """
 
-    time: np.ndarray
-    theta: np.ndarray
-    theta_dot: np.ndarray
-    theta_first_mode: np.ndarray
-    first_mode_error: np.ndarray
-    method: str
+    def __init__(self, time, theta, theta_dot, theta_first_mode, first_mode_error, method: str):
+        n = np.shape(theta)[1]
+        super().__init__(time, theta_first_mode, [f"theta{s}_first_mode" for s in range(1, n + 1)],
+                         states=np.hstack([theta, theta_dot]),
+                         state_labels=[f"theta{s}" for s in range(1, n + 1)] + [f"dtheta{s}" for s in range(1, n + 1)],
+                         title="transient error (eq 26)", info={"method": method})
+        self._n = n
+        self.first_mode_error = np.asarray(first_mode_error, dtype=float)
+        self.method = method
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.states[:, : self._n]
+
+    @property
+    def theta_dot(self) -> np.ndarray:
+        return self.states[:, self._n:]
+
+    @property
+    def theta_first_mode(self) -> np.ndarray:
+        return self.outputs
 
 
 # ----------------------------------------------------------------------------- frequency domain

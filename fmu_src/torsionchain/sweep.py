@@ -22,7 +22,10 @@ the first mode (``b = lambda c``, ``lambda = psi / (2 pi k1)``, so ``zeta_1 = ps
 
 ``fmu``: runs the fixed-end FMU for each point (the FMU is loaded once per worker process and
 reset for every run; parallelism comes from processes, since pythonfmu instances share one
-interpreter per process).
+interpreter per process).  The FMU file is checked (:func:`check_fmu`: its model description
+names ``GearTrainFixedEnd`` and has the variables a point sets and reads) and the table's path
+(:func:`check_table_path`) before the cluster starts, so bad input fails in a second with one
+line, not after the work.
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ import itertools
 import math
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,12 +43,17 @@ from .chain import Chain
 from .modal import modal_analysis
 from .params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_positive
 
-__all__ = ["SweepGrid", "parse_range", "closed_form_points", "run_sweep"]
+__all__ = ["SweepGrid", "parse_range", "closed_form_points", "run_sweep", "check_fmu", "check_table_path",
+           "write_table", "plot_sweep", "FIXED_END_MODEL", "TABLE_SUFFIXES"]
 
 COLUMNS = ("c_scale", "J_scale", "tp_s", "psi")
 #: the four-mass parameters (``params.FOUR_MASS_KEYS``) a design point scales: J1..J3 and c01..c23
 _DRIVEN_INERTIA_KEYS = tuple(k for k in FOUR_MASS_KEYS if k.startswith("J") and k != "J0")
 _STIFFNESS_KEYS = tuple(k for k in FOUR_MASS_KEYS if k.startswith("c"))
+#: the model the FMU evaluator runs
+FIXED_END_MODEL = "GearTrainFixedEnd"
+#: table formats :func:`write_table` writes (Parquet needs pyarrow)
+TABLE_SUFFIXES = (".csv", ".parquet")
 
 
 def parse_range(field: str, text: str) -> np.ndarray:
@@ -194,6 +203,73 @@ def _fmu_task(points, fmu_path, params, speed, body, dt):
     return out
 
 
+def check_fmu(path, body: int = 2) -> Path:
+    """``path`` as the fixed-end FMU a sweep can run, checked without instantiating it.
+
+    Raises :class:`ParameterError` (field ``fmu``) for a missing or unreadable file, a file that
+    is not an FMU, an FMU of another model, or one without the inputs, parameters and outputs a
+    design point uses (``phi0 w0 eps0 Mc``, the four-mass parameters, ``theta<body>``,
+    ``dtheta<body>``).
+    """
+    import zipfile  # noqa: PLC0415
+
+    p = Path(path)
+    if not p.is_file():
+        raise ParameterError("fmu", str(path), "no such file (build it: torsionchain build)")
+    try:
+        from fmpy import read_model_description  # noqa: PLC0415
+    except ImportError:
+        raise ParameterError("fmu", str(path), "the FMU evaluator needs fmpy: pip install "
+                                               "'torsionchain[fmu,sweep]'") from None
+    try:
+        md = read_model_description(str(p))
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError) as exc:
+        raise ParameterError("fmu", str(path), f"not an FMU: {str(exc)[:120]}") from None
+    except Exception as exc:  # noqa: BLE001 - fmpy raises what lxml raises for a bad XML
+        raise ParameterError("fmu", str(path), f"unreadable model description: {str(exc)[:120]}") from None
+    if md.modelName != FIXED_END_MODEL:
+        raise ParameterError("fmu", str(path), f"is the FMU of {md.modelName!r}; the sweep needs "
+                                               f"{FIXED_END_MODEL}.fmu (torsionchain build)")
+    if md.coSimulation is None:
+        raise ParameterError("fmu", str(path), "has no co-simulation interface")
+    names = {v.name for v in md.modelVariables}
+    need = ["phi0", "w0", "eps0", "Mc", *FOUR_MASS_KEYS, f"theta{body}", f"dtheta{body}"]
+    missing = [n for n in need if n not in names]
+    if missing:
+        raise ParameterError("fmu", str(path), f"lacks the variables {', '.join(missing)}; rebuild it "
+                                               "(torsionchain build)")
+    return p
+
+
+def _stream(p: Path) -> bool:
+    """A device node or FIFO without a suffix (``/dev/stdout``): written as CSV."""
+    return not p.suffix and p.exists() and not p.is_file() and not p.is_dir()
+
+
+def check_table_path(path) -> Path:
+    """``path`` as a table :func:`write_table` can write: a known suffix (CSV for a device or
+    FIFO such as ``/dev/stdout``), pyarrow for Parquet."""
+    import importlib.util  # noqa: PLC0415
+
+    p = Path(path)
+    if _stream(p):
+        return p                          # /dev/stdout, a FIFO: CSV
+    if p.suffix.lower() not in TABLE_SUFFIXES:
+        raise ParameterError("out", str(path), f"unknown table format {p.suffix or '(no suffix)'!r}; "
+                                               f"use {' or '.join(TABLE_SUFFIXES)}")
+    if p.suffix.lower() == ".parquet" and importlib.util.find_spec("pyarrow") is None:
+        raise ParameterError("out", str(path), "writing Parquet needs pyarrow (pip install pyarrow); "
+                                               "or write .csv")
+    if p.is_dir():
+        raise ParameterError("out", str(path), "is a directory; give a file name")
+    return p
+
+
+def _progress_bar(done: int, total: int, points: int) -> None:
+    bar = "#" * int(30 * done / total)
+    print(f"\r[{bar:<30s}] {done}/{total} tasks ({points} points)", end="", file=sys.stderr, flush=True)
+
+
 # ----------------------------------------------------------------------------- driver
 def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n_workers: int = 2,
               chunk: int = 100_000, speed: float = 30.0, body: int = 2, fmu_path=None, dt: float = 1e-3,
@@ -201,22 +277,36 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
     """Evaluate every grid point on Dask; returns ``(columns, table, info)``.
 
     ``scheduler``: address of an existing ``dask.distributed`` scheduler, else a LocalCluster with
-    ``n_workers`` processes (one thread each) on this machine.
+    ``n_workers`` processes (one thread each) on this machine.  ``progress``: a start line and a
+    bar on stderr.  The evaluator and the FMU are checked before the cluster starts.
     """
-    from dask.distributed import Client, LocalCluster, as_completed
-
     from .presets import PAPER_PHYSICAL, preset_chain
+
+    if evaluator not in ("closed-form", "fmu"):
+        raise ParameterError("evaluator", evaluator, "must be 'closed-form' or 'fmu'")
+    if evaluator == "fmu":
+        if fmu_path is None:
+            raise ParameterError("fmu", None, "an FMU sweep needs the path of GearTrainFixedEnd.fmu "
+                                              "(build it with torsionchain build)")
+        fmu_path = check_fmu(fmu_path, body)
+    if not scheduler and (isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1):
+        raise ParameterError("workers", n_workers, "must be an integer >= 1")
+    from dask.distributed import Client, LocalCluster, as_completed
 
     base = preset_chain("paper")
     pts = grid.points()
-    if evaluator not in ("closed-form", "fmu"):
-        raise ParameterError("evaluator", evaluator, "must be 'closed-form' or 'fmu'")
+    if progress:
+        print(f"sweep: {pts.shape[0]} points, {evaluator} evaluator, "
+              + (f"scheduler {scheduler}" if scheduler else f"starting {n_workers} local worker(s)") + " ...",
+              file=sys.stderr, flush=True)
     cluster = None
     if scheduler:
         client = Client(scheduler)
     else:
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+        with warnings.catch_warnings():      # its HTTP server moves off a busy port 8787: not news
+            warnings.filterwarnings("ignore", message="Port .* is already in use")
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
         client = Client(cluster)
     t0 = time.perf_counter()
     order = np.arange(pts.shape[0])
@@ -225,12 +315,10 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
             parts = [pts[i:i + chunk] for i in range(0, pts.shape[0], chunk)]
             futs = [client.submit(_closed_form_task, p, base.J, base.c, speed, body, pure=False) for p in parts]
         else:
-            if fmu_path is None:
-                raise ParameterError("fmu", None, "an FMU sweep needs --fmu PATH (build it with torsionchain build)")
             # two tasks per worker (each loads the FMU once per process; Dask's per-task overhead
             # matters on 2 cores), the points dealt round-robin: a run's cost grows with tp, so
             # contiguous blocks would leave one worker with the long runs at the end
-            n_parts = min(pts.shape[0], 2 * n_workers)
+            n_parts = min(pts.shape[0], 2 * (n_workers or 1))
             order = np.concatenate([np.arange(k, pts.shape[0], n_parts) for k in range(n_parts)])
             parts = [pts[k::n_parts] for k in range(n_parts)]
             futs = [client.submit(_fmu_task, p, str(fmu_path), PAPER_PHYSICAL, speed, body, dt, pure=False)
@@ -242,8 +330,7 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
             results[index[fut.key]] = fut.result()
             done += 1
             if progress:
-                bar = "#" * int(30 * done / len(futs))
-                print(f"\r[{bar:<30s}] {done}/{len(futs)} chunks", end="", file=sys.stderr, flush=True)
+                _progress_bar(done, len(futs), pts.shape[0])
         wall = time.perf_counter() - t0         # the sweep itself, not the cluster's shutdown
         if progress:
             print(file=sys.stderr)
@@ -263,12 +350,13 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
 
 
 def write_table(path, cols, table) -> Path:
-    """CSV (or Parquet for a ``.parquet`` path, if pyarrow is installed), written atomically."""
+    """CSV (or Parquet for a ``.parquet`` path, with pyarrow), written atomically
+    (:func:`~torsionchain.config.atomic_path`); other suffixes are refused (:func:`check_table_path`)."""
     from .config import atomic_path
 
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        if path.suffix == ".parquet":
+    path = check_table_path(path)
+    with atomic_path(path, "out") as tmp:
+        if path.suffix.lower() == ".parquet":
             import pyarrow as pa
             import pyarrow.parquet as pq
 
@@ -278,38 +366,90 @@ def write_table(path, cols, table) -> Path:
     return path
 
 
-def plot_sweep(path, cols, table) -> None:
-    """Residual against tp (with the 1/(tp k1^2) trend) and against c and J scales."""
-    from .plots import _plt, save
+def _label_log_axis(axis, values) -> None:
+    """Ticks of a log axis at the swept ``values``, each labelled (``%g``), no minor labels."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter, NullLocator  # noqa: PLC0415
 
-    plt = _plt()
+    axis.set_major_locator(FixedLocator(values))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_locator(NullLocator())
+    axis.set_minor_formatter(NullFormatter())
+
+
+def _residual_vs_tp(ax, cols, table, sel) -> None:
     ci = {c: i for i, c in enumerate(cols)}
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    base_c, base_j = np.median(table[:, 0]), np.median(table[:, 1])
-    near = lambda col, v: np.isclose(table[:, ci[col]], v)
-    sel = near("c_scale", table[np.argmin(np.abs(table[:, 0] - base_c)), 0]) & \
-        near("J_scale", table[np.argmin(np.abs(table[:, 1] - base_j)), 1])
+    res = table[:, ci["residual_rad"]]
+    floor = max(res[sel].max(), 1e-300) * 1e-8      # exact zeros (k1 tp = 2 pi n) drawn at the floor
     for psi in np.unique(table[sel, 3]):
         s2 = sel & np.isclose(table[:, 3], psi)
         o = np.argsort(table[s2, 2])
-        axes[0].semilogy(table[s2, 2][o], np.maximum(table[s2, ci["residual_rad"]][o], 1e-16), lw=0.8,
-                         label=f"psi = {psi:g}")
-    if "k1_rad_s" in ci and sel.any():
+        ax.semilogy(table[s2, 2][o], np.maximum(res[s2][o], floor), lw=0.9, marker="." if s2.sum() < 40 else None,
+                    label=f"psi = {psi:g}")
+    if "k1_rad_s" in ci:
         tp = np.sort(np.unique(table[sel, 2]))
-        k1 = table[sel, ci["k1_rad_s"]][0]
-        env = table[sel, ci["residual_rad"]].max() * tp.min() / tp
-        axes[0].semilogy(tp, env, "k--", lw=0.8, label=r"$\propto 1/(t_p k_1^2)$ envelope")
-    axes[0].set_xlabel("run-up time tp [s]")
-    axes[0].set_ylabel("residual vibration [rad]")
-    axes[0].legend(fontsize=7)
-    axes[0].grid(alpha=0.3, which="both")
-    for col in ("c_scale", "J_scale"):
+        env = res[sel].max() * tp.min() / tp
+        ax.semilogy(tp, env, "k--", lw=0.8, label=r"$\propto 1/t_p$ envelope")
+    c0, j0 = table[sel, 0][0], table[sel, 1][0]
+    ax.set_title(f"residual vs run-up time (c_scale = {c0:g}, J_scale = {j0:g})", fontsize=9)
+    ax.set_xlabel("run-up time tp [s]")
+    ax.set_ylabel("residual vibration [rad]")
+
+
+def _residual_vs_scale(ax, cols, table, scales) -> None:
+    ci = {c: i for i, c in enumerate(cols)}
+    allv = []
+    for col, marker in zip(scales, "os"):
         vals = np.unique(table[:, ci[col]])
         worst = [table[np.isclose(table[:, ci[col]], v), ci["residual_rad"]].max() for v in vals]
-        axes[1].loglog(vals, worst, "o-", label=f"max residual vs {col}")
-    axes[1].set_xlabel("scale factor")
-    axes[1].set_ylabel("max residual over tp, psi [rad]")
-    axes[1].legend(fontsize=7)
-    axes[1].grid(alpha=0.3, which="both")
+        ax.loglog(vals, worst, marker=marker, lw=1.0, label=f"vs {col}")
+        allv.extend(vals)
+    _label_log_axis(ax.xaxis, np.unique(allv))
+    ax.set_title("worst residual over tp and psi", fontsize=9)
+    ax.set_xlabel("scale factor [-]")
+    ax.set_ylabel("max residual [rad]")
+
+
+def plot_sweep(path, cols, table):
+    """Residual against tp (per psi, with the ``1/tp`` envelope of the closed form), and the
+    worst residual against the c and J scales; a panel is drawn only for a variable swept over
+    two values or more (one design point: its value, said in words).  Returns the figure."""
+    from .plots import _plt, label_log_axis, legend_outside, save
+
+    plt = _plt()
+    ci = {c: i for i, c in enumerate(cols)}
+    n_unique = {c: np.unique(table[:, ci[c]]).size for c in COLUMNS}
+    scales = [c for c in ("c_scale", "J_scale") if n_unique[c] > 1]
+    panels = (["tp"] if n_unique["tp_s"] > 1 else []) + (["scale"] if scales else [])
+    if not panels and n_unique["psi"] > 1:
+        panels = ["psi"]
+    fig, axes = plt.subplots(1, max(len(panels), 1), figsize=(6.5 * max(len(panels), 1), 4.4), squeeze=False)
+    axes = list(axes[0])
+    if not panels:
+        ax = axes[0]
+        ax.set_axis_off()
+        r = table[0, ci["residual_rad"]]
+        ax.text(0.5, 0.5, f"one design point: c_scale = {table[0, 0]:g}, J_scale = {table[0, 1]:g}, "
+                          f"tp = {table[0, 2]:g} s\nresidual = {r:.4g} rad (psi = {table[0, 3]:g})",
+                ha="center", va="center", transform=ax.transAxes)
+        fig.tight_layout()
+        return save(fig, path)
+    for ax, panel in zip(axes, panels):
+        if panel == "tp":
+            base_c = table[np.argmin(np.abs(table[:, 0] - np.median(table[:, 0]))), 0]
+            base_j = table[np.argmin(np.abs(table[:, 1] - np.median(table[:, 1]))), 1]
+            sel = np.isclose(table[:, 0], base_c) & np.isclose(table[:, 1], base_j)
+            _residual_vs_tp(ax, cols, table, sel)
+        elif panel == "psi":
+            o = np.argsort(table[:, 3])
+            ax.semilogy(table[o, 3], table[o, ci["residual_rad"]], "o-", lw=1.0, label="residual")
+            ax.set_title(f"residual vs psi (c_scale = {table[0, 0]:g}, J_scale = {table[0, 1]:g}, "
+                         f"tp = {table[0, 2]:g} s)", fontsize=9)
+            ax.set_xlabel("absorption coefficient psi [-]")
+            ax.set_ylabel("residual vibration [rad]")
+        else:
+            _residual_vs_scale(ax, cols, table, scales)
+        ax.grid(alpha=0.3, which="both")
+        label_log_axis(ax.yaxis)
+        legend_outside(ax)
     fig.tight_layout()
-    save(fig, path)
+    return save(fig, path)

@@ -1,18 +1,40 @@
 """``torsionchain build``: build the FMUs (gear trains and motors) and print their paths."""
 from __future__ import annotations
 
+from pathlib import Path
+
 __all__ = ["register", "run"]
 
 
 def register(subparsers) -> None:
-    sp = subparsers.add_parser("build", help="build the FMUs (gear train and motors) into build/")
-    sp.add_argument("--out", default="build")
+    sp = subparsers.add_parser("build", help="build the FMUs (gear trains and motors) into a folder")
+    sp.add_argument("--out", default="build", metavar="DIR", help="folder the FMUs are written to")
     sp.set_defaults(func=run)
+
+
+def _check_folder(flag: str, value: str) -> Path:
+    """``value`` as a folder that can be created: not a file, nor under one."""
+    from ..params import ParameterError  # noqa: PLC0415
+
+    p = Path(value)
+    for q in (p, *p.resolve().parents):
+        if q.exists():
+            if not q.is_dir():
+                what = "is a file" if q == p else f"lies under the file {str(q)!r}"
+                raise ParameterError(flag, value, f"{what}; give a folder")
+            break
+    return p
 
 
 def run(args) -> int:
     from ..fmu.build import build_all_with_motors  # noqa: PLC0415
+    from ..params import ParameterError  # noqa: PLC0415
 
-    for p in build_all_with_motors(args.out):
+    out = _check_folder("--out", args.out)
+    try:
+        paths = build_all_with_motors(out)
+    except (FileExistsError, NotADirectoryError, PermissionError) as exc:
+        raise ParameterError("--out", args.out, f"cannot write the FMUs there: {exc.strerror or exc}") from None
+    for p in paths:
         print(p)
     return 0

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._output import add_json_option, print_json
+import inspect
+
+from ._output import add_json_option, check_output, print_json, progress
 
 __all__ = ["register", "run", "run_study"]
 
@@ -24,22 +26,27 @@ def register(subparsers) -> None:
                          "[run] stop_time, step, Mc")
     sp.add_argument("--engine", choices=ENGINES, default=None,
                     help="master/engine (default: the scenario's run.engine, else fmpy-jacobi)")
-    sp.add_argument("--out", default="cosim.csv", metavar="CSV", help="result table (default cosim.csv)")
-    sp.add_argument("--plot", default="cosim.png", metavar="PNG", help="plot (default cosim.png)")
-    sp.add_argument("--fmu-dir", default="build", help="where the FMUs are (built there if missing "
-                                                        "or stale; default build)")
+    sp.add_argument("--out", default="cosim.csv", metavar="CSV", help="result table")
+    sp.add_argument("--plot", default="cosim.png", metavar="PNG", help="plot")
+    sp.add_argument("--fmu-dir", default="build", help="where the FMUs are (built there if missing or stale)")
     sp.add_argument("--compare", action="store_true",
                     help="also solve the monolithic ODE (solve_ivp, rtol 1e-10) and report the errors")
     add_json_option(sp, help="print the summary as JSON")
     sp.set_defaults(func=run)
 
-    sp = subparsers.add_parser("cosim-study", help="co-simulation error against the communication step, per master")
-    sp.add_argument("scenario", metavar="SCENARIO.toml")
-    sp.add_argument("--steps", default="1e-3,5e-4,2.5e-4,1.25e-4", help="communication steps [s]")
-    sp.add_argument("--engines", default="fmpy-jacobi,fmpy-gauss-seidel,fmpy-iterative")
-    sp.add_argument("--fmu-dir", default="build")
-    sp.add_argument("--plot", default="cosim_convergence.png", metavar="PNG")
-    sp.add_argument("--workers", type=int, default=2)
+    sp = subparsers.add_parser(
+        "cosim-study", help="co-simulation error against the communication step, per master",
+        description="Run each engine at each communication step (one process per run, --workers at a "
+                    "time), compare with the monolithic ODE solution (solve_ivp, rtol 1e-10) and "
+                    "print the relative errors and the observed convergence order; writes a plot.")
+    sp.add_argument("scenario", metavar="SCENARIO.toml", help="the scenario, as for torsionchain cosim")
+    sp.add_argument("--steps", default="1e-3,5e-4,2.5e-4,1.25e-4",
+                    help="communication steps [s], comma-separated; each must divide the largest")
+    sp.add_argument("--engines", default="fmpy-jacobi,fmpy-gauss-seidel,fmpy-iterative",
+                    help=f"engines, comma-separated (known: {', '.join(ENGINES)})")
+    sp.add_argument("--fmu-dir", default="build", help="where the FMUs are (built there if missing or stale)")
+    sp.add_argument("--plot", default="cosim_convergence.png", metavar="PNG", help="convergence plot")
+    sp.add_argument("--workers", type=int, default=2, help="runs at a time (processes)")
     sp.set_defaults(func=run_study)
 
 
@@ -47,6 +54,8 @@ def run(args) -> int:
     from ..cosim import GEAR_FMU, load_system, monolithic, plot_run, relative_error, write_csv  # noqa: PLC0415
     from ..cosim import run as cosim_run  # noqa: PLC0415
 
+    check_output("--out", args.out)
+    check_output("--plot", args.plot)
     system, engine = load_system(args.scenario)
     engine = args.engine or engine or "fmpy-jacobi"
     result = cosim_run(system, engine, args.fmu_dir)
@@ -74,20 +83,48 @@ def run(args) -> int:
     return 0
 
 
+def _steps(text: str) -> list:
+    from ..params import ParameterError, check_positive  # noqa: PLC0415
+
+    try:
+        steps = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ParameterError("--steps", text, "must be comma-separated numbers") from None
+    for h in steps:
+        check_positive("--steps", h)
+    return steps
+
+
+def _study_progress(n_runs: int):
+    """A callback ``(engine, step)`` printing ``[k/n] engine at step`` as each run ends."""
+    done = [0]
+
+    def report(engine, step, *_):
+        done[0] += 1
+        progress(f"cosim-study: [{done[0]}/{n_runs}] {engine} at step {step:g} s done")
+    return report
+
+
 def run_study(args) -> int:
     from ..cosim import ENGINES, convergence_study, load_system, plot_convergence  # noqa: PLC0415
     from ..params import ParameterError  # noqa: PLC0415
 
-    system, _ = load_system(args.scenario)
-    try:
-        steps = [float(s) for s in args.steps.split(",")]
-    except ValueError:
-        raise ParameterError("--steps", args.steps, "must be comma-separated numbers") from None
+    steps = _steps(args.steps)
     engines = args.engines.split(",")
     for e in engines:
         if e not in ENGINES:
             raise ParameterError("--engines", e, f"unknown engine; known: {', '.join(ENGINES)}")
-    study = convergence_study(system, steps, engines, args.fmu_dir, workers=args.workers)
+    if args.workers < 1:
+        raise ParameterError("--workers", args.workers, "must be >= 1")
+    check_output("--plot", args.plot)
+    system, _ = load_system(args.scenario)
+    n_runs = len(engines) * len(steps)
+    progress(f"cosim-study: {len(engines)} engine(s) x {len(steps)} step(s) = {n_runs} runs, {args.workers} at "
+             "a time, after the monolithic reference ...")
+    kw = {}
+    if "progress" in inspect.signature(convergence_study).parameters:   # the per-run hook, where cosim has it
+        kw["progress"] = _study_progress(n_runs)
+    study = convergence_study(system, steps, engines, args.fmu_dir, workers=args.workers, **kw)
     print(study.table())
     plot_convergence(study, args.plot)
     print(f"-> {args.plot}")

@@ -1,7 +1,8 @@
 """``torsionchain design``: rank rotor motion profiles of a positioning move (:mod:`torsionchain.motion`)."""
 from __future__ import annotations
 
-from ._output import add_chain_options, add_json_option, add_plot_option, chain_from_args, print_json
+from ._output import (add_chain_options, add_json_option, add_plot_option, chain_from_args, check_output,
+                      print_json, progress)
 
 __all__ = ["register", "run"]
 
@@ -13,16 +14,16 @@ def register(subparsers) -> None:
         description="Rank rotor motion profiles for a positioning move by move time and residual "
                     "vibration: trapezoid (time-optimal and tuned), S-curve, cycloidal, ZV/ZVD/EI-shaped.")
     add_chain_options(sp)
-    sp.add_argument("--angle", type=float, default=90.0, help="move angle on the motor axis [rad] (default 90)")
-    sp.add_argument("--vmax", type=float, default=30.0, help="speed limit on the motor axis [rad/s] (default 30)")
-    sp.add_argument("--amax", type=float, default=10.0, help="acceleration limit [rad/s^2] (default 10)")
+    sp.add_argument("--angle", type=float, default=90.0, help="move angle on the motor axis [rad]")
+    sp.add_argument("--vmax", type=float, default=30.0, help="speed limit on the motor axis [rad/s]")
+    sp.add_argument("--amax", type=float, default=10.0, help="acceleration limit [rad/s^2]")
     sp.add_argument("--n1", type=float, default=1.0,
                     help="first-mode decay rate [1/s] of stiffness-proportional damping (paper: 1)")
     sp.add_argument("--chain-damping", action="store_true",
                     help="use the damping of the parameter file instead of --n1")
-    sp.add_argument("--body", type=int, default=2, help="mass s of the reported theta_s (default 2)")
-    sp.add_argument("--freq-error", type=float, default=0.1, help="relative k1 error for robustness (default 0.1)")
-    sp.add_argument("--vtol", type=float, default=0.05, help="EI shaper vibration tolerance (default 0.05)")
+    sp.add_argument("--body", type=int, default=2, help="mass s of the reported theta_s")
+    sp.add_argument("--freq-error", type=float, default=0.1, help="relative k1 error for robustness")
+    sp.add_argument("--vtol", type=float, default=0.05, help="EI shaper vibration tolerance")
     sp.add_argument("--verify", action="store_true",
                     help="check the recommendation and the baseline on the FMU and Exudyn (slow)")
     add_json_option(sp)
@@ -38,7 +39,15 @@ def _verify(res) -> dict:
     out = {}
     for c in (res.recommendation, res.baseline):
         try:
-            out[c.name] = verify_with_backends(res.chain, c.profile, body=res.body)
+            out[c.name] = {}
+            for backend in ("fmu", "exudyn"):       # one backend at a time: a progress line each
+                progress(f"design --verify: {c.name} on {backend} ...")
+                doc = verify_with_backends(res.chain, c.profile, body=res.body, backends=(backend,))
+                out[c.name].update(doc)
+                d = doc.get(backend, {})
+                progress(f"design --verify: {c.name} on {backend}: "
+                         + (f"{d.get('wall_time_s', 0.0):.1f} s" if d.get("available") else
+                            f"unavailable ({d.get('reason')})"))
         except ParameterError as exc:   # e.g. not a four-mass train: the backends cannot run it
             out[c.name] = {"closed_form": None, "error": str(exc),
                            "fmu": {"available": False, "reason": str(exc)},
@@ -81,6 +90,7 @@ def run(args) -> int:
     from ..motion import design, design_dict, plot_design  # noqa: PLC0415
     from ..params import ParameterError, check_nonnegative, check_positive  # noqa: PLC0415
 
+    check_output("--plot", args.plot)
     chain = chain_from_args(args)
     body = args.body
     if isinstance(body, bool) or not isinstance(body, int):

@@ -8,7 +8,7 @@ __all__ = ["register", "run"]
 
 def register(subparsers) -> None:
     sp = subparsers.add_parser("fmu-env", help="environment a non-Python FMI host needs for the FMUs")
-    add_json_option(sp, help=None)
+    add_json_option(sp, help="the environment as JSON")
     sp.set_defaults(func=run)
 
 

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._output import (add_chain_options, add_json_option, add_plot_option, chain_from_args, numbers,
-                      print_json)
+from ._output import (add_chain_options, add_json_option, add_plot_option, chain_from_args, check_output,
+                      numbers, print_json)
 
 __all__ = ["register", "run", "modal_dict"]
 
@@ -12,7 +12,8 @@ __all__ = ["register", "run", "modal_dict"]
 def register(subparsers) -> None:
     sp = subparsers.add_parser("modal", help="natural frequencies and modes")
     add_chain_options(sp)
-    sp.add_argument("--system", choices=("fixed-end", "free"), default="fixed-end")
+    sp.add_argument("--system", choices=("fixed-end", "free"), default="fixed-end",
+                    help="fixed-end (rotor held, masses 1..N) or free (masses 0..N) system")
     add_json_option(sp)
     add_plot_option(sp)
     sp.set_defaults(func=run)
@@ -44,6 +45,7 @@ def modal_dict(md, system_kind: str) -> dict:
 def run(args) -> int:
     from ..modal import modal_analysis  # noqa: PLC0415
 
+    check_output("--plot", args.plot)
     chain = chain_from_args(args)
     md = modal_analysis(chain.fixed_end() if args.system == "fixed-end" else chain.free())
     if args.plot:

@@ -1,14 +1,14 @@
 """``torsionchain paper``: the paper's worked example beside the values recomputed from first principles."""
 from __future__ import annotations
 
-from ._output import add_json_option, add_plot_option, print_json
+from ._output import add_json_option, add_plot_option, check_output, print_json
 
 __all__ = ["register", "run"]
 
 
 def register(subparsers) -> None:
     sp = subparsers.add_parser("paper", help="reproduce the paper's worked example")
-    add_json_option(sp, help=None)
+    add_json_option(sp, help="the rows as JSON (SI units)")
     add_plot_option(sp, help="write Fig. 4 as PNG")
     sp.set_defaults(func=run)
 
@@ -16,6 +16,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from ..paper import format_table, plot_fig4, reproduce  # noqa: PLC0415
 
+    check_output("--plot", args.plot)
     ex = reproduce()
     if args.plot:
         plot_fig4(ex, args.plot)

@@ -1,12 +1,12 @@
 """``torsionchain validate``: the cross-validation campaign (closed form vs FMU vs Exudyn).
 
-The campaign is :mod:`torsionchain.validation.campaign` (the checkout's ``validation/`` folder,
-installed as ``torsionchain.validation``); this module runs it, writes its report and prints
-the checks.  Exit code 0 when every check passed, 1 otherwise.
+The campaign is :mod:`torsionchain.validation` (the checkout's ``validation/`` folder, installed
+as ``torsionchain.validation``): :func:`~torsionchain.validation.run_campaign` runs it and writes
+its report (default folder :func:`~torsionchain.validation.default_report_dir`: ``validation/report``
+in a checkout, ``./validation_report`` for an installed wheel, never the installed package);
+this module prints the checks.  Exit code 0 when every check passed, 1 otherwise.
 """
 from __future__ import annotations
-
-from pathlib import Path
 
 from ._output import CLIError, add_json_option, print_json
 
@@ -17,26 +17,25 @@ def register(subparsers) -> None:
     sp = subparsers.add_parser("validate", help="cross-validation: closed form vs FMU vs Exudyn")
     add_json_option(sp, help="print the checks as JSON")
     sp.add_argument("--quick", action="store_true", help="the short variant (as in the tests)")
-    sp.add_argument("--out", default=None, help="report directory (default validation/report)")
+    sp.add_argument("--out", default=None, metavar="DIR",
+                    help="report directory (default: validation/report in a checkout, else ./validation_report)")
     sp.set_defaults(func=run)
 
 
-def _campaign():
+def _validation():
     try:
-        from ..validation import campaign  # noqa: PLC0415
+        from .. import validation  # noqa: PLC0415
     except ImportError as exc:
         raise CLIError(f"validation = {exc.name or 'torsionchain.validation'!r}: cannot be imported ({exc}); "
                        "install the extras: pip install 'torsionchain[fmu,validation]'") from None
-    return campaign
+    return validation
 
 
 def run(args) -> int:
-    campaign = _campaign()
-    res = campaign.run(quick=args.quick, progress=True)
-    out = Path(args.out) if args.out else Path(campaign.__file__).resolve().parent / "report"
-    paths = campaign.write_report(res, out)
+    validation = _validation()
+    res, paths = validation.run_campaign(quick=args.quick, out_dir=args.out, progress=True)
     if args.json:
-        print_json(campaign.result_dict(res, paths))
+        print_json(validation.result_dict(res, paths))
     else:
         for c in res.checks:
             flag = "ok  " if c.passed else "FAIL"
