@@ -156,7 +156,11 @@ def _check_orders(study, expect):
 
 
 def test_masters_converge_at_their_order_dc_servo(fmu_dir, tmp_path):
-    study = cosim.convergence_study(dc_system(), steps=(1e-3, 5e-4, 2.5e-4, 1.25e-4), fmu_dir=fmu_dir)
+    done = []
+    steps = (1e-3, 5e-4, 2.5e-4, 1.25e-4)
+    study = cosim.convergence_study(dc_system(), steps=steps, fmu_dir=fmu_dir,
+                                    progress=lambda engine, step: done.append((engine, step)))
+    assert sorted(done) == sorted((e, h) for e in study.engines for h in steps)   # one call per run
     _check_orders(study, {"fmpy-jacobi": (0.9, 1.15, ("gear.w0", "gear.err3", "motor.M0")),
                           "fmpy-gauss-seidel": (0.9, 1.15, ("gear.w0", "gear.err3")),
                           "fmpy-iterative": (1.85, 2.15, ("gear.w0", "gear.err3", "motor.M0"))})
@@ -521,3 +525,26 @@ def test_an_fmu_deleted_during_the_run_does_no_harm(fmu_dir, tmp_path, monkeypat
     assert not list(d.glob("*.fmu")) and len(r) == s.n_steps + 1
     ref = cosim.run(s, engine, fmu_dir, build=False)
     assert np.array_equal(r["gear.w0"], ref["gear.w0"])
+
+
+def test_cli_write_ssp_writes_the_archive_and_does_not_run(fmu_dir, tmp_path, capsys):
+    """``cosim --write-ssp DIR``: the .ssp archive (SSD and both FMUs, byte-equal to the built ones),
+    no result CSV or plot, exit 0."""
+    import zipfile
+
+    from torsionchain.cli import main
+
+    out = tmp_path / "ssp"
+    rc = main(["cosim", str(DATA / "cosim_dc.toml"), "--fmu-dir", str(fmu_dir), "--write-ssp", str(out),
+               "--out", str(tmp_path / "x.csv"), "--plot", str(tmp_path / "x.png")])
+    assert rc == 0
+    archives = list(out.glob("*.ssp"))
+    assert len(archives) == 1 and str(archives[0]) in capsys.readouterr().out
+    with zipfile.ZipFile(archives[0]) as z:
+        names = set(z.namelist())
+        assert "SystemStructure.ssd" in names
+        fmus = {n for n in names if n.endswith(".fmu")}
+        assert {Path(n).name for n in fmus} == {"DCServoMotor.fmu", "GearTrainTorque.fmu"}
+        for n in fmus:
+            assert z.read(n) == (fmu_dir / Path(n).name).read_bytes()
+    assert not (tmp_path / "x.csv").exists() and not (tmp_path / "x.png").exists()

@@ -64,7 +64,8 @@ def run_campaign(quick: bool = False, out_dir=None, progress: bool = True, fmu_d
     try:
         from . import exudyn_model  # noqa: F401, PLC0415
     except ImportError as exc:
-        raise ParameterError("validation", "exudyn", f"{exc}") from None
+        raise ParameterError("validation", "exudyn",
+                             f"{exc}; install it with: pip install 'torsionchain[validation]'") from None
     out = Path(out_dir) if out_dir is not None else default_report_dir()
     try:
         out.mkdir(parents=True, exist_ok=True)

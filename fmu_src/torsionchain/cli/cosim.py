@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-import inspect
 
 from ._output import add_json_option, check_output, print_json, progress
 
@@ -31,6 +30,9 @@ def register(subparsers) -> None:
     sp.add_argument("--fmu-dir", default="build", help="where the FMUs are (built there if missing or stale)")
     sp.add_argument("--compare", action="store_true",
                     help="also solve the monolithic ODE (solve_ivp, rtol 1e-10) and report the errors")
+    sp.add_argument("--write-ssp", metavar="DIR", default=None,
+                    help="write the scenario as a complete SSP archive (SSD + FMUs, for OMSimulator, libcosim, "
+                         "Ecos) into DIR (or to DIR if it ends in .ssp) and exit without running")
     add_json_option(sp, help="print the summary as JSON")
     sp.set_defaults(func=run)
 
@@ -54,9 +56,15 @@ def run(args) -> int:
     from ..cosim import GEAR_FMU, load_system, monolithic, plot_run, relative_error, write_csv  # noqa: PLC0415
     from ..cosim import run as cosim_run  # noqa: PLC0415
 
+    system, engine = load_system(args.scenario)
+    if args.write_ssp:
+        from ..cosim import ensure_fmus, write_ssp_archive  # noqa: PLC0415
+
+        ensure_fmus(args.fmu_dir, (system.motor_type,))
+        print(f"-> {write_ssp_archive(args.write_ssp, system, args.fmu_dir)}")
+        return 0
     check_output("--out", args.out)
     check_output("--plot", args.plot)
-    system, engine = load_system(args.scenario)
     engine = args.engine or engine or "fmpy-jacobi"
     result = cosim_run(system, engine, args.fmu_dir)
     write_csv(args.out, result)
@@ -121,10 +129,8 @@ def run_study(args) -> int:
     n_runs = len(engines) * len(steps)
     progress(f"cosim-study: {len(engines)} engine(s) x {len(steps)} step(s) = {n_runs} runs, {args.workers} at "
              "a time, after the monolithic reference ...")
-    kw = {}
-    if "progress" in inspect.signature(convergence_study).parameters:   # the per-run hook, where cosim has it
-        kw["progress"] = _study_progress(n_runs)
-    study = convergence_study(system, steps, engines, args.fmu_dir, workers=args.workers, **kw)
+    study = convergence_study(system, steps, engines, args.fmu_dir, workers=args.workers,
+                              progress=_study_progress(n_runs))
     print(study.table())
     plot_convergence(study, args.plot)
     print(f"-> {args.plot}")

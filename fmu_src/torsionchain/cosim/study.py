@@ -69,11 +69,12 @@ class ConvergenceStudy:
 def convergence_study(system: CoupledSystem, steps=(1e-3, 5e-4, 2.5e-4, 1.25e-4),
                       engines=("fmpy-jacobi", "fmpy-gauss-seidel", "fmpy-iterative"),
                       fmu_dir="build", signals=("gear.w0", "gear.err3", "motor.M0"), workers: int = 2,
-                      reference: TimeResponse | None = None, rtol: float = 1e-10) -> ConvergenceStudy:
+                      reference: TimeResponse | None = None, rtol: float = 1e-10,
+                      progress=None) -> ConvergenceStudy:
     """Run every engine at every step (each run its own process, ``workers`` at a time) and
     compare with :func:`~torsionchain.cosim.monolithic.monolithic` on the coarsest grid (every
-    step must divide it)."""
-    from concurrent.futures import ThreadPoolExecutor  # noqa: PLC0415
+    step must divide it).  ``progress(engine, step)`` is called as each run completes."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed  # noqa: PLC0415
 
     steps = sorted((float(h) for h in steps), reverse=True)
     for h in steps:
@@ -89,8 +90,12 @@ def convergence_study(system: CoupledSystem, steps=(1e-3, 5e-4, 2.5e-4, 1.25e-4)
     jobs = [(e, h) for e in engines for h in steps]
     # SIGTERM/SIGHUP end the runs of every worker thread, then this process
     with children_end_on_signals(), ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futs = {job: pool.submit(run, system.with_step(job[1]), job[0], fmu_dir, 600.0, False) for job in jobs}
-        results = {job: f.result() for job, f in futs.items()}
+        futs = {pool.submit(run, system.with_step(job[1]), job[0], fmu_dir, 600.0, False): job for job in jobs}
+        results = {}
+        for f in as_completed(futs):
+            results[futs[f]] = f.result()
+            if progress is not None:
+                progress(*futs[f])
     errors = {e: {s: [relative_error(results[(e, h)], reference, s) for h in steps] for s in signals}
               for e in engines}
     orders = {e: {s: observed_order(steps, errors[e][s]) for s in signals} for e in engines}
