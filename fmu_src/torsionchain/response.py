@@ -30,8 +30,7 @@ from .linalg import phi1 as _phi1, phi2 as _phi2
 from .modal import ModalModel, modal_analysis
 from .params import Load
 from .profiles import PiecewiseConstantAcceleration
-from .timeresp import TimeResponse
-from .stepper import discretize, propagate
+from .stepper import ChainResponse, discretize, propagate
 from .threads import single_blas_thread
 
 __all__ = [
@@ -93,37 +92,30 @@ class FrequencyResponse:
     sigma: np.ndarray
 
 
-class TransientError(TimeResponse):
-    """Transient deformation under a prescribed rotor acceleration (eq 26), a
-    :class:`~torsionchain.timeresp.TimeResponse`: ``states`` are ``theta1..N`` and ``dtheta1..N``
-    (the full modal sum), ``outputs`` the first-mode approximation ``theta1_first_mode..`` (eq 27).
+class TransientError(ChainResponse):
+    """Transient deformation under a prescribed rotor acceleration (eq 26): a
+    :class:`~torsionchain.stepper.ChainResponse` of the fixed-end system (``states`` are
+    ``theta1..N``, ``dtheta1..N``, the full modal sum) whose ``outputs`` are the first-mode
+    approximation ``theta1_first_mode..`` (eq 27).
 
     Attributes
     ----------
-    time : (n,)
-    theta, theta_dot : (n, dof) — the full modal sum (views of ``states``)
+    theta, theta_dot : (n, dof) — the full modal sum (``x``, ``xdot``)
     theta_first_mode : (n, dof) — eq 27, the first mode only (``outputs``)
     first_mode_error : (dof,) — ``max_t |theta - theta_first_mode|``
     method : "modal" (decoupled, eq 26) or "complex-modes" (also ``info["method"]``)
     """
 
-    def __init__(self, time, theta, theta_dot, theta_first_mode, first_mode_error, method: str):
+    def __init__(self, time, theta, theta_dot, theta_first_mode, first_mode_error, method: str, system):
         n = np.shape(theta)[1]
-        super().__init__(time, theta_first_mode, [f"theta{s}_first_mode" for s in range(1, n + 1)],
-                         states=np.hstack([theta, theta_dot]),
-                         state_labels=[f"theta{s}" for s in range(1, n + 1)] + [f"dtheta{s}" for s in range(1, n + 1)],
+        super().__init__(time, theta, theta_dot, None, system, outputs=theta_first_mode,
+                         output_labels=[f"theta{s}_first_mode" for s in range(1, n + 1)],
                          title="transient error (eq 26)", info={"method": method})
-        self._n = n
         self.first_mode_error = np.asarray(first_mode_error, dtype=float)
         self.method = method
 
-    @property
-    def theta(self) -> np.ndarray:
-        return self.states[:, : self._n]
-
-    @property
-    def theta_dot(self) -> np.ndarray:
-        return self.states[:, self._n:]
+    theta = ChainResponse.x
+    theta_dot = ChainResponse.xdot
 
     @property
     def theta_first_mode(self) -> np.ndarray:
@@ -304,7 +296,7 @@ def transient_error(system, profile: PiecewiseConstantAcceleration, time, M_N: f
         q += M_N * pf.b[:, 1][None, :] * tau * _phi1(pf.p[None, :] * tau)
     th, thd = _combine(pf, q)
     th1, _ = _combine(pf, q, pf.group == 0)
-    return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method)
+    return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method, system)
 
 
 def _half_poles(pf: PoleForm):
@@ -450,4 +442,4 @@ def duhamel(system, time, eps, M_N=None) -> TransientError:
         th = _real_combine(pf.Cx, keep, weight, q)
         thd = _real_combine(pf.Cv, keep, weight, q)
         th1 = _real_combine(pf.Cx, keep, weight, q, pf.group[keep] == 0)
-    return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method)
+    return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method, system)

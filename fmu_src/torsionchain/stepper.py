@@ -163,13 +163,15 @@ class ChainResponse(TimeResponse):
     are labelled with the system's ``input_names``; ``system`` is the system simulated.
     """
 
-    def __init__(self, time, x, xdot, inputs, system):
-        n = x.shape[1]
+    def __init__(self, time, x, xdot, inputs, system, *, outputs=None, output_labels=None, title=None,
+                 info=None):
+        n = np.shape(x)[1]
         fixed = getattr(system, "kind", "") == "fixed-end"
         first, name = (1, "theta") if fixed else (0, "phi")
         labels = [f"{name}{s}" for s in range(first, first + n)] + [f"d{name}{s}" for s in range(first, first + n)]
-        super().__init__(time, states=np.hstack([x, xdot]), state_labels=labels, inputs=inputs,
-                         input_labels=system.input_names, title=type(system).__name__)
+        super().__init__(time, outputs, output_labels, states=np.hstack([x, xdot]), state_labels=labels,
+                         inputs=inputs, input_labels=None if inputs is None else system.input_names,
+                         title=type(system).__name__ if title is None else title, info=info)
         #: the system simulated
         self.system = system
         self._n = n
