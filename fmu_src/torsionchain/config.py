@@ -293,6 +293,30 @@ def _reduced_chain(t: dict, defaults: dict) -> Chain:
         raise _sub_error("chain", e) from None
 
 
+#: keys of a [train] file that name the bodies and links (issue 16); the reduced chain does not use them,
+#: :func:`torsionchain.fmu.train_config.read_train_file` checks them (unique FMI names, link topology)
+_TRAIN_NAME_KEYS = ("names", "body", "name", "description")
+_LINK_NAME_KEYS = ("name", "bodies")
+
+
+def _train_bodies(t: dict) -> dict:
+    """``t`` with ``J`` taken from ``[[train.body]]`` tables (``name``, ``J``) when the file has them."""
+    if "body" not in t:
+        return t
+    if "J" in t or "names" in t:
+        raise ParameterError("train.body", "[[train.body]]", "give the bodies either as J = [...] (names = [...]) "
+                                                             "or as [[train.body]] tables, not both")
+    rows = t["body"]
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise ParameterError("train.body", rows, "must be an array of tables [[train.body]]")
+    _bound_count("train.body", rows)
+    for i, r in enumerate(rows):
+        reject_unknown(f"train.body[{i}]", r, {"name", "J"})
+        if "J" not in r:
+            raise ParameterError(f"train.body[{i}].J", None, "missing")
+    return dict(t, J=[r["J"] for r in rows])
+
+
 def _train_links(links_raw, defaults: dict) -> list:
     if not isinstance(links_raw, list):
         raise ParameterError("train.link", links_raw, "must be an array of tables [[train.link]]")
@@ -301,7 +325,7 @@ def _train_links(links_raw, defaults: dict) -> list:
     for i, lk in enumerate(links_raw):
         if not isinstance(lk, dict):
             raise ParameterError(f"train.link[{i}]", lk, "must be a table")
-        reject_unknown(f"train.link[{i}]", lk, {"kind", "stiffness", "damping", "rb_in", "rb_out"})
+        reject_unknown(f"train.link[{i}]", lk, {"kind", "stiffness", "damping", "rb_in", "rb_out", *_LINK_NAME_KEYS})
         if "kind" not in lk or "stiffness" not in lk:
             raise ParameterError(f"train.link[{i}]", lk, "needs 'kind' and 'stiffness'")
         if "damping" not in lk:
@@ -313,7 +337,8 @@ def _train_links(links_raw, defaults: dict) -> list:
 
 def _train_chain(t: dict, defaults: dict) -> Chain:
     """``[train]``: ``J`` and an array of tables ``[[train.link]]`` (shafts and meshes)."""
-    reject_unknown("train", t, {"J", "link"})
+    reject_unknown("train", t, {"J", "link", *_TRAIN_NAME_KEYS})
+    t = _train_bodies(t)
     _require("train", t, ("J",))
     _bound_count("train.J", t["J"])
     links = _train_links(t.get("link", []), defaults)

@@ -9,6 +9,11 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     sp = subparsers.add_parser("build", help="build the FMUs (gear trains and motors) into a folder")
     sp.add_argument("--out", default="build", metavar="DIR", help="folder the FMUs are written to")
+    sp.add_argument("--params", default=None, metavar="FILE",
+                    help="a [train] parameter file: build <Name>_Torque.fmu and <Name>_FixedEnd.fmu of that "
+                         "train instead of the four-mass and motor FMUs")
+    sp.add_argument("--name", default=None, metavar="NAME",
+                    help="base name of the train FMUs (default: train.name in the file, else the file's stem)")
     sp.set_defaults(func=run)
 
 
@@ -31,8 +36,15 @@ def run(args) -> int:
     from ..params import ParameterError  # noqa: PLC0415
 
     out = _check_folder("--out", args.out)
+    if args.params is None and args.name is not None:
+        raise ParameterError("--name", args.name, "names the FMUs of a train: give --params FILE too")
     try:
-        paths = build_all_with_motors(out)
+        if args.params is None:
+            paths = build_all_with_motors(out)
+        else:
+            from ..fmu.train_build import build_train_fmus  # noqa: PLC0415
+
+            paths = build_train_fmus(args.params, args.name, out)
     except (FileExistsError, NotADirectoryError, PermissionError) as exc:
         raise ParameterError("--out", args.out, f"cannot write the FMUs there: {exc.strerror or exc}") from None
     for p in paths:

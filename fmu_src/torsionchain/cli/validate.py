@@ -19,6 +19,9 @@ def register(subparsers) -> None:
     sp.add_argument("--quick", action="store_true", help="the short variant (as in the tests)")
     sp.add_argument("--out", default=None, metavar="DIR",
                     help="report directory (default: validation/report in a checkout, else ./validation_report)")
+    sp.add_argument("--params", default=None, metavar="FILE",
+                    help="run the campaign for the train in this [train] file (its FMUs, its Exudyn model); "
+                         "report in <report dir>/train_<Name> unless --out is given")
     sp.set_defaults(func=run)
 
 
@@ -33,7 +36,12 @@ def _validation():
 
 def run(args) -> int:
     validation = _validation()
-    res, paths = validation.run_campaign(quick=args.quick, out_dir=args.out, progress=True)
+    if args.params is not None:
+        from ..validation.train_campaign import run_train_campaign  # noqa: PLC0415
+
+        res, paths = run_train_campaign(args.params, quick=args.quick, out_dir=args.out, progress=True)
+    else:
+        res, paths = validation.run_campaign(quick=args.quick, out_dir=args.out, progress=True)
     if args.json:
         print_json(validation.result_dict(res, paths))
     else:
