@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 
 import torsionchain
-from torsionchain.config import (MAX_BODIES, MAX_TOML_BYTES, MAX_TOML_DEPTH, atomic_path, atomic_write_text,
-                                 load_chain, load_toml, read_chain, read_scenario, toml_depth)
+from torsionchain.config import MAX_BODIES, load_chain, read_chain, read_scenario
+from torsionchain.files import MAX_TOML_BYTES, MAX_TOML_DEPTH, atomic_path, atomic_write_text, load_toml, toml_depth
 from torsionchain.params import ParameterError
 
 PACKAGE = Path(torsionchain.__file__).parent
@@ -75,7 +75,7 @@ def test_every_writer_gives_the_usual_mode(tmp_path, umask, capsys):
 
 
 def test_no_other_temp_file_writer_in_my_modules():
-    """config.atomic_path is the one atomic writer of the modules that write result files here."""
+    """files.atomic_path is the one atomic writer of the modules that write result files here."""
     for rel in ("plots.py", "paper.py", "sweep.py", *(f"cli/{p.name}" for p in (PACKAGE / "cli").glob("*.py"))):
         tree = ast.parse((PACKAGE / rel).read_text(encoding="utf-8"))
         attrs = [n for n in ast.walk(tree) if isinstance(n, ast.Attribute)]

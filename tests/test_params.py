@@ -12,7 +12,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from torsionchain.chain import Chain
-from torsionchain.config import chain_from_mapping, load_chain, load_scenario, load_toml
+from torsionchain.config import chain_from_mapping, load_chain, load_scenario
+from torsionchain.files import load_toml
 from torsionchain.params import (Damping, GearTrain, Link, Load, Motion, ParameterError, Scenario, as_array,
                                  check_finite, check_nonnegative, check_positive, reject_unknown)
 

@@ -57,7 +57,7 @@ def result_dict(res, paths=()) -> dict:
 
 def write_report(res, out_dir) -> list:
     """Markdown summary and PNG plots, each written atomically.  Returns the paths."""
-    from ..config import atomic_write_text  # noqa: PLC0415
+    from ..files import atomic_write_text  # noqa: PLC0415
     from ..plots import plot_compliance, plot_modes  # noqa: PLC0415
     from .campaign import NU, PSI, physical_chain, physical_params  # noqa: PLC0415
 

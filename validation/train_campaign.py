@@ -302,7 +302,7 @@ def run_train_campaign(toml_path, quick: bool = False, out_dir=None, fmu_dir=Non
 def write_train_report(res, out_dir, ctx=None) -> list:
     """``summary.md`` (every check with its tolerance's reason, Exudyn's convergence, wall times),
     written atomically; returns the paths."""
-    from ..config import atomic_write_text  # noqa: PLC0415
+    from ..files import atomic_write_text  # noqa: PLC0415
 
     out = Path(out_dir)
     try:

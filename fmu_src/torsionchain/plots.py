@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import atomic_write_bytes
+from .files import atomic_write_bytes
 
 __all__ = ["plot_modes", "plot_transient", "plot_compliance", "save", "legend_outside", "label_log_axis"]
 
@@ -24,7 +24,7 @@ def _plt():
 
 def save(fig, path, field: str = "path"):
     """Save a figure as PNG atomically (an interrupted run leaves no half-written file, the mode
-    is the usual one, links are written through: :func:`~torsionchain.config.atomic_path`).
+    is the usual one, links are written through: :func:`~torsionchain.files.atomic_path`).
 
     Returns the figure (closed: no longer shown, still readable)."""
     import io  # noqa: PLC0415

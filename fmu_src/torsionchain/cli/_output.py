@@ -32,7 +32,7 @@ MAX_LINE = 400
 
 def error_line(exc) -> str:
     """The one line ``<field> = <value>: <reason>`` of an error, long values cut (``…``)."""
-    from ..config import short_repr  # noqa: PLC0415
+    from ..files import short_repr  # noqa: PLC0415
     from ..params import ParameterError  # noqa: PLC0415
 
     if isinstance(exc, ParameterError):

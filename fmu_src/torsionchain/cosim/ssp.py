@@ -167,7 +167,7 @@ def ssp_bytes(system: CoupledSystem, fmu_dir="build", proxy: bool = False, fmus:
 
 def write_ssp(path, system: CoupledSystem, fmu_dir="build", proxy: bool = False) -> Path:
     """Write :func:`ssp_bytes` to ``path`` atomically; returns the path."""
-    from ..config import atomic_path  # noqa: PLC0415
+    from ..files import atomic_path  # noqa: PLC0415
 
     data = ssp_bytes(system, fmu_dir, proxy)
     with atomic_path(path) as tmp:

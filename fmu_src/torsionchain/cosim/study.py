@@ -36,7 +36,7 @@ def observed_order(steps, errors) -> float:
 
 def write_csv(path, result: TimeResponse) -> Path:
     """CSV ``time,<signals>`` (17 significant digits), written atomically."""
-    from ..config import atomic_write_text  # noqa: PLC0415
+    from ..files import atomic_write_text  # noqa: PLC0415
 
     names, rows = result.table()
     lines = [",".join(names)] + [",".join(repr(float(v)) for v in row) for row in rows]

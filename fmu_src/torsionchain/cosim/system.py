@@ -313,7 +313,7 @@ def system_from_mapping(d: dict) -> tuple:
 
 def load_system(path) -> tuple:
     """:func:`system_from_mapping` of a TOML file (malformed files name the file)."""
-    from ..config import load_toml  # noqa: PLC0415
+    from ..files import load_toml  # noqa: PLC0415
 
     return system_from_mapping(load_toml(path))
 

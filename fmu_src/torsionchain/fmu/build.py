@@ -23,20 +23,20 @@ module names instead of silently running the old ones.  The GUID is derived from
 the same hash.
 
 The FMUs are built in a temporary directory inside ``out_dir`` and moved into place
-with :func:`os.replace` (atomic), then validated with fmpy when it is installed.
+with :func:`torsionchain.files.atomic_write_bytes` (atomic, usual mode), then validated with fmpy when it is installed.
 """
 from __future__ import annotations
 
 import argparse
 import ast
 import hashlib
-import os
 import shutil
 import sys
 import tempfile
 import zipfile
 from pathlib import Path
 
+from ..files import atomic_write_bytes
 from .reference import LS_REF_DIR, manifest_xml
 from .reference import reference_files as _reference_files
 
@@ -184,7 +184,7 @@ def build(models, out_dir="build", validate: bool = True) -> list:
 
     Every FMU carries the same runtime (:func:`runtime_sources`; its hash names the modules).  The
     FMUs are built in a temporary directory inside ``out_dir``, validated with fmpy (when installed
-    and ``validate``) and then each moved into place with :func:`os.replace`.
+    and ``validate``) and then each written into place by :func:`torsionchain.files.atomic_write_bytes`.
     """
     models = list(models)
     unknown = [m for m in models if m not in FMU_MODELS]
@@ -199,10 +199,8 @@ def build(models, out_dir="build", validate: bool = True) -> list:
     try:
         done = [_build_one(m, staging, sources, digest, validate) for m in models]
         paths = []
-        for f in done:
-            dest = out / f.name
-            os.replace(f, dest)
-            paths.append(dest)
+        for f in done:            # one writer for every result file: modes, links, devices as everywhere
+            paths.append(atomic_write_bytes(out / f.name, f.read_bytes(), "--out"))
         return paths
     finally:
         # pythonfmu imported the runtime and the entry modules to call to_xml: forget them

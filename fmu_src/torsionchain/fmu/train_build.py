@@ -5,7 +5,7 @@
 (:func:`torsionchain.fmu.build.runtime_sources`) plus :mod:`.train` and :mod:`.train_slave`; the
 train itself (a :class:`~torsionchain.fmu.train.TrainSpec`) is a literal in the entry module, whose
 name carries a hash of runtime and spec (two trains of one name never share a module in one
-process).  Layout, zip, staging, atomic ``os.replace`` and fmpy validation are
+process).  Layout, zip, staging, atomic ``files.atomic_write_bytes`` and fmpy validation are
 :mod:`torsionchain.fmu.build`'s.
 
 ``extra/`` reference results (:func:`train_reference_files`), computed independently of the FMU
@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import math
-import os
 import shutil
 import sys
 import tempfile
@@ -32,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..chain import Chain
+from ..files import atomic_write_bytes
 from ..params import ParameterError
 from ..profiles import PiecewiseConstantAcceleration, trapezoid
 from ..response import transient_error
@@ -247,9 +247,8 @@ def build_spec_fmus(spec: TrainSpec, out_dir="build", validate: bool = True) -> 
     try:
         done = [_build_one(spec, v, staging, sources, digest, validate) for v in ("Torque", "FixedEnd")]
         paths = []
-        for f in done:
-            os.replace(f, out / f.name)
-            paths.append(out / f.name)
+        for f in done:            # one writer for every result file (torsionchain.files)
+            paths.append(atomic_write_bytes(out / f.name, f.read_bytes(), "--out"))
         return paths
     finally:
         sys.path[:] = saved_path

@@ -1,7 +1,7 @@
 """The ``[train]`` parameter file with names (issue 16): read for the train FMUs and the Exudyn check.
 
 Extends :mod:`torsionchain.config`'s ``[train]`` table (which it reads with
-:func:`torsionchain.config.load_toml`) by optional names; a file without names is read exactly as
+:func:`torsionchain.files.load_toml`) by optional names; a file without names is read exactly as
 :mod:`torsionchain.config` reads it.
 
 .. code-block:: toml
@@ -34,7 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ..config import MAX_BODIES, damping_from_mapping, load_toml
+from ..config import MAX_BODIES, damping_from_mapping
+from ..files import load_toml
 from ..params import GearTrain, Link, ParameterError, reject_unknown
 from .train import TrainNames, train_variable_names
 
@@ -189,5 +190,5 @@ def _in_file(e: ParameterError, bkey, jkey) -> ParameterError:
 
 
 def read_train_file(path) -> TrainFile:
-    """Read a train parameter file (:func:`torsionchain.config.load_toml`, then :func:`train_from_mapping`)."""
+    """Read a train parameter file (:func:`torsionchain.files.load_toml`, then :func:`train_from_mapping`)."""
     return train_from_mapping(load_toml(Path(path)))
