@@ -1,0 +1,175 @@
+"""Build the native (C) FMUs: :func:`build_native` (the CLI calls it for ``build/native/``).
+
+Layout of each FMU::
+
+    modelDescription.xml            the pythonfmu FMU's description (same variables, value
+                                    references, units, start, min/max, ModelStructure,
+                                    DefaultExperiment), plus ModelExchange, the state
+                                    derivatives der(...) (locals, after the pythonfmu variables),
+                                    <SourceFiles> in both interfaces, canInterpolateInputs="true"
+                                    (chain models: first-order hold)
+    sources/                        the C code (torsionchain/native/c), the generated variable
+                                    table tc_model_def.c and the FMI 2.0 headers from fmpy
+    binaries/<platform>/<model>.so  compiled here with -O2 -fPIC -shared -Wall -Wextra -Werror
+    extra/org.fmi-standard.fmi-ls-ref/  the pythonfmu FMU's reference results (closed form)
+
+The variable table gives every variable a role (tc_chain.h): the C code knows no names and no
+number of bodies.  The GUID is derived from the sources and the table, so it changes exactly
+when the code or the interface does.  Each FMU is written to a temporary file in ``out_dir`` and
+moved into place with :func:`os.replace`.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.etree.ElementTree import fromstring
+
+from .description import MOTORS, NATIVE_MODELS, model_table, native_description
+from .toolchain import (CFLAGS, NativeBuildError, c_source_dir, compile_binary, find_compiler,
+                        fmi_headers_dir, platform_dir)
+
+__all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_for_cli", "build_one",
+           "find_compiler", "fmi_headers_dir", "c_source_dir", "compile_binary", "native_description",
+           "model_table", "reference_files", "CFLAGS"]
+
+LS_REF_DIR = "extra/org.fmi-standard.fmi-ls-ref"
+
+
+# ----------------------------------------------------------------------------- reference results
+def _manifest(model: str) -> str:
+    return "\n".join([
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiReferences",
+        '    xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"',
+        '    xmlns:fmi-ls="http://fmi-standard.org/fmi-ls-manifest"',
+        '    fmi-ls:fmi-ls-name="org.fmi-standard.fmi-ls-ref"',
+        '    fmi-ls:fmi-ls-version="1.0.0-alpha.1">',
+        f'    <Related type="text/csv" source="{model}_out.csv" role="result" description="Output of the '
+        "default experiment (0..8 s, step 1 ms) from the closed form (not from the FMU); outputs at t use "
+        'the inputs at t (after the switch at 3 s and 6 s)"/>',
+        f'    <Related type="text/csv" source="{model}_in.csv" role="input" description="Input '
+        "signals of the default experiment; a switching time appears twice (value before, "
+        'value after); linear interpolation between rows reproduces them exactly on the grid"/>',
+        "</fmiReferences>", ""])
+
+
+def reference_files(model: str, output_names) -> dict:
+    """``{zip path: bytes}`` of ``extra/``: the closed-form results of :mod:`torsionchain.fmu.reference`
+    (the pythonfmu builder's own files where :func:`torsionchain.fmu.build.reference_files` exists)."""
+    try:
+        from ..fmu.build import reference_files as pythonfmu_reference_files  # noqa: PLC0415
+    except ImportError:
+        pythonfmu_reference_files = None
+    if pythonfmu_reference_files is not None:
+        try:
+            return dict(pythonfmu_reference_files(model))
+        except (KeyError, ValueError):
+            return {}
+    from ..fmu import reference as ref  # noqa: PLC0415
+
+    t = ref.grid()
+    if model in MOTORS:                            # the pythonfmu motor FMUs ship none either
+        return {}
+    if model == "GearTrainFixedEnd":
+        _, outputs = ref.fixed_end_default(t=t)
+        inputs = ref.fixed_end_input_table(t=t)
+    else:
+        _, outputs = ref.torque_default(t=t)
+        inputs = ref.torque_input_table()
+    cols = {"time": t}
+    cols.update({n: outputs[n] for n in output_names})
+    return {f"{LS_REF_DIR}/fmi-ls-manifest.xml": _manifest(model).encode(),
+            f"{LS_REF_DIR}/{model}_out.csv": ref.csv_text(cols).encode(),
+            f"{LS_REF_DIR}/{model}_in.csv": ref.csv_text(inputs).encode()}
+
+
+# ----------------------------------------------------------------------------- build
+def _write_fmu(path: Path, members: dict) -> None:
+    """Write the zip next to ``path`` and move it into place (atomic; mode 0644 less the umask)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".fmu.tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
+            for name, data in members.items():
+                z.writestr(name, data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def build_one(model: str, out_dir, cc: str | None = None, validate: bool = True, extra_flags=()) -> Path:
+    """Build ``<out_dir>/<model>.fmu`` (see the module docstring); return its path.
+
+    ``extra_flags`` go to the compiler (``-DTC_NULL_STEP``: the bench's FMU whose step does nothing).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    xml, sources = native_description(model)
+    outputs = [sv.get("name") for sv in fromstring(xml.encode()).find("ModelVariables")
+               if sv.get("causality") == "output"]
+    with tempfile.TemporaryDirectory(prefix="tc-native-") as tmp:
+        src = Path(tmp) / "sources"
+        src.mkdir()
+        for name, data in sources.items():
+            (src / name).write_bytes(data)
+        lib = compile_binary(src, model, Path(tmp) / f"{model}.so", cc=cc, extra_flags=extra_flags)
+        members = {"modelDescription.xml": xml.encode()}
+        members.update({f"sources/{n}": d for n, d in sorted(sources.items())})
+        members[f"binaries/{platform_dir()}/{model}.so"] = lib.read_bytes()
+        members.update(reference_files(model, outputs))
+        final = out / f"{model}.fmu"
+        if validate:
+            staged = Path(tmp) / f"{model}.fmu"
+            with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as z:
+                for name, data in members.items():
+                    z.writestr(name, data)
+            _validate(staged)
+        _write_fmu(final, members)
+    return final
+
+
+def _validate(fmu: Path) -> None:
+    try:
+        from fmpy.validation import validate_fmu  # noqa: PLC0415
+    except ImportError:
+        return
+    problems = validate_fmu(str(fmu))
+    if problems:
+        raise NativeBuildError(f"{fmu.name} fails fmpy validation:\n" + "\n".join(problems))
+
+
+def build_native(out_dir, models=None, validate: bool = True, cc: str | None = None) -> list:
+    """Build the native FMUs ``models`` (default :data:`NATIVE_MODELS`) into ``out_dir``.
+
+    Returns the paths written.  Raises :class:`NativeBuildError` when no C compiler or no FMI
+    headers are found (the CLI checks :func:`find_compiler` first and says so in one line).
+    """
+    models = list(NATIVE_MODELS if models is None else models)
+    unknown = [m for m in models if m not in NATIVE_MODELS]
+    if unknown:
+        raise NativeBuildError(f"no native FMU {unknown} (have {', '.join(NATIVE_MODELS)})")
+    cc = cc or find_compiler()
+    if cc is None:
+        raise NativeBuildError("no C compiler found (set CC, or install gcc); native FMUs not built")
+    fmi_headers_dir()
+    return [build_one(m, out_dir, cc=cc, validate=validate) for m in models]
+
+
+def build_native_for_cli(out_dir, models=None, validate: bool = True) -> tuple:
+    """``(paths, note)`` for ``torsionchain build``: the native FMUs built into ``out_dir`` (the CLI
+    passes ``build/native``), or ``[]`` and a one-line note when there is no C compiler or no fmpy
+    headers (the pythonfmu FMUs are built anyway and the command exits 0).  A compile or
+    validation failure still raises :class:`NativeBuildError`."""
+    if find_compiler() is None:
+        return [], "no C compiler found (set CC or install gcc): native FMUs not built"
+    try:
+        fmi_headers_dir()
+    except NativeBuildError as e:
+        return [], f"{e}: native FMUs not built"
+    return build_native(out_dir, models=models, validate=validate), None

@@ -1,0 +1,499 @@
+/*
+ * chain_fmu.c -- the chain model of GearTrainTorque and GearTrainFixedEnd (TC_MODEL_OPS).
+ *
+ * The same physics and the same numbers as the Python runtime (torsionchain.fmu.model):
+ * reduction to the motor axis (chain.Chain.from_train, eqs 1-8), the fixed-end system (eqs
+ * 13-14) or the free chain in deformation coordinates (eq 11), stepped exactly with the matrix
+ * exponential (stepper.ExactStepper), the discretization cached per step size with the relative
+ * tolerance TC_STEP_RTOL, at most TC_MAX_CACHE sizes, oldest dropped first, looked up in
+ * insertion order.  With input derivatives set (fmi2SetRealInputDerivatives) a step is exact
+ * for inputs linear over it: x+ = Phi x + Gamma u0 + h Lambda du.
+ *
+ * Parameters are validated in the table's order with the core's messages ("J0 = -1: must be >
+ * 0"); a step whose exponential needs more than TC_MAX_SQUARINGS squarings (steps far beyond
+ * the chain's slowest time constant, where rounding in the squarings would dominate) is
+ * refused with a message instead of returning an inaccurate state.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2_common.h"
+#include "tc_chain.h"
+#include "tc_expm.h"
+
+#ifndef TC_MAX_SQUARINGS
+#define TC_MAX_SQUARINGS 40
+#endif
+#define NIN 2                       /* inputs of the state equation: drive (M0 or eps0), last-body torque */
+
+typedef struct {
+    double h;
+    int squarings;
+    double *Phi, *Gam, *Lam;        /* n2 x n2, n2 x NIN, n2 x NIN (one block) */
+} disc;
+
+typedef struct {
+    int kind, N, n2;
+    double *J, *c, *b, *ratio, *d;  /* reduced chain (eqs 4, 6, 8), ratios i_0s, link factors d_s */
+    double *A, *B;                  /* state space, n2 x n2 and n2 x NIN */
+    int vr_in[6];                   /* value reference per input role (-1: none) */
+    int n_cache;
+    disc cache[TC_MAX_CACHE];       /* insertion order */
+    int last;                       /* index of the last lookup's entry, -1: none */
+    double last_h;
+    double *work;
+    int *piv;
+} chain;
+
+static int chain_n_state(const tc_model_def *def)
+{
+    return def->kind == TC_KIND_FIXED_END ? 2 * (def->n_bodies - 1) : 2 * def->n_bodies;
+}
+
+static void free_chain(void *p)
+{
+    chain *m = (chain *)p;
+    int k;
+    if (!m) return;
+    for (k = 0; k < m->n_cache; k++) free(m->cache[k].Phi);
+    free(m->work);
+    free(m->piv);
+    free(m);
+}
+
+static int bad(char *msg, size_t n, const char *name, double v, const char *why)
+{
+    char buf[32];
+    tc_format_double(buf, sizeof buf, v);
+    snprintf(msg, n, "%s = %s: %s", name, buf, why);
+    return 1;
+}
+
+static int out_of_range(char *msg, size_t n, const char *name, double v, const char *range, double lo, double hi)
+{
+    char why[160];
+    snprintf(why, sizeof why, "outside the accurate range [%g, %g] for %s (params.RANGES)", lo, hi, range);
+    return bad(msg, n, name, v, why);
+}
+
+/* the core's checks, in the table's order (params.check_positive / check_nonnegative /
+   check_finite / check_range, then the gear ratio of each mesh) */
+static int validate(const tc_model_def *def, const double *v, char *msg, size_t n)
+{
+    int i, l;
+    for (i = 0; i < def->n_vars; i++) {
+        const tc_var *var = &def->vars[i];
+        if (var->causality != TC_PARAMETER) continue;
+        if (!isfinite(v[i])) return bad(msg, n, var->name, v[i], "must be finite (got NaN or infinity)");
+        switch (var->role) {
+        case TC_R_P_J: case TC_R_P_C: case TC_R_P_RBIN: case TC_R_P_RBOUT:
+            if (v[i] <= 0.0) return bad(msg, n, var->name, v[i], "must be > 0");
+            break;
+        case TC_R_P_B:
+            if (v[i] < 0.0) return bad(msg, n, var->name, v[i], "must be >= 0");
+            break;
+        default:
+            break;
+        }
+        if (var->range && !(var->lo <= v[i] && v[i] <= var->hi))
+            return out_of_range(msg, n, var->name, v[i], var->range, var->lo, var->hi);
+    }
+    if (def->ratio_hi <= 0.0) return 0;
+    for (l = 0; l < def->n_bodies - 1; l++) {
+        int vin = -1, vout = -1;
+        char name[160];
+        if (def->link_kinds[l] != TC_MESH) continue;
+        for (i = 0; i < def->n_vars; i++) {
+            if (def->vars[i].causality != TC_PARAMETER || def->vars[i].index != l) continue;
+            if (def->vars[i].role == TC_R_P_RBIN) vin = i;
+            if (def->vars[i].role == TC_R_P_RBOUT) vout = i;
+        }
+        if (vin < 0 || vout < 0) continue;
+        snprintf(name, sizeof name, "%.60s/%.60s", def->vars[vout].name, def->vars[vin].name);
+        if (!(def->ratio_lo <= v[vout] / v[vin] && v[vout] / v[vin] <= def->ratio_hi))
+            return out_of_range(msg, n, name, v[vout] / v[vin], "gear ratio", def->ratio_lo, def->ratio_hi);
+    }
+    return 0;
+}
+
+static void assemble_fixed_end(chain *m)
+{
+    /* M = diag(J*_1..), K, B = chain matrices without the first row and column (eq 14) */
+    int n = m->N - 1, n2 = m->n2, i;
+    double *A = m->A, *B = m->B;
+    for (i = 0; i < n; i++) {
+        double minv = 1.0 / m->J[i + 1];
+        double kd = m->c[i] + (i + 1 < n ? m->c[i + 1] : 0.0);
+        double bd = m->b[i] + (i + 1 < n ? m->b[i + 1] : 0.0);
+        double *row = A + (size_t)(n + i) * n2;
+        A[(size_t)i * n2 + n + i] = 1.0;
+        row[i] = -minv * kd;
+        row[n + i] = -minv * bd;
+        if (i > 0) { row[i - 1] = -minv * -m->c[i]; row[n + i - 1] = -minv * -m->b[i]; }
+        if (i + 1 < n) { row[i + 1] = -minv * -m->c[i + 1]; row[n + i + 1] = -minv * -m->b[i + 1]; }
+        B[(size_t)(n + i) * NIN + 0] = minv * -m->J[i + 1];
+        B[(size_t)(n + i) * NIN + 1] = i == n - 1 ? minv * 1.0 : minv * 0.0;
+    }
+}
+
+static void assemble_torque(chain *m)
+{
+    /* torsionchain.fmu.model._FreeDeformationSystem: (phi0, theta), rotor row from eq 11 */
+    int N = m->N, n = N - 1, n2 = m->n2, i;
+    double *A = m->A, *B = m->B, J0 = m->J[0], c1 = m->c[0], b1 = m->b[0];
+    double cJ = c1 / J0, bJ = b1 / J0;
+    for (i = 0; i < N; i++) A[(size_t)i * n2 + N + i] = 1.0;
+    A[(size_t)N * n2 + 1] = cJ;
+    A[(size_t)N * n2 + N + 1] = bJ;
+    for (i = 0; i < n; i++) {
+        double minv = 1.0 / m->J[i + 1];
+        double kd = m->c[i] + (i + 1 < n ? m->c[i + 1] : 0.0);
+        double bd = m->b[i] + (i + 1 < n ? m->b[i + 1] : 0.0);
+        double *row = A + (size_t)(N + 1 + i) * n2;
+        int j;
+        for (j = 0; j < n; j++) {
+            double k = j == i ? kd : (j == i - 1 ? -m->c[i] : (j == i + 1 ? -m->c[i + 1] : 0.0));
+            double bb = j == i ? bd : (j == i - 1 ? -m->b[i] : (j == i + 1 ? -m->b[i + 1] : 0.0));
+            row[1 + j] = -minv * k - (j == 0 ? cJ : 0.0);
+            row[N + 1 + j] = -minv * bb - (j == 0 ? bJ : 0.0);
+        }
+        B[(size_t)(N + 1 + i) * NIN + 0] = -1.0 / J0;
+        B[(size_t)(N + 1 + i) * NIN + 1] = i == n - 1 ? minv * 1.0 : minv * 0.0;
+    }
+    B[(size_t)N * NIN + 0] = 1.0 / J0;
+}
+
+static int chain_build(const tc_model_def *def, const double *v, void **out, double *x0, char *msg, size_t n)
+{
+    int N = def->n_bodies, L = N - 1, n2 = chain_n_state(def), i, ok = 1;
+    size_t nd = (size_t)(5 * N + n2 * n2 + n2 * NIN);
+    double *rb_in, *rb_out, *stiff, *damp, *Jp;
+    chain *m;
+    *out = NULL;
+    if (validate(def, v, msg, n)) return 1;
+    m = (chain *)calloc(1, sizeof(chain) + sizeof(double) * (nd + 5 * (size_t)N));
+    if (!m) { snprintf(msg, n, "out of memory"); return 1; }
+    m->kind = def->kind; m->N = N; m->n2 = n2; m->last = -1;
+    m->J = (double *)(m + 1); m->c = m->J + N; m->b = m->c + N; m->ratio = m->b + N; m->d = m->ratio + N;
+    m->A = m->d + N; m->B = m->A + (size_t)n2 * n2;
+    Jp = m->B + (size_t)n2 * NIN; stiff = Jp + N; damp = stiff + N; rb_in = damp + N; rb_out = rb_in + N;
+    for (i = 0; i < 6; i++) m->vr_in[i] = -1;
+    for (i = 0; i < def->n_vars; i++) {
+        const tc_var *var = &def->vars[i];
+        if (var->causality == TC_INPUT && var->role >= TC_R_IN_M0 && var->role <= TC_R_IN_EPS0) m->vr_in[var->role] = i;
+        if (var->causality != TC_PARAMETER) continue;
+        switch (var->role) {
+        case TC_R_P_J: Jp[var->index] = v[i]; break;
+        case TC_R_P_C: stiff[var->index] = v[i]; break;
+        case TC_R_P_B: damp[var->index] = v[i]; break;
+        case TC_R_P_RBIN: rb_in[var->index] = v[i]; break;
+        case TC_R_P_RBOUT: rb_out[var->index] = v[i]; break;
+        case TC_R_P_X0: x0[var->index] = v[i]; break;
+        default: break;
+        }
+    }
+    /* chain.Chain.from_train: i_0s and d_s (eqs 1, 2), then J*, c*, b* (eqs 4, 6, 8) */
+    m->ratio[0] = 1.0;
+    for (i = 0; i < L; i++) {
+        if (def->link_kinds[i] == TC_MESH) {
+            m->d[i] = rb_in[i] / m->ratio[i];
+            m->ratio[i + 1] = m->ratio[i] * (rb_out[i] / rb_in[i]);
+        } else {
+            m->ratio[i + 1] = m->ratio[i];
+            m->d[i] = 1.0 / m->ratio[i + 1];
+        }
+    }
+    for (i = 0; i < N; i++) m->J[i] = Jp[i] / (m->ratio[i] * m->ratio[i]);
+    for (i = 0; i < L; i++) {
+        double d2 = m->d[i] * m->d[i];
+        m->c[i] = stiff[i] * d2;
+        m->b[i] = damp[i] * d2;
+    }
+    if (def->kind == TC_KIND_FIXED_END) assemble_fixed_end(m);
+    else assemble_torque(m);
+    for (i = 0; i < n2 * n2 && ok; i++) ok = isfinite(m->A[i]);
+    for (i = 0; i < n2 * NIN && ok; i++) ok = isfinite(m->B[i]);
+    for (i = 0; i < N && ok; i++) ok = isfinite(m->ratio[i]) && m->ratio[i] > 0.0 && m->J[i] > 0.0;
+    if (!ok) {
+        snprintf(msg, n, "J, c, b, rb = (as given): the reduced chain has non-finite coefficients "
+                 "(stiffness/inertia overflow or underflow)");
+        free_chain(m);
+        return 1;
+    }
+    m->work = (double *)malloc(sizeof(double) * (size_t)tc_discretize_work(n2, NIN));
+    m->piv = (int *)malloc(sizeof(int) * (size_t)(n2 + 2 * NIN));
+    if (!m->work || !m->piv) { free_chain(m); snprintf(msg, n, "out of memory"); return 1; }
+    *out = m;
+    return 0;
+}
+
+/* ------------------------------------------------------------------ discretization cache */
+static int store(chain *m, double h, char *msg, size_t n)
+{
+    int n2 = m->n2, sq;
+    disc d;
+    d.h = h;
+    d.Phi = (double *)malloc(sizeof(double) * (size_t)(n2 * n2 + 2 * n2 * NIN));
+    if (!d.Phi) { snprintf(msg, n, "out of memory"); return -1; }
+    d.Gam = d.Phi + (size_t)n2 * n2;
+    d.Lam = d.Gam + (size_t)n2 * NIN;
+    sq = tc_discretize(n2, NIN, m->A, m->B, h, d.Phi, d.Gam, d.Lam, m->work, m->piv);
+    if (sq < 0 || sq > TC_MAX_SQUARINGS) {
+        free(d.Phi);
+        if (sq < 0) snprintf(msg, n, "the matrix exponential of the step failed (non-finite or singular)");
+        else snprintf(msg, n, "the step is too long for an accurate exact step (%d squarings of the "
+                      "exponential, at most %d); take shorter steps", sq, TC_MAX_SQUARINGS);
+        return -1;
+    }
+    d.squarings = sq;
+    if (m->n_cache >= TC_MAX_CACHE) {       /* drop the oldest */
+        free(m->cache[0].Phi);
+        memmove(m->cache, m->cache + 1, sizeof(disc) * (TC_MAX_CACHE - 1));
+        m->n_cache--;
+    }
+    m->cache[m->n_cache++] = d;
+    return m->n_cache - 1;
+}
+
+static const disc *lookup(chain *m, double h, char *msg, size_t n)
+{
+    int k;
+    if (m->last >= 0 && h == m->last_h) return &m->cache[m->last];
+    for (k = 0; k < m->n_cache; k++) {
+        double key = m->cache[k].h;
+        if (fabs(key - h) <= TC_STEP_RTOL * fmax(fabs(h), fabs(key))) {
+            m->last = k;
+            m->last_h = h;
+            return &m->cache[k];
+        }
+    }
+    k = store(m, h, msg, n);
+    if (k < 0) return NULL;
+    m->last = k;
+    m->last_h = h;
+    return &m->cache[k];
+}
+
+static int chain_save_extra(const void *p, double *buf, int max)
+{
+    const chain *m = (const chain *)p;
+    int k;
+    for (k = 0; k < m->n_cache && k < max; k++) buf[k] = m->cache[k].h;
+    return k;
+}
+
+/* torsionchain.stepper.ExactStepper.adopt: the keys in this order, the old discretizations
+   reused where the system is bit-identical, the rest computed */
+static int chain_restore_extra(const tc_model_def *def, void *p, void *oldp, const double *keys, int nk,
+                               char *msg, size_t n)
+{
+    chain *m = (chain *)p, *old = (chain *)oldp;
+    int same = old && old->kind == m->kind && old->n2 == m->n2 &&
+               !memcmp(old->A, m->A, sizeof(double) * (size_t)m->n2 * m->n2) &&
+               !memcmp(old->B, m->B, sizeof(double) * (size_t)m->n2 * NIN);
+    int i, k;
+    (void)def;
+    for (i = 0; i < nk; i++) {
+        int found = -1;
+        if (same)
+            for (k = 0; k < old->n_cache; k++)
+                if (old->cache[k].h == keys[i]) { found = k; break; }
+        if (found >= 0) {
+            size_t sz = sizeof(double) * (size_t)(m->n2 * m->n2 + 2 * m->n2 * NIN);
+            disc d = old->cache[found];
+            double *copy = (double *)malloc(sz);
+            if (!copy) { snprintf(msg, n, "out of memory"); return 1; }
+            memcpy(copy, d.Phi, sz);
+            d.Phi = copy;
+            d.Gam = copy + (size_t)m->n2 * m->n2;
+            d.Lam = d.Gam + (size_t)m->n2 * NIN;
+            if (m->n_cache >= TC_MAX_CACHE) {
+                free(m->cache[0].Phi);
+                memmove(m->cache, m->cache + 1, sizeof(disc) * (TC_MAX_CACHE - 1));
+                m->n_cache--;
+            }
+            m->cache[m->n_cache++] = d;
+        } else if (!lookup(m, keys[i], msg, n)) {
+            return 1;
+        }
+    }
+    m->last = -1;
+    return 0;
+}
+
+/* ------------------------------------------------------------------ inputs, step */
+static double in_value(const chain *m, const double *values, int role)
+{
+    return m->vr_in[role] >= 0 ? values[m->vr_in[role]] : 0.0;
+}
+
+static void input_vector(const chain *m, const double *values, double *u)
+{
+    u[0] = in_value(m, values, m->kind == TC_KIND_FIXED_END ? TC_R_IN_EPS0 : TC_R_IN_M0);
+    u[1] = in_value(m, values, TC_R_IN_MLAST) / m->ratio[m->N - 1];
+}
+
+static int chain_step(const tc_model_def *def, void *p, const double *values, const double *dvalues,
+                      const double *x, double t, double h, double *xnew, char *msg, size_t n)
+{
+    chain *m = (chain *)p;
+    const disc *d;
+    double u[NIN], du[NIN];
+    int i, j, n2 = m->n2, foh;
+    (void)def;
+    (void)t;
+#ifdef TC_NULL_STEP
+    /* a step that does nothing (the bench's baseline for the cost of the FMI calls themselves) */
+    (void)values; (void)dvalues; (void)h; (void)msg; (void)n; (void)d; (void)u; (void)du; (void)i; (void)j;
+    (void)foh;
+    memcpy(xnew, x, sizeof(double) * (size_t)n2);
+    return 0;
+#endif
+    input_vector(m, values, u);
+    input_vector(m, dvalues, du);
+    foh = du[0] != 0.0 || du[1] != 0.0;
+    if (!(d = lookup(m, h, msg, n))) return 1;
+    for (i = 0; i < n2; i++) {
+        const double *phi = d->Phi + (size_t)i * n2, *g = d->Gam + (size_t)i * NIN;
+        double s = 0.0;
+        for (j = 0; j < n2; j++) s += phi[j] * x[j];
+        s += g[0] * u[0] + g[1] * u[1];
+        if (foh) {
+            const double *l = d->Lam + (size_t)i * NIN;
+            s += h * (l[0] * du[0] + l[1] * du[1]);
+        }
+        xnew[i] = s;
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------ outputs */
+typedef struct { double phi0, w0, eps0; const double *x; int th, dth; } kin;   /* theta_s = x[th + s] */
+
+static kin kinematics(const chain *m, const double *values, const double *x)
+{
+    kin k;
+    int N = m->N;
+    k.x = x;
+    if (m->kind == TC_KIND_FIXED_END) {
+        k.phi0 = in_value(m, values, TC_R_IN_PHI0);
+        k.w0 = in_value(m, values, TC_R_IN_W0);
+        k.eps0 = in_value(m, values, TC_R_IN_EPS0);
+        k.th = -1;                   /* theta_s = x[s - 1], s = 1..N-1 */
+        k.dth = N - 2;
+    } else {
+        k.phi0 = x[0];
+        k.w0 = x[N];
+        k.eps0 = 0.0;
+        k.th = 0;                    /* theta_s = x[s] */
+        k.dth = N;
+    }
+    return k;
+}
+
+#define TH(s) ((s) == 0 ? 0.0 : k.x[k.th + (s)])
+#define DTH(s) ((s) == 0 ? 0.0 : k.x[k.dth + (s)])
+
+static void chain_me_derivatives(const tc_model_def *def, const void *p, const double *values,
+                                 const double *x, double t, double *dxme);
+
+static double chain_output(const tc_model_def *def, const void *p, const double *values, const double *x,
+                           double t, int vr)
+{
+    const chain *m = (const chain *)p;
+    const tc_var *var = &def->vars[vr];
+    kin k = kinematics(m, values, x);
+    int s = var->index, last = m->N - 1;
+    (void)t;
+    switch (var->role) {
+    case TC_R_O_PHI: return s == 0 ? k.phi0 : k.phi0 + TH(s);
+    case TC_R_O_Q: return (s == 0 ? k.phi0 : k.phi0 + TH(s)) / m->ratio[s];
+    case TC_R_O_W: return (s == 0 ? k.w0 : k.w0 + DTH(s)) / m->ratio[s];
+    case TC_R_O_TH: return TH(s);
+    case TC_R_O_DTH: return DTH(s);
+    case TC_R_O_LOAD: return (m->c[s] * (TH(s + 1) - TH(s)) + m->b[s] * (DTH(s + 1) - DTH(s))) / m->d[s];
+    case TC_R_O_ERR: return TH(last) / m->ratio[last];
+    case TC_R_O_ERRM: return TH(last);
+    case TC_R_O_M0: return m->J[0] * k.eps0 - m->b[0] * DTH(1) - m->c[0] * TH(1);   /* eq 13 */
+    case TC_R_O_DER: {
+        double dx[512];
+        if (def->n_me_states > 512 || s < 0 || s >= def->n_me_states) return NAN;
+        chain_me_derivatives(def, p, values, x, t, dx);
+        return dx[s];
+    }
+    default: return NAN;
+    }
+}
+
+/* ------------------------------------------------------------------ Model Exchange */
+static void chain_get_me(const tc_model_def *def, const void *p, const double *x, double *xme)
+{
+    const chain *m = (const chain *)p;
+    int N = m->N, s;
+    (void)def;
+    if (m->kind == TC_KIND_FIXED_END) { memcpy(xme, x, sizeof(double) * (size_t)m->n2); return; }
+    for (s = 0; s < N; s++) {
+        xme[s] = (s == 0 ? x[0] : x[0] + x[s]) / m->ratio[s];
+        xme[N + s] = (s == 0 ? x[N] : x[N] + x[N + s]) / m->ratio[s];
+    }
+}
+
+static void chain_set_me(const tc_model_def *def, const void *p, const double *xme, double *x)
+{
+    const chain *m = (const chain *)p;
+    int N = m->N, s;
+    (void)def;
+    if (m->kind == TC_KIND_FIXED_END) { memcpy(x, xme, sizeof(double) * (size_t)m->n2); return; }
+    x[0] = m->ratio[0] * xme[0];
+    x[N] = m->ratio[0] * xme[N];
+    for (s = 1; s < N; s++) {
+        x[s] = m->ratio[s] * xme[s] - x[0];
+        x[N + s] = m->ratio[s] * xme[N + s] - x[N];
+    }
+}
+
+static void chain_me_derivatives(const tc_model_def *def, const void *p, const double *values,
+                                 const double *x, double t, double *dxme)
+{
+    const chain *m = (const chain *)p;
+    int n2 = m->n2, N = m->N, i, j;
+    double u[NIN], dy[512];
+    (void)def;
+    (void)t;
+    input_vector(m, values, u);
+    for (i = 0; i < n2 && i < 512; i++) {
+        const double *a = m->A + (size_t)i * n2, *b = m->B + (size_t)i * NIN;
+        double s = b[0] * u[0] + b[1] * u[1];
+        for (j = 0; j < n2; j++) s += a[j] * x[j];
+        dy[i] = s;
+    }
+    if (m->kind == TC_KIND_FIXED_END) { memcpy(dxme, dy, sizeof(double) * (size_t)n2); return; }
+    for (i = 0; i < N; i++) {
+        dxme[i] = (i == 0 ? dy[0] : dy[0] + dy[i]) / m->ratio[i];
+        dxme[N + i] = (i == 0 ? dy[N] : dy[N] + dy[N + i]) / m->ratio[i];
+    }
+}
+
+static void chain_summary(const tc_model_def *def, const void *p, char *msg, size_t n)
+{
+    const chain *m = (const chain *)p;
+    size_t len;
+    int i;
+    (void)def;
+    len = (size_t)snprintf(msg, n, "native chain of %d bodies: J* =", m->N);
+    for (i = 0; i < m->N && len < n; i++) len += (size_t)snprintf(msg + len, n - len, " %.6g", m->J[i]);
+    if (len < n) len += (size_t)snprintf(msg + len, n - len, " kg.m2, c* =");
+    for (i = 0; i < m->N - 1 && len < n; i++) len += (size_t)snprintf(msg + len, n - len, " %.6g", m->c[i]);
+    if (len < n) len += (size_t)snprintf(msg + len, n - len, " N.m/rad, b* =");
+    for (i = 0; i < m->N - 1 && len < n; i++) len += (size_t)snprintf(msg + len, n - len, " %.6g", m->b[i]);
+    if (len < n) snprintf(msg + len, n - len, " N.m.s/rad, i = %.6g; exact steps (zero-order hold, "
+                          "first-order hold with input derivatives)", m->ratio[m->N - 1]);
+}
+
+const tc_model_ops TC_MODEL_OPS = {
+    chain_n_state, chain_build, free_chain, chain_step, chain_output,
+    chain_get_me, chain_set_me, chain_me_derivatives, NULL,
+    chain_save_extra, TC_MAX_CACHE, chain_restore_extra, chain_summary,
+};

@@ -1,0 +1,181 @@
+/* tc_expm.c -- see tc_expm.h */
+#include <math.h>
+#include <string.h>
+
+#include "tc_expm.h"
+
+static const double THETA[5] = {1.495585217958292e-2, 2.539398330063230e-1, 9.504178996162932e-1,
+                                2.097847961257068e0, 5.371920351148152e0};
+static const int DEGREES[5] = {3, 5, 7, 9, 13};
+static const double B3[] = {120.0, 60.0, 12.0, 1.0};
+static const double B5[] = {30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0};
+static const double B7[] = {17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0, 1.0};
+static const double B9[] = {17643225600.0, 8821612800.0, 2075673600.0, 302702400.0, 30270240.0,
+                            2162160.0, 110880.0, 3960.0, 90.0, 1.0};
+static const double B13[] = {64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
+                             1187353796428800.0, 129060195264000.0, 10559470521600.0,
+                             670442572800.0, 33522128640.0, 1323241920.0, 40840800.0, 960960.0,
+                             16380.0, 182.0, 1.0};
+
+static void matmul(int n, const double *X, const double *Y, double *Z)
+{
+    int i, j, k;
+    for (i = 0; i < n; i++) {
+        double *z = Z + (size_t)i * n;
+        for (j = 0; j < n; j++) z[j] = 0.0;
+        for (k = 0; k < n; k++) {
+            double a = X[(size_t)i * n + k];
+            const double *y = Y + (size_t)k * n;
+            if (a == 0.0) continue;
+            for (j = 0; j < n; j++) z[j] += a * y[j];
+        }
+    }
+}
+
+/* solve (V - U) X = (V + U) in place: P holds V - U (destroyed), Q holds V + U -> X */
+static int solve(int n, double *P, double *Q, int *piv)
+{
+    int i, j, k;
+    for (k = 0; k < n; k++) {
+        int p = k;
+        double big = fabs(P[(size_t)k * n + k]);
+        for (i = k + 1; i < n; i++)
+            if (fabs(P[(size_t)i * n + k]) > big) { big = fabs(P[(size_t)i * n + k]); p = i; }
+        if (big == 0.0 || !isfinite(big)) return -1;
+        piv[k] = p;
+        if (p != k) {
+            for (j = 0; j < n; j++) {
+                double t = P[(size_t)k * n + j]; P[(size_t)k * n + j] = P[(size_t)p * n + j]; P[(size_t)p * n + j] = t;
+                t = Q[(size_t)k * n + j]; Q[(size_t)k * n + j] = Q[(size_t)p * n + j]; Q[(size_t)p * n + j] = t;
+            }
+        }
+        for (i = k + 1; i < n; i++) {
+            double f = P[(size_t)i * n + k] / P[(size_t)k * n + k];
+            if (f == 0.0) continue;
+            for (j = k + 1; j < n; j++) P[(size_t)i * n + j] -= f * P[(size_t)k * n + j];
+            for (j = 0; j < n; j++) Q[(size_t)i * n + j] -= f * Q[(size_t)k * n + j];
+        }
+    }
+    for (k = n - 1; k >= 0; k--) {
+        for (j = 0; j < n; j++) {
+            double s = Q[(size_t)k * n + j];
+            for (i = k + 1; i < n; i++) s -= P[(size_t)k * n + i] * Q[(size_t)i * n + j];
+            Q[(size_t)k * n + j] = s / P[(size_t)k * n + k];
+        }
+    }
+    return 0;
+}
+
+/* U (odd part) and V (even part) of the degree-m Pade approximant of e^A */
+static void pade(int n, int m, const double *A, double *U, double *V, double *w)
+{
+    size_t nn = (size_t)n * n, e;
+    double *A2 = w, *A4 = w + nn, *A6 = w + 2 * nn, *T = w + 3 * nn, *S = w + 4 * nn;
+    int i;
+    matmul(n, A, A, A2);
+    if (m == 13) {
+        const double *b = B13;
+        matmul(n, A2, A2, A4);
+        matmul(n, A4, A2, A6);
+        for (e = 0; e < nn; e++) T[e] = b[13] * A6[e] + b[11] * A4[e] + b[9] * A2[e];
+        matmul(n, A6, T, S);
+        for (e = 0; e < nn; e++) S[e] += b[7] * A6[e] + b[5] * A4[e] + b[3] * A2[e];
+        for (i = 0; i < n; i++) S[(size_t)i * n + i] += b[1];
+        matmul(n, A, S, U);
+        for (e = 0; e < nn; e++) T[e] = b[12] * A6[e] + b[10] * A4[e] + b[8] * A2[e];
+        matmul(n, A6, T, V);
+        for (e = 0; e < nn; e++) V[e] += b[6] * A6[e] + b[4] * A4[e] + b[2] * A2[e];
+        for (i = 0; i < n; i++) V[(size_t)i * n + i] += b[0];
+        return;
+    }
+    {
+        const double *b = m == 3 ? B3 : m == 5 ? B5 : m == 7 ? B7 : B9;
+        int j, np = (m + 1) / 2;            /* powers I, A2, A4, ... (np of them) */
+        double *Pw = A4, *Pn = A6;          /* the current power, the next */
+        memcpy(Pw, A2, nn * sizeof(double));
+        for (e = 0; e < nn; e++) { S[e] = 0.0; V[e] = 0.0; }
+        for (i = 0; i < n; i++) { S[(size_t)i * n + i] = b[1]; V[(size_t)i * n + i] = b[0]; }
+        for (j = 1; j < np; j++) {
+            for (e = 0; e < nn; e++) { S[e] += b[2 * j + 1] * Pw[e]; V[e] += b[2 * j] * Pw[e]; }
+            if (j + 1 < np) {
+                double *t;
+                matmul(n, Pw, A2, Pn);
+                t = Pw; Pw = Pn; Pn = t;
+            }
+        }
+        (void)T;
+        matmul(n, A, S, U);
+    }
+}
+
+int tc_expm(int n, const double *A, double *E, double *work, int *piv)
+{
+    size_t nn = (size_t)n * n, e;
+    double norm1 = 0.0, *U = work, *V = work + nn, *As = work + 2 * nn, *w = work + 3 * nn;
+    int i, j, k, s = 0, m = 13;
+    for (e = 0; e < nn; e++)
+        if (!isfinite(A[e])) return -1;
+    for (j = 0; j < n; j++) {
+        double col = 0.0;
+        for (i = 0; i < n; i++) col += fabs(A[(size_t)i * n + j]);
+        if (col > norm1) norm1 = col;
+    }
+    for (k = 0; k < 4; k++)
+        if (norm1 <= THETA[k]) { m = DEGREES[k]; break; }
+    if (m == 13 && norm1 > 0.0) {
+        s = (int)ceil(log2(norm1 / THETA[4]));
+        if (s < 0) s = 0;
+    }
+    if (s > 1000) return -1;
+    for (e = 0; e < nn; e++) As[e] = A[e] / ldexp(1.0, s);
+    pade(n, m, As, U, V, w);
+    for (e = 0; e < nn; e++) {
+        double u = U[e], v = V[e];
+        As[e] = v - u;      /* P */
+        E[e] = v + u;       /* Q -> X */
+    }
+    if (solve(n, As, E, piv) != 0) return -1;
+    for (k = 0; k < s; k++) {
+        matmul(n, E, E, U);
+        memcpy(E, U, nn * sizeof(double));
+    }
+    return s;
+}
+
+int tc_discretize_work(int n2, int m)
+{
+    int N = n2 + 2 * m;
+    return N * N * 10;
+}
+
+int tc_discretize(int n2, int m, const double *A, const double *B, double h,
+                  double *Phi, double *Gam, double *Lam, double *work, int *piv)
+{
+    int n = n2 / 2, N = n2 + 2 * m, i, j, sq;
+    double w = 0.0, *big = work, *E = work + (size_t)N * N, *ew = work + 2 * (size_t)N * N;
+    double s[512];
+    if (n2 > 512) return -1;
+    for (i = 0; i < n; i++) {
+        double d = fabs(A[(size_t)(n + i) * n2 + i]);
+        if (d > w) w = d;
+    }
+    w = w > 0.0 ? sqrt(w) : 1.0;
+    if (!(isfinite(w) && w > 0.0)) w = 1.0;
+    for (i = 0; i < n2; i++) s[i] = i < n ? 1.0 : 1.0 / w;
+    memset(big, 0, sizeof(double) * (size_t)N * N);
+    for (i = 0; i < n2; i++) {
+        for (j = 0; j < n2; j++) big[(size_t)i * N + j] = s[i] * A[(size_t)i * n2 + j] / s[j] * h;
+        for (j = 0; j < m; j++) big[(size_t)i * N + n2 + j] = s[i] * B[(size_t)i * m + j] * h;
+    }
+    for (j = 0; j < m; j++) big[(size_t)(n2 + j) * N + n2 + m + j] = 1.0;
+    sq = tc_expm(N, big, E, ew, piv);
+    if (sq < 0) return -1;
+    for (i = 0; i < n2; i++) {
+        for (j = 0; j < n2; j++) Phi[(size_t)i * n2 + j] = E[(size_t)i * N + j] / s[i] * s[j];
+        for (j = 0; j < m; j++) {
+            Gam[(size_t)i * m + j] = E[(size_t)i * N + n2 + j] / s[i];
+            Lam[(size_t)i * m + j] = E[(size_t)i * N + n2 + m + j] / s[i];
+        }
+    }
+    return sq;
+}

@@ -1,0 +1,28 @@
+/*
+ * tc_expm.h -- dense matrix exponential and the exact discretization of x' = A x + B u.
+ *
+ * tc_expm: scaling and squaring with Pade approximants of degree 3, 5, 7, 9 or 13 and the
+ * theta_m bounds of Higham (2005), "The scaling and squaring method for the matrix exponential
+ * revisited", SIAM J. Matrix Anal. Appl. 26(4), Table 2.1 -- the algorithm of the Python core's
+ * torsionchain.linalg.expm, written again in C.  Matrices are row-major n x n.
+ *
+ * tc_discretize: Phi = e^{Ah}, Gamma = int_0^h e^{As} ds B, Lambda = int_0^h e^{As} (1 - s/h) ds B
+ * from one exponential of the Van Loan block matrix [[A h, B h, 0], [0, 0, I], [0, 0, 0]], after
+ * scaling the velocities by the highest uncoupled frequency -- torsionchain.stepper.discretize.
+ */
+#ifndef TC_EXPM_H
+#define TC_EXPM_H
+
+/* e^A into E (n x n); work needs 8 n^2 doubles, piv n ints.  Returns the number of squarings,
+   or -1 for a non-finite or singular case. */
+int tc_expm(int n, const double *A, double *E, double *work, int *piv);
+
+/* doubles of work tc_discretize needs for a system of n2 states and m inputs */
+int tc_discretize_work(int n2, int m);
+
+/* Phi (n2 x n2), Gam and Lam (n2 x m) of a second-order system in first-order form, state
+   [x, x'] (n2 = 2 n); returns the squarings of the exponential, or -1 */
+int tc_discretize(int n2, int m, const double *A, const double *B, double h,
+                  double *Phi, double *Gam, double *Lam, double *work, int *piv);
+
+#endif
