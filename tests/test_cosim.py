@@ -335,7 +335,7 @@ def run(spec, workdir):
 
 
 def _engine_or_skip(engine):
-    need = {"ecos": "ecospy", "ecos-proxy": "ecospy", "libcosim": "libcosimpy"}[engine]
+    need = {"ecos": "ecospy", "ecos-proxy": "ecospy", "libcosim": "libcosimpy"}.get(engine, "fmpy")
     if importlib.util.find_spec(need) is None:
         pytest.skip(f"{engine}: the Python package {need} is not installed (pip install '.[cosim]')")
     if need == "ecospy" and cosim.tbb_library() is None:
@@ -548,3 +548,18 @@ def test_cli_write_ssp_writes_the_archive_and_does_not_run(fmu_dir, tmp_path, ca
         for n in fmus:
             assert z.read(n) == (fmu_dir / Path(n).name).read_bytes()
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize("engine", ["fmpy-jacobi", "fmpy-iterative", "libcosim", "ecos-proxy"])
+def test_native_fmus_give_the_pythonfmu_results(fmu_dir, jacobi_run, engine):
+    """``run(..., native=True)``: the C FMUs (same names and value references) in every master and
+    engine, the Ecos proxy without any Python environment, agree with the pythonfmu run."""
+    _engine_or_skip(engine)
+    system = CoupledSystem(**jacobi_run.info["system"])
+    ref = jacobi_run if engine == "fmpy-jacobi" else cosim.run(system, engine, fmu_dir)
+    r = cosim.run(system, engine, fmu_dir, native=True)
+    assert r.info["native"] is True and r.output_labels == ref.output_labels
+    np.testing.assert_array_equal(r.time, ref.time)
+    for name in r.output_labels:
+        scale = float(np.max(np.abs(ref[name]))) or 1.0
+        assert float(np.max(np.abs(r[name] - ref[name]))) <= 1e-9 * scale, (engine, name)

@@ -572,3 +572,22 @@ def test_chain_code_takes_any_number_of_bodies(host, tmp_path):
     assert _rel(got[:, 6], loads[:, 0]) <= 1e-12 and _rel(got[:, 7], loads[:, 4]) <= 1e-12
     m0 = chain.J[0] * 10.0 - chain.b[0] * ref[:, 5] - chain.c[0] * ref[:, 0]
     assert _rel(got[:, 8], m0) <= 1e-12
+
+
+def test_build_command_native_switches(tmp_path):
+    """``torsionchain build``: native FMUs in OUT/native; ``--no-native`` skips them; with no C compiler
+    one line says so on stderr and the pythonfmu FMUs are still built (exit 0)."""
+    import subprocess
+    import sys
+
+    exe = [sys.executable, "-m", "torsionchain.cli", "build"]
+    r = subprocess.run(exe + ["--out", str(tmp_path / "a"), "--no-native"], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert not (tmp_path / "a" / "native").exists() and len(list((tmp_path / "a").glob("*.fmu"))) == 4
+    env = {k: v for k, v in os.environ.items() if k != "CC"}
+    env["PATH"] = str(Path(sys.executable).parent)          # python, but no gcc/cc/clang
+    r = subprocess.run(exe + ["--out", str(tmp_path / "b")], capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.strip().splitlines() == ["no C compiler found (set CC or install gcc): native FMUs not built"]
+    assert len(list((tmp_path / "b").glob("*.fmu"))) == 4 and not list((tmp_path / "b").glob("native/*.fmu"))

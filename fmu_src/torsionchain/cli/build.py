@@ -1,6 +1,11 @@
-"""``torsionchain build``: build the FMUs (gear trains and motors) and print their paths."""
+"""``torsionchain build``: build the FMUs (gear trains and motors) and print their paths.
+
+The four pythonfmu FMUs go to ``--out``; their native (C) builds to ``--out/native`` when a C
+compiler is found (``--no-native`` skips them; with no compiler one line says so and the
+command still exits 0).  With ``--params`` the train's two FMUs are built instead."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 __all__ = ["register", "run"]
@@ -14,6 +19,8 @@ def register(subparsers) -> None:
                          "train instead of the four-mass and motor FMUs")
     sp.add_argument("--name", default=None, metavar="NAME",
                     help="base name of the train FMUs (default: train.name in the file, else the file's stem)")
+    sp.add_argument("--no-native", action="store_true",
+                    help="do not build the native (C) FMUs into OUT/native")
     sp.set_defaults(func=run)
 
 
@@ -45,6 +52,13 @@ def run(args) -> int:
             from ..fmu.train_build import build_train_fmus  # noqa: PLC0415
 
             paths = build_train_fmus(args.params, args.name, out)
+        if args.params is None and not args.no_native:
+            from ..native import build_native_for_cli  # noqa: PLC0415
+
+            native, note = build_native_for_cli(out / "native")
+            paths = list(paths) + list(native)
+            if note:
+                print(note, file=sys.stderr)
     except (FileExistsError, NotADirectoryError, PermissionError) as exc:
         raise ParameterError("--out", args.out, f"cannot write the FMUs there: {exc.strerror or exc}") from None
     for p in paths:

@@ -30,6 +30,8 @@ def register(subparsers) -> None:
     sp.add_argument("--fmu-dir", default="build", help="where the FMUs are (built there if missing or stale)")
     sp.add_argument("--compare", action="store_true",
                     help="also solve the monolithic ODE (solve_ivp, rtol 1e-10) and report the errors")
+    sp.add_argument("--native", action="store_true",
+                    help="run the native (C) FMUs of FMU_DIR/native (built there if missing or stale)")
     sp.add_argument("--write-ssp", metavar="DIR", default=None,
                     help="write the scenario as a complete SSP archive (SSD + FMUs, for OMSimulator, libcosim, "
                          "Ecos) into DIR (or to DIR if it ends in .ssp) and exit without running")
@@ -49,6 +51,7 @@ def register(subparsers) -> None:
     sp.add_argument("--fmu-dir", default="build", help="where the FMUs are (built there if missing or stale)")
     sp.add_argument("--plot", default="cosim_convergence.png", metavar="PNG", help="convergence plot")
     sp.add_argument("--workers", type=int, default=2, help="runs at a time (processes)")
+    sp.add_argument("--native", action="store_true", help="run the native (C) FMUs of FMU_DIR/native")
     sp.set_defaults(func=run_study)
 
 
@@ -66,11 +69,11 @@ def run(args) -> int:
     check_output("--out", args.out)
     check_output("--plot", args.plot)
     engine = args.engine or engine or "fmpy-jacobi"
-    result = cosim_run(system, engine, args.fmu_dir)
+    result = cosim_run(system, engine, args.fmu_dir, native=args.native)
     write_csv(args.out, result)
     reference = monolithic(system) if args.compare else None
     plot_run(result, args.plot, reference)
-    summary = {"engine": engine, "motor": system.motor_type, "steps": system.n_steps,
+    summary = {"engine": engine, "native": bool(args.native), "motor": system.motor_type, "steps": system.n_steps,
                "step_s": system.step, "stop_time_s": system.stop_time,
                "w0_end_rad_s": float(result["gear.w0"][-1]),
                "M0_max_N_m": float(np.max(np.abs(result["motor.M0"]))),
@@ -130,7 +133,7 @@ def run_study(args) -> int:
     progress(f"cosim-study: {len(engines)} engine(s) x {len(steps)} step(s) = {n_runs} runs, {args.workers} at "
              "a time, after the monolithic reference ...")
     study = convergence_study(system, steps, engines, args.fmu_dir, workers=args.workers,
-                              progress=_study_progress(n_runs))
+                              progress=_study_progress(n_runs), native=args.native)
     print(study.table())
     plot_convergence(study, args.plot)
     print(f"-> {args.plot}")

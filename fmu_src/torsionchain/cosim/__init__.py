@@ -94,11 +94,12 @@ from .plots import plot_convergence, plot_run
 from .ssp import ssd_text, ssp_bytes, write_ssp, write_ssp_archive
 from .study import ConvergenceStudy, convergence_study, observed_order, relative_error, write_csv
 from .system import (DEFAULT_LAMBDA, ENGINES, GEAR_FMU, GEAR_SIGNALS, MAX_STEPS, MOTOR_SIGNALS, MOTOR_TYPES,
-                     CosimError, CoupledSystem, ensure_fmus, fmu_paths, load_system, paper_gear, read_fmus,
-                     system_from_mapping)
+                     CosimError, CoupledSystem, ensure_fmus, ensure_native_fmus, fmu_paths, load_system, native_dir,
+                     paper_gear, read_fmus, system_from_mapping)
 
 __all__ = ["ENGINES", "MOTOR_TYPES", "GEAR_FMU", "MOTOR_SIGNALS", "GEAR_SIGNALS", "DEFAULT_LAMBDA",
            "CoupledSystem", "CosimError", "ConvergenceStudy", "run", "monolithic", "write_ssp", "write_ssp_archive",
-           "ssd_text", "ssp_bytes", "ensure_fmus", "fmu_paths", "read_fmus", "MAX_STEPS", "convergence_study", "relative_error", "observed_order",
+           "ssd_text", "ssp_bytes", "ensure_fmus", "ensure_native_fmus", "native_dir", "fmu_paths", "read_fmus",
+           "MAX_STEPS", "convergence_study", "relative_error", "observed_order",
            "system_from_mapping", "load_system", "write_csv", "plot_run", "plot_convergence", "tbb_library",
            "engine_available", "paper_gear"]

@@ -21,7 +21,7 @@ from ..params import ParameterError
 from ..timeresp import TimeResponse
 from .ssp import ssp_bytes
 from .system import (ENGINES, FMPY_MASTERS, GEAR_FMU, GEAR_SIGNALS, MOTOR_SIGNALS, SSP_PARAMETER_SET, CosimError,
-                     CoupledSystem, ensure_fmus, read_fmus)
+                     CoupledSystem, ensure_fmus, ensure_native_fmus, native_dir, read_fmus)
 
 __all__ = ["run", "tbb_library", "engine_available"]
 
@@ -62,7 +62,7 @@ def engine_available(engine: str) -> None:
         raise ParameterError("engine", engine, "the ecos runners are set up for Linux only")
 
 
-def _spec(system: CoupledSystem, engine: str, fmus: dict) -> dict:
+def _spec(system: CoupledSystem, engine: str, fmus: dict, native: bool = False) -> dict:
     """The JSON input of :func:`_child_run`; ``fmus`` as :func:`read_fmus` gives them (the child
     gets copies in its own folder: ``spec["fmus"]`` are file names there)."""
     reals, ints = system.motor_fmu_values()
@@ -72,7 +72,7 @@ def _spec(system: CoupledSystem, engine: str, fmus: dict) -> dict:
                 stop_time=system.stop_time, step=system.step, n_steps=system.n_steps,
                 tol=system.tol, max_iter=system.max_iter, coupling=system.coupling,
                 motor_signals=list(MOTOR_SIGNALS[system.motor_type]), gear_signals=list(GEAR_SIGNALS))
-    if engine == "ecos-proxy":
+    if engine == "ecos-proxy" and not native:
         from ..hosts import fmu_host_env  # noqa: PLC0415
 
         try:
@@ -83,7 +83,7 @@ def _spec(system: CoupledSystem, engine: str, fmus: dict) -> dict:
 
 
 def run(system: CoupledSystem, engine: str = "fmpy-jacobi", fmu_dir="build", timeout: float = 600.0,
-        build: bool = True) -> TimeResponse:
+        build: bool = True, native: bool = False) -> TimeResponse:
     """Co-simulate ``system`` with ``engine`` (one of :data:`ENGINES`) in a fresh process.
 
     Parameters
@@ -98,6 +98,9 @@ def run(system: CoupledSystem, engine: str = "fmpy-jacobi", fmu_dir="build", tim
         copies in its own folder, so deleting or rebuilding them during a run does no harm.
     timeout : float
         Seconds before the run is killed (:class:`CosimError`).
+    native : bool
+        Run the native (C) FMUs of ``<fmu_dir>/native`` (same names and value references; no
+        Python needed in the host, so the Ecos proxy needs no interpreter environment).
 
     Returns
     -------
@@ -112,10 +115,14 @@ def run(system: CoupledSystem, engine: str = "fmpy-jacobi", fmu_dir="build", tim
     step_ns = system.step * 1e9
     if engine == "libcosim" and abs(step_ns - round(step_ns)) > 1e-6:
         raise ParameterError("run.step", system.step, "libcosim needs a whole number of nanoseconds")
-    if build:
+    if native:
+        if build:
+            ensure_native_fmus(fmu_dir, (system.motor_type,))
+        fmu_dir = native_dir(fmu_dir)
+    elif build:
         ensure_fmus(fmu_dir, (system.motor_type,))
     fmus = read_fmus(fmu_dir, system.motor_type)     # checked here, copied to the child's folder
-    spec = _spec(system, engine, fmus)
+    spec = _spec(system, engine, fmus, native)
     if engine in ("ecos", "ecos-proxy", "libcosim"):
         files = {_SSP_FILE: ssp_bytes(system, fmu_dir, proxy=engine == "ecos-proxy", fmus=fmus)}
         spec["ssp"] = _SSP_FILE
@@ -128,7 +135,7 @@ def run(system: CoupledSystem, engine: str = "fmpy-jacobi", fmu_dir="build", tim
         what = "timed out" if e.returncode is None else f"failed (exit {e.returncode})"
         raise CosimError(f"{engine} run {what}\n--- stderr ---\n{e.stderr[-6000:]}"
                          f"\n--- stdout ---\n{e.stdout[-2000:]}") from None
-    resp.info.update(engine=engine, system=system.to_dict())
+    resp.info.update(engine=engine, system=system.to_dict(), native=native)
     return resp
 
 
@@ -168,7 +175,7 @@ def _prepare_proxies(spec: dict, workdir: str, tbb: Path) -> None:
     exe.chmod(0o755)
     old = os.environ.get("LD_LIBRARY_PATH")
     os.environ["LD_LIBRARY_PATH"] = os.pathsep.join([str(tbb.parent)] + ([old] if old else []))
-    for k, v in dict(spec["host_env"]).items():
+    for k, v in dict(spec.get("host_env", {})).items():   # none for native FMUs
         old = os.environ.get(k)
         os.environ[k] = f"{v}{os.pathsep}{old}" if k == "PYTHONPATH" and old else v
 

@@ -14,7 +14,7 @@ from ..params import ParameterError
 from ..timeresp import TimeResponse
 from .engines import run
 from .monolithic import monolithic
-from .system import CoupledSystem, ensure_fmus
+from .system import CoupledSystem, ensure_fmus, ensure_native_fmus
 
 __all__ = ["ConvergenceStudy", "convergence_study", "relative_error", "observed_order", "write_csv"]
 
@@ -70,10 +70,11 @@ def convergence_study(system: CoupledSystem, steps=(1e-3, 5e-4, 2.5e-4, 1.25e-4)
                       engines=("fmpy-jacobi", "fmpy-gauss-seidel", "fmpy-iterative"),
                       fmu_dir="build", signals=("gear.w0", "gear.err3", "motor.M0"), workers: int = 2,
                       reference: TimeResponse | None = None, rtol: float = 1e-10,
-                      progress=None) -> ConvergenceStudy:
+                      progress=None, native: bool = False) -> ConvergenceStudy:
     """Run every engine at every step (each run its own process, ``workers`` at a time) and
     compare with :func:`~torsionchain.cosim.monolithic.monolithic` on the coarsest grid (every
-    step must divide it).  ``progress(engine, step)`` is called as each run completes."""
+    step must divide it).  ``progress(engine, step)`` is called as each run completes; ``native``
+    runs the native (C) FMUs (:func:`~torsionchain.cosim.engines.run`)."""
     from concurrent.futures import ThreadPoolExecutor, as_completed  # noqa: PLC0415
 
     steps = sorted((float(h) for h in steps), reverse=True)
@@ -82,7 +83,7 @@ def convergence_study(system: CoupledSystem, steps=(1e-3, 5e-4, 2.5e-4, 1.25e-4)
         if abs(r - round(r)) > 1e-9:
             raise ParameterError("steps", h, f"must divide the coarsest step {steps[0]!r}")
         system.with_step(h)            # validates that h divides the stop time
-    ensure_fmus(fmu_dir, (system.motor_type,))
+    (ensure_native_fmus if native else ensure_fmus)(fmu_dir, (system.motor_type,))
     if reference is None:
         reference = monolithic(system.with_step(steps[0]), rtol=rtol)
     from ..hosts.isolated import children_end_on_signals  # noqa: PLC0415
@@ -90,7 +91,7 @@ def convergence_study(system: CoupledSystem, steps=(1e-3, 5e-4, 2.5e-4, 1.25e-4)
     jobs = [(e, h) for e in engines for h in steps]
     # SIGTERM/SIGHUP end the runs of every worker thread, then this process
     with children_end_on_signals(), ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futs = {pool.submit(run, system.with_step(job[1]), job[0], fmu_dir, 600.0, False): job for job in jobs}
+        futs = {pool.submit(run, system.with_step(job[1]), job[0], fmu_dir, 600.0, False, native): job for job in jobs}
         results = {}
         for f in as_completed(futs):
             results[futs[f]] = f.result()

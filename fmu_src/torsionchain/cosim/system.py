@@ -362,6 +362,42 @@ def _carries(fmu: Path, entry: str) -> bool:
         return False
 
 
+def native_dir(fmu_dir) -> Path:
+    """Where ``torsionchain build`` puts the native (C) FMUs: ``<fmu_dir>/native``."""
+    return Path(fmu_dir) / "native"
+
+
+def _native_current(fmu: Path) -> bool:
+    """The native FMU was built from the C sources installed now (its ``sources/`` equal them)."""
+    from importlib import resources  # noqa: PLC0415
+
+    if not fmu.is_file():
+        return False
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            shipped = {Path(n).name: z.read(n) for n in z.namelist() if n.startswith("sources/")}
+    except (OSError, zipfile.BadZipFile):
+        return False
+    here = resources.files("torsionchain.native") / "c"
+    return bool(shipped) and all((here / n).is_file() and (here / n).read_bytes() == b for n, b in shipped.items())
+
+
+def ensure_native_fmus(fmu_dir="build", motor_types=MOTOR_TYPES) -> dict:
+    """Build the native gear-train and motor FMUs into ``<fmu_dir>/native`` unless they are there and
+    built from the installed C sources.  Returns ``{name: path}``; no C compiler: ParameterError."""
+    from ..native import build_native, find_compiler  # noqa: PLC0415
+
+    d = native_dir(fmu_dir)
+    names = (GEAR_FMU, *motor_types)
+    stale = [m for m in names if not _native_current(d / f"{m}.fmu")]
+    if stale:
+        if find_compiler() is None:
+            raise ParameterError("--native", str(d), "no C compiler found to build the native FMUs (set CC or "
+                                                      "install gcc)")
+        build_native(d, models=stale)
+    return {m: d / f"{m}.fmu" for m in names}
+
+
 def ensure_fmus(fmu_dir="build", motor_types=MOTOR_TYPES) -> dict:
     """Build the gear-train and motor FMUs into ``fmu_dir`` unless they are there and current.
 
