@@ -817,7 +817,10 @@ static int mode_lifecycle(Host *h)
                  "status=%s values_equal_last=%d messages=%d", status_name((int)s),
                  !bad_status(s) && d == nout, h->log.n_messages);
     reset_log(&h->log);
-    apply_inputs(h, o->stop, "fmi2SetReal(inputs after terminate)");
+    /* FMI 2.0 forbids fmi2SetReal in Terminated: the FMU may refuse it (an error status, not fatal) */
+    s = h->nin ? h->api->SetReal(h->c, h->invr, h->nin, h->inbuf) : fmi2OK;
+    ok &= report("setreal_after_terminate", s == fmi2OK || bad_status(s), "status=%s", status_name((int)s));
+    reset_log(&h->log);
     s = h->api->DoStep(h->c, o->stop, o->step, fmi2True);
     ok &= report("dostep_after_terminate", bad_status(s) && h->log.n_messages > 0,
                  "status=%s messages=%d first_error=\"%s\"", status_name((int)s), h->log.n_messages,
@@ -1228,6 +1231,8 @@ int main(int argc, char **argv)
         check(api.FreeFMUstate(h.c, &st), "fmi2FreeFMUstate", o.stop);
         check(api.Terminate(h.c), "fmi2Terminate", o.stop);
         api.FreeInstance(h.c);
+        free(bytes);
+        free(bytes2);
         host_exit(ok ? 0 : 3);
     } else if (!strcmp(o.mode, "reset")) {
         size_t nrows = (size_t)npoints + 1, d;
