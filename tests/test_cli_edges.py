@@ -298,7 +298,7 @@ def test_cosim_study_progress_per_engine_and_step(capsys, monkeypatch, tmp_path)
         def table(self):
             return "table"
 
-    def fake_study(system, steps, engines, fmu_dir, workers=2, progress=None):
+    def fake_study(system, steps, engines, fmu_dir, workers=2, progress=None, native=False):
         for e in engines:
             for h in steps:
                 progress(e, h)
