@@ -71,6 +71,20 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def native_fmu_dir(tmp_path_factory) -> Path:
+    """The four native (C) FMUs, built once per session (skipped without a C compiler).
+    ``TORSIONCHAIN_NATIVE_FMUS`` names a folder of native FMUs built beforehand to use instead."""
+    if os.environ.get("TORSIONCHAIN_NATIVE_FMUS"):
+        return Path(os.environ["TORSIONCHAIN_NATIVE_FMUS"])
+    native = pytest.importorskip("torsionchain.native")
+    if native.find_compiler() is None:
+        pytest.skip("no C compiler: the native FMUs cannot be built")
+    out = tmp_path_factory.mktemp("native_fmus")
+    native.build_native(out)
+    return out
+
+
+@pytest.fixture(scope="session")
 def fmus(fmu_dir) -> dict:
     """``{"torque": GearTrainTorque.fmu, "fixed": GearTrainFixedEnd.fmu}`` (paths as str) of :func:`fmu_dir`."""
     return {"torque": str(fmu_dir / "GearTrainTorque.fmu"), "fixed": str(fmu_dir / "GearTrainFixedEnd.fmu")}

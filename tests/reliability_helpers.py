@@ -307,7 +307,7 @@ def _faults_reset(job, fmu, t, split, params, inputs, names, u):
     s_reset = _status(inst, "reset")
     inst.init(params, inputs)
     second = [inst.get(names)] + _run(inst, t, inputs, names, 0, len(t) - 1)
-    _run(inst, t, inputs, names, 0, split)          # (time restarts at 0: warnings only)
+    _run(inst, [t[-1] + x for x in t], inputs, names, 0, split)     # on from the end, then reset
     s_reset_mid = _status(inst, "reset")
     inst.init(params, inputs)
     third = [inst.get(names)] + _run(inst, t, inputs, names, 0, len(t) - 1)
@@ -462,9 +462,290 @@ def job_drift(job):
 
 def run(job: dict) -> dict:
     """Do ``job`` in this process (the FMU's process)."""
-    return {"faults": job_faults, "cycles": job_cycles, "drift": job_drift}[job["kind"]](job)
+    return {"faults": job_faults, "cycles": job_cycles, "drift": job_drift,
+            "hostile": job_hostile}[job["kind"]](job)
 
 
 def job_entry(spec: dict, workdir: str) -> dict:
     """The ``run_isolated`` entry of :func:`run_rjob`."""
     return pickled(run, spec, workdir)
+
+
+# ============================================================================ issue 17: hostile master
+# One case per process (``job["case"]``), on any FMU (pythonfmu or native): the results are
+# statuses, values and logs; the tests decide.  The job side still imports no torsionchain.
+def _vr(inst, names):
+    return [inst.vr[n] for n in names]
+
+
+def _h17_bystander(job):
+    """Item 1: instance A gets corrupted bytes to deserialize; bystander B is freed right after (its
+    next call), bystander C steps on and is freed."""
+    fmu, log = job["fmu"], job.get("logging", True)
+    A, B, C = _instance(fmu, "A", log), _instance(fmu, "B", log), _instance(fmu, "C", log)
+    for inst in (A, B, C):
+        inst.init({}, {})
+    sA, _ = A.call("deSerializeFMUstate", b"TCFMUST1" + bytes(40) + b"not a state")
+    sfB = _status(B, "freeInstance")
+    sC = _status(C, "doStep", 0.0, 1e-3)
+    sC2 = _status(C, "doStep", 1e-3, 1e-3)
+    out = C.get(job["outputs"])
+    sfC = _status(C, "freeInstance")
+    sfA = _status(A, "freeInstance")
+    return {"A": sA, "C_steps": [sC, sC2], "C_out": out, "free": [sfA, sfB, sfC], "logs_A": A.logs,
+            "logs_B": B.logs, "logs_C": C.logs}
+
+
+def _h17_free_twice(job):
+    """Item 3a: fmi2FreeInstance twice on one instance, then a new instance runs."""
+    inst = _instance(job["fmu"], "twice")
+    inst.init({}, {})
+    comp = inst.fmu.component
+    inst.fmu.fmi2FreeInstance(comp)
+    inst.fmu.fmi2FreeInstance(comp)
+    new = _instance(job["fmu"], "after")
+    new.init({}, {})
+    return {"step_after": _status(new, "doStep", 0.0, 1e-3)}
+
+
+def _h17_free_state(job):
+    """Item 3b: fmi2FreeFMUstate sets the handle to NULL; freeing the NULL handle again is a no-op and
+    another live state still restores."""
+    inst = _instance(job["fmu"], "states")
+    inst.init({}, job.get("inputs", {}))
+    names = job["outputs"]
+    keep = inst.fmu.getFMUstate()
+    at0 = inst.get(names)
+    _status(inst, "doStep", 0.0, 1e-3)
+    s = inst.fmu.getFMUstate()
+    inst.fmu.freeFMUstate(s)
+    nulled = s.value is None
+    if nulled:                                  # only a NULL handle is freed twice (else: a double free)
+        inst.fmu.freeFMUstate(s)
+    st = _status(inst, "setFMUstate", keep)
+    return {"nulled": nulled, "set_keep": st, "restored": inst.get(names), "at0": at0}
+
+
+def _h17_getstate_update(job):
+    """Item 3c: fmi2GetFMUstate with a non-NULL handle updates that state (no new allocation)."""
+    from ctypes import byref  # noqa: PLC0415
+
+    inst = _instance(job["fmu"], "update", logging=False)
+    inst.init({}, job.get("inputs", {}))
+    names = job["outputs"]
+    s = inst.fmu.getFMUstate()
+    first = s.value
+    _status(inst, "doStep", 0.0, 1e-3)
+    after = inst.get(names)
+    st = inst.fmu.fmi2GetFMUstate(inst.fmu.component, byref(s))
+    same = s.value == first
+    _status(inst, "doStep", 1e-3, 1e-3)
+    inst.fmu.setFMUstate(s)
+    restored = inst.get(names)
+    n = job.get("calls", 2000)
+    r0 = _rss_kb()
+    for _ in range(n):
+        inst.fmu.fmi2GetFMUstate(inst.fmu.component, byref(s))
+    growth = _rss_kb() - r0
+    return {"status": int(st), "same_handle": same, "after": after, "restored": restored,
+            "growth_kb": growth, "calls": n}
+
+
+def _h17_time(job):
+    """Item 8: a repeated and a gapped currentCommunicationPoint."""
+    inst = _instance(job["fmu"], "time")
+    ins = job.get("inputs", {})
+    inst.init({}, ins)
+    names, h = job["outputs"], 1e-3
+    inst.set(ins)
+    ok1 = _status(inst, "doStep", 0.0, h)
+    after1 = inst.get(names)
+    res = {}
+    for what, t in (("repeated", 0.0), ("gapped", 2 * h), ("backwards", -h)):
+        mark = len(inst.logs)
+        inst.set(ins)
+        res[what] = dict(status=_status(inst, "doStep", t, h), outputs=inst.get(names), logs=inst.logs[mark:])
+    inst.set(ins)
+    ok2 = _status(inst, "doStep", h, h)
+    return {"first": ok1, "after1": after1, "cases": res, "good": ok2, "after2": inst.get(names)}
+
+
+def _h17_sequence(job):
+    """Item 9: calling-sequence violations, each on a fresh instance; status and what it logged."""
+    fmu = job["fmu"]
+    out = {}
+
+    def rec(name, inst, fn, *args):
+        mark = len(inst.logs)
+        out[name] = dict(status=_status(inst, fn, *args), logs=inst.logs[mark:])
+
+    inst = _instance(fmu, "exit_without_enter")
+    inst.fmu.setupExperiment(startTime=0.0)
+    rec("exit_without_enter", inst, "exitInitializationMode")
+    inst = _instance(fmu, "enter_twice")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    rec("enter_twice", inst, "enterInitializationMode")
+    inst = _instance(fmu, "exit_twice")
+    inst.init({}, {})
+    rec("exit_twice", inst, "exitInitializationMode")
+    inst = _instance(fmu, "set_fixed")
+    inst.init({}, {})
+    rec("set_fixed_after_init", inst, "setReal", [inst.vr[job["parameter"]]], [1.5])
+    inst = _instance(fmu, "set_output")
+    inst.init({}, {})
+    rec("set_output", inst, "setReal", [inst.vr[job["outputs"][0]]], [1.5])
+    # a recoverable Discard, then fmi2GetBooleanStatus(fmi2Terminated)
+    inst = _instance(fmu, "discard")
+    inst.init({}, {})
+    s_discard = _status(inst, "doStep", 0.0, -1.0)
+    s_bool, value = inst.call("getBooleanStatus", 3)
+    s_retry = _status(inst, "doStep", 0.0, 1e-3)
+    out["terminated_after_discard"] = dict(discard=s_discard, status=s_bool, value=value, retry=s_retry)
+    return out
+
+
+def _h17_instantiate(job):
+    """Item 9: a wrong GUID, and fmuType ModelExchange for a Co-Simulation-only FMU: NULL + a message."""
+    from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
+
+    ok = _instance(job["fmu"], "good")
+    md, res = ok.md, {}
+    from ctypes import byref  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    uri = Path(ok.dir, "resources").as_uri().encode()
+    for what in ("guid",) + (("fmutype",) if md.modelExchange is None else ()):   # CS-only: ME is wrong
+        fmu2 = FMU2Slave(guid=md.guid, unzipDirectory=ok.dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                         instanceName=what)
+        mark = len(ok.logs)
+        guid = "{00000000-0000-0000-0000-000000000000}" if what == "guid" else md.guid
+        kind = 0 if what == "fmutype" else 1          # fmi2ModelExchange / fmi2CoSimulation
+        comp = fmu2.fmi2Instantiate(what.encode(), kind, guid.encode(), uri, byref(ok._cb), 0, 1)
+        res[what] = dict(null=comp is None, logs=ok.logs[mark:])
+    return res
+
+
+def _h17_warnings(job):
+    """Item 12: inputs that overflow inside the FMU; what reaches the log (stderr is the test's)."""
+    inst = _instance(job["fmu"], "warn")
+    inst.init(job.get("params", {}), job.get("inputs", {}))
+    st = [_status(inst, "doStep", 0.0, 1e-3)]
+    inst.call("getReal", _vr(inst, job["outputs"]))
+    st.append(_status(inst, "doStep", 1e-3, 1e-3))
+    inst.call("getReal", _vr(inst, job["outputs"]))
+    return {"statuses": st, "logs": inst.logs}
+
+
+def _h17_step(job):
+    """Items 6, 7: one instance with ``params`` and ``inputs`` stepped over ``t``; outputs after each."""
+    inst = _instance(job["fmu"], "step")
+    mark = 0
+    init = inst.init(job.get("params", {}), job.get("inputs", {}))
+    init_logs = inst.logs[mark:]
+    rows, sts = [], []
+    if init == 0:
+        rows.append(inst.get(job["outputs"]))
+        t = job["t"]
+        for k in range(len(t) - 1):
+            inst.set(job.get("inputs", {}))
+            st = _status(inst, "doStep", float(t[k]), float(t[k + 1] - t[k]))
+            sts.append(st)
+            if st:
+                break
+            rows.append(inst.get(job["outputs"]))
+    return {"init": init, "init_logs": init_logs, "statuses": sts, "rows": rows, "logs": inst.logs}
+
+
+def _h17_fatal_leak(job):
+    """Item 4: fatal -> reset cycles (an invalid parameter at fmi2ExitInitializationMode); VmRSS."""
+    import gc  # noqa: PLC0415
+
+    inst = _instance(job["fmu"], "fatal", logging=False)
+
+    def cycle():
+        inst.call("reset")
+        inst.fmu.setupExperiment(startTime=0.0)
+        inst.set({job["parameter"]: job["value"]})
+        inst.call("enterInitializationMode")
+        return inst.call("exitInitializationMode")[0]
+
+    sts = [cycle() for _ in range(job["warmup"])]
+    gc.collect()
+    r1 = _rss_kb()
+    sts += [cycle() for _ in range(job["cycles"])]
+    gc.collect()
+    r2 = _rss_kb()
+    return {"growth_kb": r2 - r1, "cycles": job["cycles"], "statuses": sorted(set(int(s) for s in sts))}
+
+
+_H17 = {"bystander": _h17_bystander, "free_twice": _h17_free_twice, "free_state": _h17_free_state,
+        "getstate_update": _h17_getstate_update, "time": _h17_time, "sequence": _h17_sequence,
+        "instantiate": _h17_instantiate, "warnings": _h17_warnings, "step": _h17_step,
+        "fatal_leak": _h17_fatal_leak}
+
+
+def job_hostile(job):
+    """Issue 17: one hostile-master case ``job["case"]`` (see the ``_h17_*`` functions)."""
+    return _H17[job["case"]](job)
+
+
+# ============================================================================ test side: references
+def reduced_four_mass(p: dict) -> tuple:
+    """``(J*, c*, b*, i12)`` of a four-mass train on the motor axis, written out here (eq 3):
+    J2/i^2, J3/i^2, c12 rb1^2, c23/i^2 (and the same for the dampings), i = rb2/rb1."""
+    i = p["rb2"] / p["rb1"]
+    J = [p["J0"], p["J1"], p["J2"] / i**2, p["J3"] / i**2]
+    c = [p["c01"], p["c12"] * p["rb1"] ** 2, p["c23"] / i**2]
+    b = [p["b01"], p["b12"] * p["rb1"] ** 2, p["b23"] / i**2]
+    return J, c, b, i
+
+
+def mp_fixed_end_steps(p: dict, eps0: float, Mc: float, h: float, n: int, dps: int = 60):
+    """``n`` steps of ``h`` from rest of the fixed-end chain (eq 13) with held ``eps0``, ``Mc``, in
+    ``dps``-digit arithmetic (mpmath's expm of the augmented matrix [A, Bu; 0, 0]); rows
+    ``(theta1..3, dtheta1..3)`` as floats."""
+    import mpmath as mp  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
+
+    with mp.workdps(dps):
+        J, c, b, i = (list(map(mp.mpf, v)) if isinstance(v, list) else mp.mpf(v)
+                      for v in reduced_four_mass(p))
+
+        def tri(k):                          # fixed-end stiffness/damping (body 0 held)
+            K = mp.zeros(3, 3)
+            K[0, 0] += k[0]
+            for s in (1, 2):
+                K[s - 1, s - 1] += k[s]
+                K[s, s] += k[s]
+                K[s - 1, s] -= k[s]
+                K[s, s - 1] -= k[s]
+            return K
+
+        K, B = tri(c), tri(b)
+        A = mp.zeros(7, 7)
+        for r in range(3):
+            A[r, 3 + r] = 1
+            for q in range(3):
+                A[3 + r, q] = -K[r, q] / J[r + 1]
+                A[3 + r, 3 + q] = -B[r, q] / J[r + 1]
+            A[3 + r, 6] = (-J[r + 1] * mp.mpf(eps0) + (mp.mpf(Mc) / i if r == 2 else 0)) / J[r + 1]
+        E = mp.expm(A * mp.mpf(h))
+        x = mp.matrix([0] * 6 + [1])
+        rows = []
+        for _ in range(n):
+            x = E * x
+            rows.append([float(x[k]) for k in range(6)])
+    return np.array(rows)
+
+
+def static_deflection(p: dict, Mc: float):
+    """The static deformation ``theta`` (motor axis) of the fixed-end chain under ``Mc`` on body 3:
+    springs in series, ``theta_s = M3 sum_{r <= s} 1/c_r`` with ``M3 = Mc/i12`` (eq 14 at rest)."""
+    J, c, b, i = reduced_four_mass(p)
+    M3 = Mc / i
+    out, acc = [], 0.0
+    for cs in c:
+        acc += 1.0 / cs
+        out.append(M3 * acc)
+    return out

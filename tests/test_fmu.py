@@ -548,7 +548,8 @@ def test_nan_input_and_nonpositive_steps_are_discarded(fmus, key):
     assert [a[1] for a in steps["actions"]] == [0, 2, 2, 2, 2, 0]
     assert sum("step size must be > 0" in m for m in _msgs(steps, 3)) == 4
     (_, s0, _), (_, s1, _), (_, s2, v2), (_, s3, _), (_, s4, _) = misuse["actions"]
-    assert (s0, s1, s2, s3) == (0, 0, 0, 0) and v2 == [P["J0"]]           # fixed after init: ignored
+    # fixed parameter / output after init: refused, fmi2Fatal (pythonfmu cannot return fmi2Error; issue 17.9)
+    assert (s0, s1, s2, s3) == (0, 4, 0, 4) and v2 == [P["J0"]]
     assert s4 == 4                                                          # invalid vr: fmi2Fatal
     m = " ".join(_msgs(misuse, 3))
     assert "fixed after initialization" in m and "is an output" in m and "invalid value reference" in m

@@ -42,10 +42,8 @@ ME_RTOL = (5e-5, 2e-6)
 
 # ------------------------------------------------------------------ fixtures
 @pytest.fixture(scope="module")
-def native_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("native")
-    native.build_native(out)
-    return out
+def native_dir(native_fmu_dir) -> Path:
+    return native_fmu_dir
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,8 @@
-"""Reliability of the FMUs GearTrainTorque and GearTrainFixedEnd (issue 7): faults, misuse, long runs.
+"""Reliability of the FMUs GearTrainTorque and GearTrainFixedEnd (issues 7, 17): faults, misuse, long runs.
+
+This module is long because it is the one battery of FMU faults (issue 7) and hostile-master
+cases (issue 17, at the end), each driven from its own process; the jobs live in
+reliability_helpers.py.
 
 Every fault is driven from two hosts, for each FMU:
 
@@ -27,7 +31,7 @@ NaN / +-inf input mid-run              fmi2SetReal OK (warning logged), fmi2DoSt
                                        with the good input equals an undisturbed run bit for bit
 step 0, -0, < 0, NaN, inf              **Discard** (``communication step size must be > 0 and
                                        finite``), state unchanged
-step 1e6 s                             OK, finite, the static (closed-form) limit to 1e-4
+step 1e6 .. 1e12 s (damped)            OK, the static (closed-form) deflection to 1e-9 (issue 17.6)
 doStep before / in initialization      **Discard** (``fmi2ExitInitializationMode has not been
                                        called``); fmi2GetReal before initialization: OK, the
                                        initial outputs from the start values
@@ -53,6 +57,7 @@ import subprocess
 import sys
 import textwrap
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -287,8 +292,8 @@ def test_huge_step_is_finite_and_reaches_the_static_limit(fmus, chost, key):
         assert np.all(np.isfinite(out[n])), n
     for s in (1, 2, 3):
         for k in (1, 2):
-            # scaling and squaring loses ~1e-12 h relative (test_fmu: 3e-5 at h = 1e6 s)
-            assert abs(out[f"theta{s}"][k] / theta_static[s - 1] - 1) < 1e-4, (s, k)
+            # exact since issue 17.6 (the split long step; was 3e-5 off at h = 1e6 s)
+            assert abs(out[f"theta{s}"][k] / theta_static[s - 1] - 1) < 1e-9, (s, k)
     if key == "torque":
         assert np.max(np.abs(out["w0"])) < 1e-6
     else:
@@ -327,7 +332,7 @@ def test_lifecycle_misuse_c_host(chost, key):
     res = _c_run(chost, key, "lifecycle")
     _all_pass(res, ["dostep_before_init", "getreal_before_init", "dostep_in_initialization_mode",
                     "init_after_refused_step", "terminate", "getreal_after_terminate",
-                    "dostep_after_terminate", "getreal_after_refused_step"])
+                    "setreal_after_terminate", "dostep_after_terminate", "getreal_after_refused_step"])
     assert res.detail("dostep_before_init")["status"] == "fmi2Discard"
     assert "has not been called" in res.detail("dostep_before_init")["first_error"]
     assert res.detail("getreal_before_init")["status"] == "fmi2OK"
@@ -678,6 +683,7 @@ def test_fuzz_four_mass_parameters_through_the_fmu_runtime(v):
     from torsionchain.fmu.model import FixedEndModel, TorqueModel
     from torsionchain.modal import modal_analysis
 
+    assume(RANGES["gear_ratio"][0] <= v["rb2"] / v["rb1"] <= RANGES["gear_ratio"][1])   # else refused (17.7)
     values = {x.name: float(x.start) for x in FixedEndModel.parameters() + FixedEndModel.INPUTS}
     values.update(v)
     chain, fx, x0 = FixedEndModel._build(values)
@@ -749,3 +755,291 @@ def test_exit_time_abort_is_measured(chost, fmus, tmp_path, record_property):
         assert set(fm) <= {0, -6} and set(ch) <= {0, -6}, counts
     record_property("exit_abort_counts", counts)
     print(f"\nexit-time aborts (return code: runs): {counts}")
+
+
+# ================================================================== issue 17: a hostile master
+# Every case runs in its own process (reliability_helpers.job_hostile) on the pythonfmu FMUs and,
+# where a C compiler builds them, on the native ones (conftest's native_fmu_dir):
+# the same test must pass for both.  What only pythonfmu 0.7.0's C++ wrapper can fix is an
+# expected failure of the pythonfmu FMU (strict), with what was measured (tests/c_host/NOTES.md).
+NATIVE_DIR: Path | None = None       # conftest's native_fmu_dir, set for this module below
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _native_fmus_for_issue_17(request):
+    """The native FMUs of the session (built once; without a C compiler their cases skip)."""
+    global NATIVE_DIR
+    try:
+        NATIVE_DIR = request.getfixturevalue("native_fmu_dir")
+    except pytest.skip.Exception:
+        NATIVE_DIR = None
+OUT17 = ["theta1", "theta2", "theta3"]
+
+
+def _impls(xfail_pythonfmu: str | None = None):
+    """``(impl, key)`` parameters: the pythonfmu FMUs (an expected failure with this reason) and the native ones."""
+    out = []
+    for impl in ("pythonfmu", "native"):
+        for key in KEYS:
+            marks = [pytest.mark.xfail(strict=True, reason=xfail_pythonfmu)] \
+                if impl == "pythonfmu" and xfail_pythonfmu else []
+            out.append(pytest.param(impl, key, marks=marks, id=f"{impl}-{key}"))
+    return out
+
+
+def _fmu17(impl, key, fmus) -> str:
+    if impl == "pythonfmu":
+        return fmus[key]
+    f = NATIVE_DIR / f"{MODEL[key]}.fmu" if NATIVE_DIR is not None else Path("native-not-built")
+    if not f.is_file():
+        pytest.skip(f"native FMU {f} not built")
+    return str(f)
+
+
+def _hostile(case, fmu, **kw):
+    return run_rjob({"kind": "hostile", "case": case, "fmu": fmu, **kw}, timeout=240)
+
+
+def _worst(logs):
+    return max((st for (_, st, _, _) in logs), default=0)
+
+
+def _texts(logs, min_status=3):
+    return " | ".join(m for (_, st, _, m) in logs if st >= min_status)
+
+
+# ------------------------------------------------------------------ item 1
+@pytest.mark.parametrize("impl,key", _impls())
+@pytest.mark.parametrize("logging", [True, False], ids=["log", "nolog"])
+def test_failed_deserialization_belongs_to_its_instance(fmus, impl, key, logging):
+    """Issue 17.1: instance A is offered corrupted bytes; bystanders B (freed next) and C (steps on)
+    must neither report A's error nor crash when freed (was: SIGSEGV, 5 of 5, also with logging
+    off; the bystanders logged A's message as their own)."""
+    r = _hostile("bystander", _fmu17(impl, key, fmus), outputs=OUT17, logging=logging)
+    assert r["A"] in (3, 4), r                                   # fmi2Error or fmi2Fatal
+    if logging:
+        assert "deserial" in _texts(r["logs_A"]).lower(), r["logs_A"]
+    assert r["C_steps"] == [0, 0] and r["free"][1:] == [0, 0], r
+    assert _worst(r["logs_B"]) < 2 and _worst(r["logs_C"]) < 2, r   # nothing of A's in theirs
+    assert all(np.isfinite(r["C_out"]))
+
+
+# ------------------------------------------------------------------ item 3 (pythonfmu's C++ only)
+@pytest.mark.parametrize("impl,key", _impls(
+    "pythonfmu 0.7.0 frees the C++ instance twice: 'double free or corruption (fasttop)', SIGABRT"))
+def test_free_instance_twice_does_not_crash(fmus, impl, key):
+    """Issue 17.3: a second fmi2FreeInstance of the same instance is harmless; a new instance runs."""
+    assert _hostile("free_twice", _fmu17(impl, key, fmus))["step_after"] == 0
+
+
+@pytest.mark.parametrize("impl,key", _impls(
+    "pythonfmu 0.7.0's fmi2FreeFMUstate Py_XDECREFs the state but leaves the handle set (a second "
+    "free would release another object)"))
+def test_free_fmu_state_sets_the_handle_to_null(fmus, impl, key):
+    """Issue 17.3: fmi2FreeFMUstate sets ``*FMUstate = NULL``; a second free of it is a no-op."""
+    r = _hostile("free_state", _fmu17(impl, key, fmus), outputs=OUT17, inputs=_INPUTS17[key])
+    assert r["nulled"], r
+    assert r["set_keep"] == 0 and r["restored"] == r["at0"]
+
+
+@pytest.mark.parametrize("impl,key", _impls(
+    "pythonfmu 0.7.0's fmi2GetFMUstate always allocates a new state (1.1 kB per call leaked)"))
+def test_get_fmu_state_updates_the_given_state(fmus, impl, key):
+    """Issue 17.3: fmi2GetFMUstate with a non-NULL handle updates that state in place."""
+    r = _hostile("getstate_update", _fmu17(impl, key, fmus), outputs=OUT17, inputs=_INPUTS17[key])
+    assert r["status"] == 0 and r["same_handle"], r
+    assert r["restored"] == r["after"]
+    assert r["growth_kb"] < 200, r                                # 2000 calls
+
+
+_INPUTS17 = {"torque": {"M0": 10.0, "Mc": -30.0}, "fixed": {"eps0": 10.0, "Mc": -30.0}}
+
+
+# ------------------------------------------------------------------ item 4 (measured)
+@pytest.mark.slow
+@pytest.mark.parametrize("key", KEYS)
+def test_leak_per_fatal_is_measured(fmus, key, record_property):
+    """Issue 17.4: 500 fmi2Fatal -> fmi2Reset cycles (J0 = -1 at fmi2ExitInitializationMode).  Measured
+    (pythonfmu 0.7.0): 60 kB per Fatal for good (29.8 MB over 500) (the pinned instance, class and log list, see
+    fmu/slave.py); a sweep validates its parameters before instantiating (params.RANGES)."""
+    r = _hostile("fatal_leak", fmus[key], parameter="J0", value=-1.0, warmup=20, cycles=500)
+    per = r["growth_kb"] / r["cycles"]
+    record_property("kb_per_fatal", per)
+    print(f"\n{key}: {per:.1f} kB per fmi2Fatal ({r['growth_kb']} kB over {r['cycles']})")
+    assert r["statuses"] == [4] and per < 200
+
+
+# ------------------------------------------------------------------ item 6
+@pytest.mark.parametrize("impl,key", _impls())
+@pytest.mark.parametrize("h", [1e6, 1e9, 1e12])
+def test_huge_step_is_exact_or_refused(fmus, impl, key, h):
+    """Issue 17.6: one step of ``h`` toward the static deflection of the damped chain (b = 1e-3 c) is
+    exact (the static solution, springs in series, to 1e-9) or refused with fmi2Discard and a
+    message; was 3e-5 off at 1e6, 3 % at 1e9, theta = 0 from 1e12 on, all fmi2OK."""
+    params, inputs, _ = _static_case()
+    theta = static_deflection(params, inputs["fixed"]["Mc"])
+    names = OUT17 + (["w0"] if key == "torque" else [])
+    r = _hostile("step", _fmu17(impl, key, fmus), params=params, inputs=inputs[key], outputs=names,
+                 t=[0.0, h])
+    assert r["init"] == 0, r["init_logs"]
+    if r["statuses"] == [0]:
+        got = r["rows"][-1]
+        for s in range(3):
+            assert abs(got[s] / theta[s] - 1) < 1e-9, (h, s, got, theta)
+        if key == "torque":
+            assert abs(got[3]) < 1e-9
+    else:
+        assert r["statuses"] == [2] and _texts(r["logs"], 2), r["logs"]     # a message >= fmi2Discard
+
+
+# ------------------------------------------------------------------ item 7
+from reliability_helpers import mp_fixed_end_steps, reduced_four_mass, static_deflection  # noqa: E402
+from torsionchain.params import FOUR_MASS_RANGE, RANGES, ParameterError  # noqa: E402
+
+BASE7 = dict(P, b01=10.0, b12=2.0e4, b23=50.0)
+#: each accepted edge (params.RANGES), alone, the others at BASE7
+EDGES7 = {
+    **{f"{k}={v:g}": {k: v} for k in ("J0", "J1", "J2", "J3") for v in RANGES["inertia"]},
+    "J=1e-6": {k: 1e-6 for k in ("J0", "J1", "J2", "J3")}, "J=1e12": {k: 1e12 for k in ("J0", "J1", "J2", "J3")},
+    **{f"{k}={v:g}": {k: v} for k in ("c01", "c23") for v in RANGES["shaft_stiffness"]},
+    **{f"c12={v:g}": {"c12": v} for v in RANGES["mesh_stiffness"]},
+    "c=1e-3": {"c01": 1e-3, "c12": 1e-3, "c23": 1e-3},
+    **{f"{k}=1e5": {k: RANGES["shaft_damping"][1]} for k in ("b01", "b23")},
+    "b12=1e9": {"b12": RANGES["mesh_damping"][1]}, "b=0": {"b01": 0.0, "b12": 0.0, "b23": 0.0},
+    "rb=1e-6": {"rb1": 1e-6, "rb2": 1e-6}, "rb=10": {"rb1": 10.0, "rb2": 10.0},
+    "i12=1e-2": {"rb1": 0.12, "rb2": 1.2e-3}, "i12=1e4": {"rb1": 1.2e-5, "rb2": 0.12},
+}
+#: the issue's cases (wrong by 40 % .. 1e33, or a Discard) and each edge crossed: refused, field named
+REFUSED7 = {
+    "J1=1e-30": ({"J1": 1e-30}, "J1"), "J3=1e-30": ({"J3": 1e-30}, "J3"),
+    "J=1e-30": ({k: 1e-30 for k in ("J0", "J1", "J2", "J3")}, "J0"),
+    "rb1=1e-9,rb2=1e9": ({"rb1": 1e-9, "rb2": 1e9}, "rb1"), "c12=1e30": ({"c12": 1e30}, "c12"),
+    "c01=1e30": ({"c01": 1e30}, "c01"), "b12=1e30": ({"b12": 1e30}, "b12"), "b23=1e30": ({"b23": 1e30}, "b23"),
+    **{f"{k} x10": ({k: RANGES[FOUR_MASS_RANGE[k]][1] * 10}, k) for k in FOUR_MASS_RANGE},
+    **{f"{k} /10": ({k: RANGES[FOUR_MASS_RANGE[k]][0] / 10}, k) for k in FOUR_MASS_RANGE
+       if RANGES[FOUR_MASS_RANGE[k]][0] > 0},
+    "i12=1e-3": ({"rb1": 0.12, "rb2": 1.2e-4}, "rb2/rb1"), "i12=1e5": ({"rb1": 1.2e-6, "rb2": 0.12}, "rb2/rb1"),
+}
+
+
+def _model_steps(values, eps0, Mc, h, n):
+    """``n`` steps of the FMUs' runtime model (torsionchain.fmu.model, no FMU loaded) from rest."""
+    from torsionchain.fmu.model import FixedEndModel  # noqa: PLC0415
+
+    m = FixedEndModel()
+    for k, v in {**values, "eps0": eps0, "Mc": Mc}.items():
+        m.set(k, v)
+    m.enter_initialization()
+    m.exit_initialization()
+    rows = []
+    for _ in range(n):
+        ok, msgs = m.step(m.time, h)
+        assert ok, msgs
+        o = m.outputs()
+        rows.append([o[f"theta{s}"] for s in (1, 2, 3)] + [o[f"dtheta{s}"] for s in (1, 2, 3)])
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("edge", list(EDGES7))
+def test_parameter_range_edges_are_accurate(edge):
+    """Issue 17.7: at each edge of params.RANGES (alone, the others at the paper's values with
+    damping) five 1 ms steps agree with a 60-digit reference (mpmath) to 1e-8 (measured <= 4.4e-10).
+    Deformations relative to their peak, rates relative to max(peak rate, peak deformation / h)."""
+    pytest.importorskip("mpmath")
+    p = dict(BASE7, **EDGES7[edge])
+    GearTrain.four_mass(**p)                                     # accepted by the core
+    h, n = 1e-3, 5
+    got = _model_steps(p, 10.0, -30.0, h, n)
+    ref = mp_fixed_end_steps(p, 10.0, -30.0, h, n)
+    sth = np.max(np.abs(ref[:, :3]))
+    sdth = max(np.max(np.abs(ref[:, 3:])), sth / h)
+    err = max(np.max(np.abs(got[:, :3] - ref[:, :3])) / sth, np.max(np.abs(got[:, 3:] - ref[:, 3:])) / sdth)
+    assert err < 1e-8, (edge, err)
+
+
+@pytest.mark.parametrize("case", list(REFUSED7))
+def test_parameters_outside_the_range_are_refused_by_the_core(case):
+    """Issue 17.7: outside params.RANGES the core refuses with the field named."""
+    values, field = REFUSED7[case]
+    with pytest.raises(ParameterError) as exc:
+        GearTrain.four_mass(**dict(BASE7, **values))
+    assert exc.value.field == field and str(exc.value).startswith(f"{field} = ")
+
+
+@pytest.mark.parametrize("impl,key", _impls())
+def test_parameters_outside_the_range_are_refused_by_the_fmu(fmus, impl, key):
+    """Issue 17.7: the FMU refuses them at fmi2ExitInitializationMode (pythonfmu: fmi2Fatal, its only
+    failure there; native: fmi2Error) with the field in the logged message (each case a process)."""
+    f = _fmu17(impl, key, fmus)
+    for case in ("J1=1e-30", "J=1e-30", "rb1=1e-9,rb2=1e9", "c12=1e30", "b01 x10"):
+        values, field = REFUSED7[case]
+        r = _hostile("step", f, params=values, outputs=OUT17, t=[0.0, 1e-3])
+        assert r["init"] in (3, 4), (case, r["init"])
+        assert f"{field} = " in _texts(r["init_logs"]), (case, r["init_logs"])
+
+
+# ------------------------------------------------------------------ item 8
+@pytest.mark.parametrize("impl,key", _impls())
+def test_step_not_starting_at_the_fmu_time_is_refused(fmus, impl, key):
+    """Issue 17.8: a repeated, gapped or backwards currentCommunicationPoint is fmi2Discard, state
+    unchanged, with a message; the right one then continues (was: fmi2OK, a repeated doStep(0, h)
+    advanced the state twice)."""
+    r = _hostile("time", _fmu17(impl, key, fmus), outputs=OUT17, inputs=_INPUTS17[key])
+    assert r["first"] == 0
+    for what, c in r["cases"].items():
+        assert c["status"] == 2, (what, c)
+        assert c["outputs"] == r["after1"], what
+        assert _texts(c["logs"], 2), (what, c["logs"])
+    assert r["good"] == 0 and r["after2"] != r["after1"]
+
+
+# ------------------------------------------------------------------ item 9
+_SEQ = ("exit_without_enter", "enter_twice", "exit_twice", "set_fixed_after_init", "set_output")
+
+
+@pytest.mark.parametrize("impl,key", _impls())
+def test_calling_sequence_violation_status_agrees_with_the_log(fmus, impl, key):
+    """Issue 17.9: each violation is refused with a status >= fmi2Error and an error logged (pythonfmu
+    can return no fmi2Error: fmi2Fatal, the instance is then unusable; native: fmi2Error); was
+    fmi2OK with an error logged."""
+    r = _hostile("sequence", _fmu17(impl, key, fmus), outputs=OUT17, parameter="J0")
+    for name in _SEQ:
+        c = r[name]
+        assert c["status"] >= 3, (name, c)
+        assert _texts(c["logs"]), (name, c)
+        assert c["status"] >= _worst(c["logs"]), (name, c)
+
+
+@pytest.mark.parametrize("impl,key", _impls(
+    "pythonfmu 0.7.0 (cppfmu) answers fmi2GetBooleanStatus(fmi2Terminated) with fmi2OK, true, after a "
+    "recoverable Discard"))
+def test_terminated_status_is_false_after_a_discard(fmus, impl, key):
+    """Issue 17.9: after a recoverable Discard fmi2GetBooleanStatus(fmi2Terminated) says false, so a
+    master may retry; the retry works."""
+    c = _hostile("sequence", _fmu17(impl, key, fmus), outputs=OUT17, parameter="J0")["terminated_after_discard"]
+    assert c["discard"] == 2 and c["retry"] == 0
+    assert c["status"] == 0 and c["value"] is False, c
+
+
+@pytest.mark.parametrize("impl,key", _impls(
+    "pythonfmu 0.7.0 never sees the GUID or the fmuType (the C++ shim instantiates anyway)"))
+def test_wrong_guid_or_fmu_type_is_refused_at_instantiate(fmus, impl, key):
+    """Issue 17.9: fmi2Instantiate with a wrong GUID, or fmuType ModelExchange for a Co-Simulation-only
+    FMU, returns NULL with a message."""
+    r = _hostile("instantiate", _fmu17(impl, key, fmus))
+    assert "guid" in r
+    for what in [w for w in ("guid", "fmutype") if w in r]:     # (fmutype: Co-Simulation-only FMUs)
+        assert r[what]["null"], (what, r[what])
+        assert _texts(r[what]["logs"]), (what, r[what])
+
+
+# ------------------------------------------------------------------ item 12
+@pytest.mark.parametrize("impl,key", _impls())
+def test_runtime_warnings_go_to_the_fmu_log(fmus, impl, key):
+    """Issue 17.12: an initial state that overflows in the step: no warning on the host's stderr;
+    a pythonfmu FMU logs numpy's RuntimeWarning (logStatusWarning) instead."""
+    r = _hostile("warnings", _fmu17(impl, key, fmus), params={"theta1_start": 1e308}, outputs=OUT17)
+    assert "Warning" not in r["stderr"], r["stderr"][-2000:]
+    assert r["statuses"][0] == 2                                 # the non-finite result is discarded
+    if impl == "pythonfmu":
+        assert "RuntimeWarning" in _texts(r["logs"], 1), r["logs"]

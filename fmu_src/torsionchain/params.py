@@ -30,8 +30,32 @@ FOUR_MASS_KEYS = ("J0", "J1", "J2", "J3", "c01", "c12", "c23", "b01", "b12", "b2
 #: the ones that may be zero (the dampings); the others must be > 0
 FOUR_MASS_DAMPING_KEYS = ("b01", "b12", "b23")
 
+#: The accepted range of each physical parameter [SI], inclusive (issue 17, item 7): inside it,
+#: each field alone at either edge with the others at the paper's values (PAPER_PHYSICAL with
+#: b01 = 10, b12 = 2e4, b23 = 50) gives FMU steps of 1 ms accurate to 1e-8 against a 60-digit
+#: reference (mpmath; tests/test_reliability.py, measured <= 4.4e-10); outside it results were
+#: measured wrong (J3 = 1e-9: 6e-8, J = 1e-12: 1e-4, c12 = 1e15..1e21: 3e-9..3e-3, b01 = 1e9:
+#: 2e-3, i12 x 1e-4: 4e-4, rb = 1e2 m: 3e-2, all c = 1e-300: 100 %, up to 1e33 beyond) and are
+#: refused.  Longer steps of a chain at an edge are less accurate (h = 0.1 s: <= 3e-6, h = 10 s:
+#: J1 = 1e12 gives 8e-3): the ranges are stated for the 1 ms reference step.  Dampings have no
+#: lower bound but >= 0.
+RANGES = {
+    "inertia": (1e-6, 1e12),          # kg m^2, every body
+    "shaft_stiffness": (1e-3, 1e12),  # N m/rad (c01, c23)
+    "mesh_stiffness": (1e-3, 1e13),   # N/m (c12)
+    "shaft_damping": (0.0, 1e5),      # N m s/rad (b01, b23)
+    "mesh_damping": (0.0, 1e9),       # N s/m (b12)
+    "base_radius": (1e-6, 10.0),      # m (rb1, rb2)
+    "gear_ratio": (1e-2, 1e4),        # rb_out / rb_in of a mesh (i12)
+}
+#: the :data:`RANGES` entry of each four-mass parameter
+FOUR_MASS_RANGE = {"J0": "inertia", "J1": "inertia", "J2": "inertia", "J3": "inertia",
+                   "c01": "shaft_stiffness", "c12": "mesh_stiffness", "c23": "shaft_stiffness",
+                   "b01": "shaft_damping", "b12": "mesh_damping", "b23": "shaft_damping",
+                   "rb1": "base_radius", "rb2": "base_radius"}
+
 __all__ = [
-    "FOUR_MASS_KEYS", "FOUR_MASS_DAMPING_KEYS",
+    "FOUR_MASS_KEYS", "FOUR_MASS_DAMPING_KEYS", "RANGES", "FOUR_MASS_RANGE", "check_range",
     "ParameterError",
     "Link",
     "GearTrain",
@@ -85,6 +109,15 @@ def check_nonnegative(field: str, value) -> float:
     return v
 
 
+def check_range(field: str, value: float, kind: str) -> float:
+    """``value`` (already finite) inside ``RANGES[kind]``; else :class:`ParameterError` naming ``field``."""
+    lo, hi = RANGES[kind]
+    if not lo <= value <= hi:
+        raise ParameterError(field, value, f"outside the accurate range [{lo:g}, {hi:g}] for "
+                                           f"{kind.replace('_', ' ')} (params.RANGES)")
+    return value
+
+
 @dataclass(frozen=True)
 class Link:
     """An elastic link between body ``s-1`` and body ``s``.
@@ -110,11 +143,15 @@ class Link:
     def validated(self, prefix: str) -> "Link":
         if self.kind not in ("shaft", "mesh"):
             raise ParameterError(f"{prefix}.kind", self.kind, "must be 'shaft' or 'mesh'")
-        c = check_positive(f"{prefix}.stiffness", self.stiffness)
-        b = check_nonnegative(f"{prefix}.damping", self.damping)
+        c = check_range(f"{prefix}.stiffness", check_positive(f"{prefix}.stiffness", self.stiffness),
+                        f"{self.kind}_stiffness")
+        b = check_range(f"{prefix}.damping", check_nonnegative(f"{prefix}.damping", self.damping),
+                        f"{self.kind}_damping")
         if self.kind == "mesh":
-            rin = check_positive(f"{prefix}.rb_in", self.rb_in)
-            rout = check_positive(f"{prefix}.rb_out", self.rb_out)
+            rin = check_range(f"{prefix}.rb_in", check_positive(f"{prefix}.rb_in", self.rb_in), "base_radius")
+            rout = check_range(f"{prefix}.rb_out", check_positive(f"{prefix}.rb_out", self.rb_out),
+                               "base_radius")
+            check_range(f"{prefix}.rb_out/rb_in", rout / rin, "gear_ratio")
         else:
             if self.rb_in is not None or self.rb_out is not None:
                 raise ParameterError(f"{prefix}.rb_in", self.rb_in, "a shaft has no base radii")
@@ -149,7 +186,7 @@ class GearTrain:
             raise ParameterError(
                 "links", len(links), f"need exactly len(J) - 1 = {len(J) - 1} links for {len(J)} bodies"
             )
-        J = tuple(check_positive(f"J{s}", v) for s, v in enumerate(J))
+        J = tuple(check_range(f"J{s}", check_positive(f"J{s}", v), "inertia") for s, v in enumerate(J))
         links = tuple(
             (lk if isinstance(lk, Link) else _bad_link(s, lk)).validated(f"links[{s}]")
             for s, lk in enumerate(links)
@@ -182,7 +219,9 @@ class GearTrain:
         vals = dict(J0=J0, J1=J1, J2=J2, J3=J3, c01=c01, c12=c12, c23=c23, b01=b01, b12=b12,
                     b23=b23, rb1=rb1, rb2=rb2)
         for k in FOUR_MASS_KEYS:
-            (check_nonnegative if k in FOUR_MASS_DAMPING_KEYS else check_positive)(k, vals[k])
+            v = (check_nonnegative if k in FOUR_MASS_DAMPING_KEYS else check_positive)(k, vals[k])
+            check_range(k, v, FOUR_MASS_RANGE[k])
+        check_range("rb2/rb1", vals["rb2"] / vals["rb1"], "gear_ratio")
         return cls(
             (J0, J1, J2, J3),
             (

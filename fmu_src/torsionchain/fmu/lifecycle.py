@@ -30,6 +30,9 @@ _root = importlib.import_module(__name__.split(".")[0])
 RUNTIME_ID = str(getattr(_root, "RUNTIME_HASH", "dev"))
 
 _PHASES = ("instantiated", "initialization", "step", "error", "terminated")
+#: a doStep's currentCommunicationPoint must be the FMU's time to this relative tolerance
+#: (masters accumulate or multiply their clock: they differ in the last bits, never more)
+TIME_RTOL = 1e-9
 
 
 class StateError(ValueError):
@@ -112,6 +115,11 @@ class ModelBase(ABC):
     def summary(self) -> str:
         """One line on what was built (logged at initialization)."""
 
+    def _refuse_step(self, t: float, h: float):
+        """Why the step ``(t, h)`` cannot be taken accurately (``None``: it can); a refusal is an
+        fmi2Discard with this message, the state unchanged."""
+        return None
+
     @staticmethod
     def _source(built):
         """What the outputs are computed from, given what :meth:`_assemble` built."""
@@ -165,7 +173,7 @@ class ModelBase(ABC):
         """Set a variable; return ``[(level, message), ...]`` (level "warning" or "error")."""
         meta = self._meta.get(name)
         if meta is None:
-            return [("error", f"unknown variable {name!r}")]
+            return [("error", f"unknown variable {name!r}; {self.SET_CALL} refused")]
         value = float(value)
         if meta.causality == "input":
             self.values[name] = value
@@ -177,12 +185,12 @@ class ModelBase(ABC):
         if meta.causality == "parameter":
             if self.phase not in ("instantiated", "initialization"):
                 return [("error", f"parameter {name} is fixed after initialization; "
-                                  f"{self.SET_CALL}({name} = {value!r}) ignored")]
+                                  f"{self.SET_CALL}({name} = {value!r}) refused")]
             self.values[name] = value
             self._provisional = None
             self._out = None
             return []
-        return [("error", f"{name} is an output and cannot be set; {self.SET_CALL} ignored")]
+        return [("error", f"{name} is an output and cannot be set; {self.SET_CALL} refused")]
 
     # ------------------------------------------------------------------ lifecycle
     def setup(self, start_time: float):
@@ -191,14 +199,15 @@ class ModelBase(ABC):
 
     def enter_initialization(self) -> list:
         if self.phase != "instantiated":
-            return [("error", f"fmi2EnterInitializationMode called in phase {self.phase!r}; ignored")]
+            return [("error", f"fmi2EnterInitializationMode called in phase {self.phase!r}; refused")]
         self.phase = "initialization"
         return []
 
     def exit_initialization(self) -> list:
         """Validate and build; raises :class:`ParameterError` (phase becomes "error")."""
-        if self.phase in ("step", "terminated"):
-            return [("error", f"fmi2ExitInitializationMode called in phase {self.phase!r}; ignored")]
+        if self.phase != "initialization":
+            return [("error", f"fmi2ExitInitializationMode called in phase {self.phase!r} (only after "
+                              "fmi2EnterInitializationMode); refused")]
         try:
             check_finite("startTime", self.start_time)
             built, x0 = self._assemble(self.values)
@@ -236,9 +245,12 @@ class ModelBase(ABC):
             return False, [("error", f"non-finite input ({', '.join(bad)}) at t={t!r}; "
                                      "step discarded, state unchanged")]
         msgs = []
-        if abs(t - self.time) > 1e-9 * max(1.0, abs(t), abs(self.time)):
-            msgs.append(("warning", f"currentCommunicationPoint {t!r} differs from the end of the last "
-                                    f"step {self.time!r}; continuing from the current state"))
+        if abs(t - self.time) > TIME_RTOL * max(1.0, abs(t), abs(self.time)):
+            return False, [("error", f"currentCommunicationPoint {t!r} is not the FMU's time {self.time!r} "
+                                     f"(a repeated or skipped step); step discarded, state unchanged")]
+        why = self._refuse_step(t, h)
+        if why is not None:
+            return False, [("error", why)]
         x = self._advance(t, h)
         if not np.isfinite(x).all():
             msgs.append(("error", f"the step t={t!r}, h={h!r} gave a non-finite state; "

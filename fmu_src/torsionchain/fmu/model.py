@@ -20,6 +20,18 @@ Each model keeps *all* of its state in plain attributes (parameters, held inputs
 lifecycle phase, time, state vector and the step sizes of the discretization
 cache); :meth:`snapshot` / :meth:`restore` and :meth:`to_bytes` /
 :meth:`from_bytes` round-trip it bit for bit (floats as ``float.hex``).
+
+Long steps
+----------
+A step with ``h |lambda|_max > LONG_STEP_WH`` is taken in the split form of
+:meth:`_Model._long_step` (static deflection plus the decaying transient, the rigid-body motion
+in closed form): exact at any ``h`` for a damped chain, where the augmented exponential lost
+~1e-12 h relative.  A step whose undecayed modes have a phase undetermined in float64 beyond
+:data:`PHASE_TOL` is refused (fmi2Discard, with a message): issue 17, item 6.
+
+This module is long because the two models, their variable tables and the private ``_Model``
+base with the exact long-step form are one class hierarchy; split apart, each part would be
+read only with the others.
 """
 from __future__ import annotations
 
@@ -29,6 +41,7 @@ from abc import abstractmethod
 import numpy as np
 
 from ..chain import Chain
+from ..linalg import expm
 from ..params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_finite
 from ..presets import PAPER_PHYSICAL
 from ..stepper import ExactStepper
@@ -40,6 +53,12 @@ __all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel",
 
 #: relative tolerance for reusing a cached discretization (masters' step sizes differ in the last bits)
 STEP_RTOL = 1e-10
+#: a step with ``h |lambda|_max`` above this (a thousand radians of the fastest mode) is taken in
+#: the split form :meth:`_Model._long_step`, exact at any ``h`` (issue 17, item 6)
+LONG_STEP_WH = 1e3
+#: largest accepted float64 phase uncertainty ``|lambda| h eps exp(Re(lambda) h)`` of a mode: the
+#: master's ``h`` is itself known to one ulp, so a longer step of an undecayed mode is undetermined
+PHASE_TOL = 1e-4
 
 
 # --------------------------------------------------------------------------- variables
@@ -166,6 +185,19 @@ class _FreeDeformationSystem:
         return self.A, self.Bu
 
 
+def _scaled_expm(A, h):
+    """``exp(A h)`` of a second-order system ``[x, x']``, computed with the velocities scaled by the
+    fastest stiffness rate ``w`` (``z = (x, x'/w)``: the blocks of ``A`` balanced, as in
+    :func:`torsionchain.stepper.discretize`)."""
+    n = A.shape[0] // 2
+    stiff = np.abs(np.diag(A[n:, :n]))
+    w = float(np.sqrt(stiff.max())) if stiff.size and stiff.max() > 0 else 1.0
+    w = w if np.isfinite(w) and w > 0 else 1.0
+    sc = np.concatenate([np.ones(n), np.full(n, 1.0 / w)])
+    E = expm((sc[:, None] * A / sc[None, :]) * h)
+    return E / sc[:, None] * sc[None, :]
+
+
 def _cache_keys(stepper) -> list:
     """The step sizes an ExactStepper has cached, in insertion order (which decides future reuse)."""
     public = getattr(stepper, "cache_keys", None)
@@ -194,11 +226,15 @@ class _Model(ModelBase):
     #: the inputs the outputs depend on directly (besides the state), in the order ``_outputs`` takes them
     OUTPUT_INPUTS: tuple = ()
 
+    #: indices of the rigid-body state (torque model: ``phi0, w0``); the rest is the deformation
+    RIGID: tuple = ()
+
     def __init__(self):
         super().__init__()
         self._chain = None
         self._stepper = None
         self._output_map = None
+        self._long = None             # (A_dd, eigenvalues, ...) of the split long step, per system
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -250,7 +286,78 @@ class _Model(ModelBase):
     # ------------------------------------------------------------------ stepping / outputs
     def _advance(self, t, h):
         u = self._input_vector()
+        if h * self._long["rho"] > LONG_STEP_WH:       # (_refuse_step has built _long)
+            return self._long_step(u, h)
         return self._stepper.step(self.x, u, u, h)
+
+    def _long_data(self) -> dict:
+        """The deformation subsystem ``z' = A_dd z + B_d u`` (autonomous: the rigid-body state
+        enters nothing) and its eigenvalues, once per system."""
+        st = self._stepper
+        if self._long is None or self._long["stepper"] is not st:
+            A, Bu = st.A, st.Bu
+            R = list(self.RIGID)
+            D = [k for k in range(A.shape[0]) if k not in R]
+            Add = A[np.ix_(D, D)]
+            with np.errstate(all="ignore"):
+                lam = np.linalg.eigvals(Add)
+            self._long = {"stepper": st, "D": D, "R": R, "A": Add, "B": Bu[D], "lam": lam,
+                          "rho": float(np.max(np.abs(lam))) if lam.size else 0.0,
+                          "a": A[R[1], D] if R else None, "b": Bu[R[1]] if R else None, "verdicts": {}}
+        return self._long
+
+    def _refuse_step(self, t, h):
+        """Why a step of ``h`` cannot be exact in float64 (``None``: it can).  A mode that has not
+        decayed after ``h`` has a phase ``|lambda| h`` known to ``|lambda| h eps`` only (``h``
+        itself is a double): beyond :data:`PHASE_TOL` the result is undetermined."""
+        L = self._long_data()
+        seen = L["verdicts"]
+        if h in seen:                         # masters repeat their step sizes: decide once each
+            return seen[h]
+        if len(seen) > 64:
+            seen.clear()
+        seen[h] = why = self._phase_verdict(L["lam"], h)
+        return why
+
+    @staticmethod
+    def _phase_verdict(lam, h):
+        if not lam.size:
+            return None
+        with np.errstate(all="ignore"):
+            unc = np.abs(lam) * h * np.finfo(float).eps * np.exp(np.minimum(lam.real * h, 0.0))
+        k = int(np.argmax(unc))
+        if unc[k] <= PHASE_TOL:
+            return None
+        return (f"communication step h = {h!r} s is too long for this chain: its mode lambda = "
+                f"{lam[k].real:.6g}{lam[k].imag:+.6g}j 1/s has not decayed and its phase |lambda| h is "
+                f"undetermined to {unc[k]:.3g} in float64 (accepted: {PHASE_TOL:g}; steps up to "
+                f"{PHASE_TOL / (abs(lam[k]) * np.finfo(float).eps):.3g} s are); step discarded, state unchanged")
+
+    def _long_step(self, u, h):
+        """A step exact at any ``h`` (issue 17, item 6): the deformation relaxes towards its static
+        value ``z_s = -A_dd^-1 B_d u``, ``z(h) = z_s + Phi (z - z_s)`` with ``Phi = exp(A_dd h)``;
+        the rigid-body state (torque model) integrates ``w0' = g + a (z - z_s)`` in closed form with
+        ``I1 = A_dd^-1 (Phi - I)``, ``I2 = A_dd^-1 (I1 - h I)``.  No term grows with ``h`` but the
+        rigid motion itself (the augmented exponential's integral loses ~1e-12 h relative)."""
+        L = self._long_data()
+        A, D, R = L["A"], L["D"], L["R"]
+        x = np.array(self.x, dtype=float)
+        z = x[D]
+        with np.errstate(all="ignore"):
+            zs = -np.linalg.solve(A, L["B"] @ u)
+            e = z - zs
+            # every mode decayed below the smallest double: Phi is exactly 0 (and A h may overflow)
+            Phi = np.zeros_like(A) if np.max(L["lam"].real) * h < -800.0 else _scaled_expm(A, h)
+            out = np.empty_like(x)
+            out[D] = zs + Phi @ e
+            if R:
+                I1e = np.linalg.solve(A, Phi @ e - e)
+                I2e = np.linalg.solve(A, I1e - h * e)
+                g = float(L["a"] @ zs + L["b"] @ u)
+                phi0, w0 = x[R[0]], x[R[1]]
+                out[R[1]] = w0 + g * h + float(L["a"] @ I1e)
+                out[R[0]] = phi0 + w0 * h + 0.5 * g * h * h + float(L["a"] @ I2e)
+        return out
 
     def _output_values(self, chain, x) -> dict:
         u = [self.values[n] for n in self.OUTPUT_INPUTS]
@@ -332,6 +439,7 @@ class TorqueModel(_Model):
 
     kind = "GearTrainTorque"
     N_STATE = 8
+    RIGID = (0, 4)                      # phi0, w0
     STARTS = (
         Var("q0_start", "parameter", "rad", "Angle", "Initial rotor angle q0 = phi0", 0.0),
         Var("w0_start", "parameter", "rad/s", "AngularVelocity", "Initial rotor speed w0", 0.0),

@@ -24,14 +24,21 @@ wrapper, ``PySlaveInstance.cpp`` / ``fmi2.cpp``):
   Unguarded, that is a use-after-free (measured: segfaults in 5 of 20 runs).
 
 Hence every entry point here catches everything.  Recoverable problems (a step
-size <= 0, a non-finite input, a non-finite result) are logged with status
+size <= 0, a non-finite input, a non-finite result, a currentCommunicationPoint that is
+not the FMU's time, a step too long to be exact) are logged with status
 ``fmi2Error`` and ``do_step`` returns False: ``fmi2Discard``, state unchanged, so a
 master may fix the input and retry.  Where only an exception can report a
 failure (invalid parameters at ``fmi2ExitInitializationMode``, a corrupted
 serialized state, an invalid value reference), the message is logged first and
 the objects the wrapper will over-release are pinned (:data:`_PINNED`, a
 deliberate small leak) before raising; the host then sees ``fmi2Fatal`` with
-the message and does not crash.
+the message and does not crash.  A calling-sequence violation (fmi2EnterInitializationMode
+twice, fmi2ExitInitializationMode without it, fmi2SetReal of a fixed parameter after
+initialization or of an output) is logged as an error and refused with fmi2Fatal: the status
+agrees with the log (fmi2Error, the status FMI asks for, is out of pythonfmu's reach).
+Class-level failures (state (de)serialization) belong to the calling instance: each instance
+has its own class (:func:`_fresh_entry_class`).  Python warnings raised inside an entry point
+(numpy's RuntimeWarnings) go to the FMU log, not to the host's stderr.
 
 Log messages carry the categories declared in the model description
 (``logStatusError``, ``logStatusWarning``, ``logInfo``, ...); the C++ wrapper
@@ -41,6 +48,8 @@ printf format.
 """
 from __future__ import annotations
 
+import sys
+import warnings
 import weakref
 from typing import ClassVar
 
@@ -69,6 +78,50 @@ class FMUError(RuntimeError):
 
 def _escape(msg: str) -> str:
     return str(msg).replace("%", "%%")
+
+
+#: the instance whose FMI entry point runs now (warnings raised meanwhile go to its log)
+_CURRENT: list = [None]
+
+
+def _routes_warnings(method):
+    """Mark an FMI entry point: Python warnings raised while it runs (numpy's RuntimeWarnings
+    included) go to the FMU's logger (logStatusWarning), not to the host's stderr (issue 17,
+    item 12).  The routing itself is :func:`_install_warning_route`, installed once; per call this
+    costs one assignment (``warnings.catch_warnings`` per call measured 9 us, as much as a step)."""
+    def routed(self, *args):
+        _CURRENT[0] = self
+        try:
+            return method(self, *args)
+        finally:
+            _CURRENT[0] = None
+    routed.__name__, routed.__qualname__, routed.__doc__ = method.__name__, method.__qualname__, method.__doc__
+    return routed
+
+
+def _install_warning_route():
+    """Wrap ``warnings.showwarning`` once: a warning shown while an entry point runs is logged by
+    that instance, any other goes to the previous handler.  Inside an FMU (bundled runtime) the
+    runtime's own warnings are shown every time ("always"), so each lands in the log."""
+    if getattr(warnings.showwarning, "_torsionchain_route", False):
+        return
+    previous = warnings.showwarning
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        inst = _CURRENT[0]
+        if inst is None:
+            return previous(message, category, filename, lineno, file, line)
+        where = str(filename).replace("\\", "/").rsplit("/", 1)[-1]
+        inst._log("warning", f"{category.__name__}: {message} ({where}:{lineno})")
+
+    showwarning._torsionchain_route = True
+    warnings.showwarning = showwarning
+    root = __name__.split(".")[0]
+    if root != "torsionchain":
+        warnings.filterwarnings("always", module=root)
+
+
+_install_warning_route()
 
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
@@ -104,6 +157,10 @@ class TorsionchainSlave(Fmi2Slave):
         self._names = {vr: var.name for vr, var in self.vars.items()}
         self._types = {v.name: v.type for v in self.model.variables()}
         _LIVE.add(self)
+        # the class pythonfmu instantiated is this instance's own: its class-level calls (state
+        # (de)serialization) are attributed to it, and the next fmi2Instantiate gets a fresh one
+        type(self)._owner = weakref.ref(self)
+        _fresh_entry_class(type(self))
 
     def _register(self, v):
         name = v.name
@@ -133,38 +190,47 @@ class TorsionchainSlave(Fmi2Slave):
         raise FMUError(msg)
 
     def _set(self, name, value):
-        for level, msg in self.model.set(name, value):
+        self._report(self.model.set(name, value))
+
+    def _report(self, msgs):
+        """Log ``msgs``; an "error" among them is a refused call: fmi2Fatal (pythonfmu can return
+        neither fmi2Error nor fmi2Warning here), so the status agrees with the log."""
+        for level, msg in msgs:
+            if level == "error":
+                self._fatal(msg)
             self._log(level, msg)
 
     # ------------------------------------------------------------------ FMI entry points
+    @_routes_warnings
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         try:
             self.model.setup(start_time)
         except Exception as e:  # noqa: BLE001
             self._fatal(f"fmi2SetupExperiment failed: {e!r}")
 
+    @_routes_warnings
     def enter_initialization_mode(self):
         try:
             msgs = self.model.enter_initialization()
         except Exception as e:  # noqa: BLE001
             self._fatal(f"fmi2EnterInitializationMode failed: {e!r}")
-        for level, msg in msgs:
-            self._log(level, msg)
+        self._report(msgs)
 
+    @_routes_warnings
     def exit_initialization_mode(self):
         try:
             msgs = self.model.exit_initialization()
-            if msgs:
-                for level, msg in msgs:
-                    self._log(level, msg)
-                return
         except ParameterError as e:
             self._fatal(f"invalid parameter: {e}; fmi2ExitInitializationMode failed")
         except Exception as e:  # noqa: BLE001
             self._fatal(f"fmi2ExitInitializationMode failed: {e!r}")
+        if msgs:
+            self._report(msgs)
+            return
         self._log("info", self.model.summary())
         self._log("info", f"runtime {RUNTIME_ID} loaded from {_runtime_location()}")
 
+    @_routes_warnings
     def do_step(self, current_time, step_size):
         try:
             ok, msgs = self.model.step(current_time, step_size)
@@ -174,6 +240,7 @@ class TorsionchainSlave(Fmi2Slave):
             self._log(level, msg)
         return bool(ok)
 
+    @_routes_warnings
     def terminate(self):
         try:
             self.model.terminate()
@@ -211,18 +278,24 @@ class TorsionchainSlave(Fmi2Slave):
         try:
             for n, v in zip(names, values):
                 self._set(n, cast(v))
+        except FMUError:
+            raise
         except Exception as e:  # noqa: BLE001
             self._fatal(f"{what} failed: {e!r}")
 
+    @_routes_warnings
     def get_real(self, vrs):
         return self._get(vrs, "fmi2GetReal", "Real", float)
 
+    @_routes_warnings
     def set_real(self, vrs, values):
         self._put(vrs, values, "fmi2SetReal", "Real", lambda v: v)
 
+    @_routes_warnings
     def get_integer(self, vrs):
         return self._get(vrs, "fmi2GetInteger", "Integer", int)
 
+    @_routes_warnings
     def set_integer(self, vrs, values):
         self._put(vrs, values, "fmi2SetInteger", "Integer", int)
 
@@ -244,12 +317,14 @@ class TorsionchainSlave(Fmi2Slave):
         self._no_such(vrs, "fmi2SetString")
 
     # ------------------------------------------------------------------ FMU state
+    @_routes_warnings
     def _get_fmu_state(self):
         try:
             return self.model.snapshot()
         except Exception as e:  # noqa: BLE001
             self._fatal(f"fmi2GetFMUstate failed: {e!r}")
 
+    @_routes_warnings
     def _set_fmu_state(self, state):
         try:
             self.model.restore(state)
@@ -260,13 +335,19 @@ class TorsionchainSlave(Fmi2Slave):
 
     @classmethod
     def _class_fatal(cls, msg: str):
-        # pythonfmu calls these on the class and releases the calling instance after an
-        # exception without saying which one: pin every live instance of this FMU and queue the
-        # message on each (it is logged by the caller now, by the others on their next call).
-        for inst in list(_LIVE):
-            if isinstance(inst, cls):
-                inst._log("error", msg)
-                inst._pin()
+        # pythonfmu calls these on the class it instantiated (pClass_) and releases the calling
+        # instance after an exception.  Every instance has its own class (_fresh_entry_class), so
+        # the caller is cls._owner: the message and the pins are its own, never a bystander's
+        # (issue 17, item 1: a bystander's queued message crashed its fmi2FreeInstance).
+        owner = cls.__dict__.get("_owner")
+        inst = owner() if owner is not None else None
+        if inst is not None:
+            inst._log("error", msg)
+            inst._pin()
+        else:                                   # not attributable: pin (never log on) candidates
+            for other in list(_LIVE):
+                if type(other) is cls:
+                    other._pin()
         _PINNED.append(cls)
         raise FMUError(msg)
 
@@ -288,6 +369,24 @@ class TorsionchainSlave(Fmi2Slave):
     def to_xml(self, model_options=None):
         """The complete modelDescription.xml (the builder calls this; see :mod:`.description`)."""
         return model_description(self.modelName)
+
+
+def _fresh_entry_class(cls):
+    """Give the entry module a fresh class of the same name for the next fmi2Instantiate.
+
+    pythonfmu looks the slave class up by name in the entry module at every fmi2Instantiate and
+    calls the class-level methods (``_fmu_state_to_bytes`` / ``_fmu_state_from_bytes``) on it,
+    never on the instance.  A fresh subclass of the entry class per instance makes ``cls``
+    identify the calling instance (its ``_owner``); fmi2Reset instantiates the same class again,
+    and the new instance becomes its owner.
+    """
+    mod = sys.modules.get(cls.__module__)
+    if "NAME" in cls.__dict__ or mod is None or getattr(mod, cls.__name__, None) is not cls:
+        return                              # a base, or not the class pythonfmu took (a reset)
+    root = cls.__dict__.get("_entry_root", cls)
+    fresh = type(cls.__name__, (root,), {"__module__": cls.__module__, "__qualname__": cls.__qualname__,
+                                         "__doc__": root.__doc__, "_entry_root": root})
+    setattr(mod, cls.__name__, fresh)
 
 
 def _pin_entry_module(cls):

@@ -24,7 +24,7 @@
 #include "tc_expm.h"
 
 #ifndef TC_MAX_SQUARINGS
-#define TC_MAX_SQUARINGS 40
+#define TC_MAX_SQUARINGS 30   /* at 40, one 1e6 s step of the damped torque model was 4e-9 rad/s off (#17.6) */
 #endif
 #define NIN 2                       /* inputs of the state equation: drive (M0 or eps0), last-body torque */
 
