@@ -14,6 +14,7 @@ The folder ``validation/`` of the checkout is installed as the package ``torsion
 """
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from ..params import ParameterError
@@ -72,6 +73,13 @@ def run_campaign(quick: bool = False, out_dir=None, progress: bool = True, fmu_d
     except OSError as exc:
         raise ParameterError("out_dir", str(out), f"cannot create the report folder: {exc.strerror}") from None
     res = campaign.run(quick=quick, fmu_dir=fmu_dir, progress=progress)
+    if not quick:
+        # backlash and friction (#14): Exudyn with the same links, ~90 s; left out of --quick
+        from .nonlinear_checks import nonlinear_checks  # noqa: PLC0415
+
+        if progress:
+            print("backlash and friction checks (Exudyn) ...", file=sys.stderr, flush=True)
+        res.checks.extend(nonlinear_checks(quick=False))
     from .report import write_report  # noqa: PLC0415
 
     return res, write_report(res, out)

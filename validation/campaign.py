@@ -181,7 +181,7 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     from .exudyn_model import ExudynGearTrain  # noqa: PLC0415 - Exudyn: the optional validation extra
 
     res = CampaignResult(quick=quick)
-    prog = _Progress(8 if quick else 10) if progress else (lambda s: None)
+    prog = _Progress(8 if quick else 9) if progress else (lambda s: None)
     try:
         fmus = _fmus(fmu_dir)
         res.checks.append(Check("FMUs build", "fmu", 0.0, 0.0, 0.0, True, "torsionchain.fmu.build.build_all"))
@@ -197,11 +197,6 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
         part(ctx)
         prog(label)
     if not quick:
-        # backlash and friction (#14): Exudyn with the same links, ~90 s; left out of --quick
-        from .nonlinear_checks import nonlinear_checks  # noqa: PLC0415
-
-        res.checks.extend(nonlinear_checks(quick=False))
-        prog("backlash and friction")
         prog("done")
     return res
 

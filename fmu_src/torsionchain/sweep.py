@@ -26,11 +26,23 @@ interpreter per process).  The FMU file is checked (:func:`check_fmu`: its model
 names ``GearTrainFixedEnd`` and has the variables a point sets and reads) and the table's path
 (:func:`check_table_path`) before the cluster starts, so bad input fails in a second with one
 line, not after the work.
+
+Cluster runs (:func:`run_sweep`): the work is split by the cluster's actual threads, closed-form
+chunks sized from the cost per point measured on the client, each task building its own points
+(a 1e8-point grid never exists in one piece), results streamed in the grid's order to CSV
+(``repr`` floats) or Parquet; a client path is resolved before the run and the FMU's bytes go to
+workers that cannot read it; with no worker the run stops after ``timeout`` with one line.
+:func:`cluster_client` is the one way this package opens a cluster (the Monte Carlo studies of
+:mod:`torsionchain.tolerance` use it too).
+
+This module is long because the grid, its two evaluators, the cluster driver and the table
+writer share one chunk layout (row ranges of the grid); each part is a short function.
 """
 from __future__ import annotations
 
-import itertools
+import contextlib
 import math
+import os
 import sys
 import time
 import warnings
@@ -44,9 +56,11 @@ from .modal import modal_analysis
 from .params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_positive
 
 __all__ = ["SweepGrid", "parse_range", "closed_form_points", "run_sweep", "check_fmu", "check_table_path",
-           "write_table", "plot_sweep", "FIXED_END_MODEL", "TABLE_SUFFIXES"]
+           "write_table", "plot_sweep", "cluster_client", "plan_chunk", "FIXED_END_MODEL", "TABLE_SUFFIXES",
+           "ONE_BLAS_THREAD"]
 
 COLUMNS = ("c_scale", "J_scale", "tp_s", "psi")
+_GRID_FIELDS = ("c_scale", "J_scale", "tp", "psi")
 #: the four-mass parameters (``params.FOUR_MASS_KEYS``) a design point scales: J1..J3 and c01..c23
 _DRIVEN_INERTIA_KEYS = tuple(k for k in FOUR_MASS_KEYS if k.startswith("J") and k != "J0")
 _STIFFNESS_KEYS = tuple(k for k in FOUR_MASS_KEYS if k.startswith("c"))
@@ -85,9 +99,25 @@ class SweepGrid:
             if not (np.isfinite(v) and v >= 0):
                 raise ParameterError("psi", float(v), "must be finite and >= 0")
 
+    @property
+    def shape(self) -> tuple:
+        """Values per variable, in the order of :data:`COLUMNS`."""
+        return tuple(np.atleast_1d(getattr(self, n)).size for n in _GRID_FIELDS)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    def points_range(self, start: int, stop: int) -> np.ndarray:
+        """Points ``start:stop`` of :meth:`points` (row-major over c, J, tp, psi), built alone, so a
+        task makes its own chunk of a 1e8-point grid."""
+        idx = np.unravel_index(np.arange(start, stop), self.shape)
+        return np.column_stack([np.atleast_1d(np.asarray(getattr(self, n), float))[i]
+                                for n, i in zip(_GRID_FIELDS, idx)]).reshape(-1, 4)
+
     def points(self) -> np.ndarray:
         """All combinations, shape (P, 4) in the order of :data:`COLUMNS`."""
-        return np.array(list(itertools.product(self.c_scale, self.J_scale, self.tp, self.psi)), float)
+        return self.points_range(0, self.size)
 
 
 def closed_form_points(points: np.ndarray, J, c, speed: float = 30.0, body: int = 2, M31: float = 50.0,
@@ -137,10 +167,6 @@ def closed_form_points(points: np.ndarray, J, c, speed: float = 30.0, body: int 
     return np.column_stack([k[:, 0], residual, quasi, harm])
 
 
-def _closed_form_task(points, J, c, speed, body):
-    return closed_form_points(points, J, c, speed=speed, body=body)
-
-
 # ----------------------------------------------------------------------------- FMU evaluator
 _FMU_CACHE: dict = {}
 
@@ -175,9 +201,10 @@ def _point_params(params: dict, cs: float, js: float, psi: float) -> tuple:
     return p, k1
 
 
-def _fmu_task(points, fmu_path, params, speed, body, dt):
-    """Run the fixed-end FMU for each point (in a worker process; the FMU is loaded once)."""
-    fmu, vr, started = _worker_fmu(fmu_path)
+def _fmu_task(points, fmu_path, params, speed, body, dt, data=None):
+    """Run the fixed-end FMU for each point (in a worker process; the FMU is loaded once); rows of
+    the points and their residual.  ``data``: the FMU's bytes, for a worker that cannot read the path."""
+    fmu, vr, started = _worker_fmu(_local_copy(fmu_path, data))
     out = np.empty((points.shape[0], 1))
     vin = [vr["phi0"], vr["w0"], vr["eps0"], vr["Mc"]]
     for i, (cs, js, tp, psi) in enumerate(points):
@@ -200,7 +227,7 @@ def _fmu_task(points, fmu_path, params, speed, body, dt):
         th, dth = fmu.getReal([vr[f"theta{body}"]]), fmu.getReal([vr[f"dtheta{body}"]])
         # after braking, theta_body oscillates in the first mode about 0: amplitude from the state
         out[i, 0] = math.hypot(th[0], dth[0] / k1)
-    return out
+    return np.hstack([points, out])
 
 
 def check_fmu(path, body: int = 2) -> Path:
@@ -265,22 +292,253 @@ def check_table_path(path) -> Path:
     return p
 
 
-def _progress_bar(done: int, total: int, points: int) -> None:
-    bar = "#" * int(30 * done / total)
-    print(f"\r[{bar:<30s}] {done}/{total} tasks ({points} points)", end="", file=sys.stderr, flush=True)
+# ----------------------------------------------------------------------------- cluster
+#: environment of LocalCluster workers: one BLAS thread each (tasks also limit it with threadpoolctl)
+ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+TARGET_TASK_S = 1.0          # work per task (Dask's overhead per task is about a millisecond)
+MIN_TASK_S = 0.05            # ... never below this, even to balance the threads
+TASKS_PER_THREAD = 4         # tasks per cluster thread, for balance, where tasks stay above MIN_TASK_S
+IN_FLIGHT_PER_THREAD = 3     # tasks submitted ahead per thread: the results waiting to be written stay few
+KEEP_MAX = 5_000_000         # a streamed table is also kept in memory (for the plot) up to this many points
+
+
+@contextlib.contextmanager
+def cluster_client(scheduler=None, n_workers: int = 2, timeout: float = 60.0):
+    """A ``dask.distributed`` client: on ``scheduler`` (an address), or on a LocalCluster of
+    ``n_workers`` one-thread processes with one BLAS thread each.  Waits at most ``timeout`` s for a
+    worker, then raises :class:`ParameterError` (field ``scheduler``); closes what it started."""
+    from dask.distributed import Client, LocalCluster  # noqa: PLC0415
+
+    cluster = None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=timeout)
+        except (OSError, TimeoutError) as exc:
+            raise ParameterError("scheduler", scheduler, f"cannot connect within {timeout:g} s: "
+                                                         f"{str(exc).splitlines()[0][:120]}") from None
+    else:
+        if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+            raise ParameterError("workers", n_workers, "must be an integer >= 1")
+        with warnings.catch_warnings():      # its HTTP server moves off a busy port 8787: not news
+            warnings.filterwarnings("ignore", message="Port .* is already in use")
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, env=dict(ONE_BLAS_THREAD))
+        client = Client(cluster)
+    try:
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except TimeoutError:
+            raise ParameterError("scheduler", scheduler, f"no worker joined within {timeout:g} s "
+                                                         f"(start one: dask worker {scheduler})") from None
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def plan_chunk(n_points: int, cost_per_point: float, n_threads: int) -> int:
+    """Points per task from the measured cost per point [s]: about :data:`TARGET_TASK_S` of work,
+    fewer so every thread gets :data:`TASKS_PER_THREAD` tasks, but never under :data:`MIN_TASK_S`."""
+    cost = max(float(cost_per_point), 1e-12)
+    chunk = math.ceil(TARGET_TASK_S / cost)
+    balance = math.ceil(n_points / (TASKS_PER_THREAD * max(1, n_threads)))
+    chunk = min(chunk, max(balance, math.ceil(MIN_TASK_S / cost)))
+    return int(max(1, min(chunk, n_points, 1_000_000)))
+
+
+def _cost_closed_form(grid: SweepGrid, J, c, speed, body) -> float:
+    """Seconds per point of :func:`closed_form_points` here (one BLAS thread, best of two)."""
+    from .threads import single_blas_thread  # noqa: PLC0415
+
+    pts = grid.points_range(0, min(grid.size, 2048))
+    best = math.inf
+    with single_blas_thread():
+        for _ in range(2):
+            t0 = time.perf_counter()
+            closed_form_points(pts, J, c, speed=speed, body=body)
+            best = min(best, time.perf_counter() - t0)
+    return best / pts.shape[0]
+
+
+def _closed_form_range(grid: SweepGrid, start: int, stop: int, J, c, speed, body) -> np.ndarray:
+    """Rows ``start:stop`` of the table: the points and their closed-form values (in a worker)."""
+    from .threads import single_blas_thread  # noqa: PLC0415
+
+    pts = grid.points_range(start, stop)
+    with single_blas_thread():
+        return np.hstack([pts, closed_form_points(pts, J, c, speed=speed, body=body)])
+
+
+def _readable(path: str) -> bool:
+    return os.path.isfile(path) and os.access(path, os.R_OK)
+
+
+def _identity(x):
+    return x
+
+
+def _ship_fmu(client, path: Path):
+    """``None`` if every worker reads ``path``, else a future of the FMU's bytes: a task (the bytes
+    held once in the graph), so unlike scattered data it is recomputed when its worker is lost."""
+    if all(client.run(_readable, str(path)).values()):
+        return None
+    return client.submit(_identity, path.read_bytes(), pure=False)
+
+
+def _local_copy(fmu_path: str, data) -> str:
+    """The FMU on this worker: ``fmu_path`` if readable, else its shipped bytes in a temp file."""
+    if data is None or _readable(fmu_path):
+        return fmu_path
+    import hashlib  # noqa: PLC0415
+    import tempfile  # noqa: PLC0415
+
+    from .files import atomic_path  # noqa: PLC0415
+
+    dest = Path(tempfile.gettempdir()) / f"tc_sweep_{hashlib.sha256(data).hexdigest()[:16]}.fmu"
+    if not dest.is_file():
+        with atomic_path(dest, "fmu") as tmp:
+            Path(tmp).write_bytes(data)
+    return str(dest)
+
+
+# ----------------------------------------------------------------------------- tables
+class _TableWriter:
+    """Rows appended to a CSV (shortest round-trip ``repr`` floats) or Parquet (float64 columns,
+    one row group per write) file, written atomically (:func:`~torsionchain.files.atomic_path`)."""
+
+    def __init__(self, path, cols):
+        self.path, self.cols = check_table_path(path), list(cols)
+        self.parquet = self.path.suffix.lower() == ".parquet"
+
+    def __enter__(self):
+        from .files import atomic_path  # noqa: PLC0415
+
+        self._ctx = atomic_path(self.path, "out")
+        tmp = self._ctx.__enter__()
+        if self.parquet:
+            import pyarrow as pa  # noqa: PLC0415
+            import pyarrow.parquet as pq  # noqa: PLC0415
+
+            self._schema = pa.schema([(c, pa.float64()) for c in self.cols])
+            self._w = pq.ParquetWriter(str(tmp), self._schema)
+        else:
+            self._w = open(tmp, "w", encoding="ascii", newline="\n")  # noqa: SIM115 - closed in __exit__
+            self._w.write(",".join(self.cols) + "\n")
+        return self
+
+    def write(self, rows: np.ndarray) -> None:
+        rows = np.asarray(rows, float)
+        if self.parquet:
+            import pyarrow as pa  # noqa: PLC0415
+
+            self._w.write_table(pa.table({c: rows[:, i] for i, c in enumerate(self.cols)}, schema=self._schema))
+        elif rows.size:
+            self._w.write("\n".join(",".join(map(repr, r)) for r in rows.tolist()) + "\n")
+
+    def __exit__(self, *exc):
+        self._w.close()
+        return self._ctx.__exit__(*exc)
+
+
+def write_table(path, cols, table) -> Path:
+    """CSV (``repr`` floats: they read back exactly) or Parquet for a ``.parquet`` path (pyarrow),
+    written atomically; other suffixes are refused (:func:`check_table_path`)."""
+    with _TableWriter(path, cols) as w:
+        w.write(np.asarray(table, float).reshape(-1, len(cols)))
+    return w.path
 
 
 # ----------------------------------------------------------------------------- driver
+class _Progress:
+    """``sweep: 3/12 tasks, 120000/480000 points, 2.3e+05 points/s`` on stderr."""
+
+    def __init__(self, on: bool, tasks: int, points: int):
+        self.on, self.tasks, self.points, self.t0 = on, tasks, points, time.perf_counter()
+
+    def __call__(self, done: int, points_done: int) -> None:
+        if self.on:
+            rate = points_done / max(time.perf_counter() - self.t0, 1e-9)
+            print(f"\rsweep: {done}/{self.tasks} tasks, {points_done}/{self.points} points, {rate:.3g} points/s",
+                  end="\n" if done == self.tasks else "", file=sys.stderr, flush=True)
+
+
+def _tasks(client, grid, evaluator, base, speed, body, chunk, fmu_path, dt):
+    """The calls and their row indices: contiguous closed-form ranges, or points dealt round-robin
+    to the FMU tasks (a run's cost grows with tp).  The grid (small) travels in every call, not
+    scattered: a task of a lost worker reruns elsewhere, scattered data would be lost with it."""
+    from .presets import PAPER_PHYSICAL  # noqa: PLC0415
+
+    threads = max(1, sum(client.nthreads().values()))
+    P = grid.size
+    if evaluator == "closed-form":
+        chunk = chunk or plan_chunk(P, _cost_closed_form(grid, base.J, base.c, speed, body), threads)
+        spans = [(i, min(i + chunk, P)) for i in range(0, P, chunk)]
+        calls = [(_closed_form_range, grid, a, b, base.J, base.c, speed, body) for a, b in spans]
+        return calls, [np.arange(a, b) for a, b in spans], chunk, threads
+    data = _ship_fmu(client, fmu_path)
+    n_parts = min(P, TASKS_PER_THREAD * threads) if not chunk else max(1, math.ceil(P / chunk))
+    pts = grid.points()
+    idx = [np.arange(k, P, n_parts) for k in range(n_parts)]
+    calls = [(_fmu_task, pts[i], str(fmu_path), PAPER_PHYSICAL, speed, body, dt, data) for i in idx]
+    return calls, idx, math.ceil(P / n_parts), threads
+
+
+def _collect(client, calls, idx, P, ncols, writer, keep: bool, progress: _Progress, window: int):
+    """Run ``calls`` with at most ``window`` in flight (a new one as each ends: the memory stays
+    bounded) and put the rows in the grid's order, streamed to ``writer`` as soon as the rows
+    before them are in."""
+    from dask.distributed import as_completed  # noqa: PLC0415
+
+    table = np.empty((P, ncols)) if keep else None
+    contiguous = all(i.size and i[-1] - i[0] == i.size - 1 for i in idx)
+    pos, queue, ac = {}, iter(range(len(calls))), as_completed()
+
+    def submit_next():
+        j = next(queue, None)
+        if j is not None:
+            fut = client.submit(*calls[j], pure=False)
+            pos[fut.key] = j
+            ac.add(fut)
+
+    for _ in range(window):
+        submit_next()
+    ready, nxt, done, pts_done = {}, 0, 0, 0
+    for fut in ac:
+        j = pos.pop(fut.key)
+        rows = fut.result()
+        fut.release()
+        submit_next()
+        done += 1
+        pts_done += rows.shape[0]
+        if keep or not contiguous:
+            table[idx[j]] = rows
+        if writer is not None and contiguous:
+            ready[j] = rows
+            while nxt in ready:
+                writer.write(ready.pop(nxt))
+                nxt += 1
+        progress(done, pts_done)
+    if writer is not None and not contiguous:
+        writer.write(table)
+    return table
+
+
 def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n_workers: int = 2,
-              chunk: int = 100_000, speed: float = 30.0, body: int = 2, fmu_path=None, dt: float = 1e-3,
-              progress: bool = True):
+              chunk: int | None = None, speed: float = 30.0, body: int = 2, fmu_path=None, dt: float = 1e-3,
+              progress: bool = True, out=None, timeout: float = 60.0):
     """Evaluate every grid point on Dask; returns ``(columns, table, info)``.
 
     ``scheduler``: address of an existing ``dask.distributed`` scheduler, else a LocalCluster with
-    ``n_workers`` processes (one thread each) on this machine.  ``progress``: a start line and a
-    bar on stderr.  The evaluator and the FMU are checked before the cluster starts.
+    ``n_workers`` processes (one thread each).  The work is split by the cluster's threads
+    (``client.nthreads()``): closed-form chunks from the cost per point measured here
+    (:func:`plan_chunk`; ``chunk`` overrides), FMU points dealt to ``4 x threads`` tasks.  The
+    FMU path is resolved here; workers that cannot read it get its bytes.  ``out``: the table is
+    streamed to this file (CSV or Parquet) in the grid's order; the returned table is then None
+    above :data:`KEEP_MAX` points.  ``timeout``: seconds to wait for a worker.  ``progress``:
+    tasks done/total and points/s on stderr.
     """
-    from .presets import PAPER_PHYSICAL, preset_chain
+    from .presets import preset_chain  # noqa: PLC0415
 
     if evaluator not in ("closed-form", "fmu"):
         raise ParameterError("evaluator", evaluator, "must be 'closed-form' or 'fmu'")
@@ -288,82 +546,37 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
         if fmu_path is None:
             raise ParameterError("fmu", None, "an FMU sweep needs the path of GearTrainFixedEnd.fmu "
                                               "(build it with torsionchain build)")
-        fmu_path = check_fmu(fmu_path, body)
-    if not scheduler and (isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1):
-        raise ParameterError("workers", n_workers, "must be an integer >= 1")
-    from dask.distributed import Client, LocalCluster, as_completed
-
+        fmu_path = check_fmu(fmu_path, body).resolve()     # the client's path: workers run elsewhere
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
+        raise ParameterError("chunk", chunk, "must be an integer >= 1")
+    writer = _TableWriter(out, []) if out is not None else None
     base = preset_chain("paper")
-    pts = grid.points()
-    if progress:
-        print(f"sweep: {pts.shape[0]} points, {evaluator} evaluator, "
-              + (f"scheduler {scheduler}" if scheduler else f"starting {n_workers} local worker(s)") + " ...",
-              file=sys.stderr, flush=True)
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        with warnings.catch_warnings():      # its HTTP server moves off a busy port 8787: not news
-            warnings.filterwarnings("ignore", message="Port .* is already in use")
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
-        client = Client(cluster)
-    t0 = time.perf_counter()
-    order = np.arange(pts.shape[0])
-    try:
-        if evaluator == "closed-form":
-            parts = [pts[i:i + chunk] for i in range(0, pts.shape[0], chunk)]
-            futs = [client.submit(_closed_form_task, p, base.J, base.c, speed, body, pure=False) for p in parts]
-        else:
-            # two tasks per worker (each loads the FMU once per process; Dask's per-task overhead
-            # matters on 2 cores), the points dealt round-robin: a run's cost grows with tp, so
-            # contiguous blocks would leave one worker with the long runs at the end
-            n_parts = min(pts.shape[0], 2 * (n_workers or 1))
-            order = np.concatenate([np.arange(k, pts.shape[0], n_parts) for k in range(n_parts)])
-            parts = [pts[k::n_parts] for k in range(n_parts)]
-            futs = [client.submit(_fmu_task, p, str(fmu_path), PAPER_PHYSICAL, speed, body, dt, pure=False)
-                    for p in parts]
-        index = {f.key: i for i, f in enumerate(futs)}
-        results = [None] * len(futs)
-        done = 0
-        for fut in as_completed(futs):
-            results[index[fut.key]] = fut.result()
-            done += 1
-            if progress:
-                _progress_bar(done, len(futs), pts.shape[0])
-        wall = time.perf_counter() - t0         # the sweep itself, not the cluster's shutdown
-        if progress:
-            print(file=sys.stderr)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    values = np.empty((pts.shape[0], results[0].shape[1]))
-    values[order] = np.vstack(results)          # back to the grid's order
-    table = np.hstack([pts, values])
+    P = grid.size
     cols = list(COLUMNS) + (["k1_rad_s", "residual_rad", "quasi_static_rad", "harmonic_rad"]
                             if evaluator == "closed-form" else ["residual_rad"])
-    info = {"points": int(pts.shape[0]), "wall_time_s": wall, "evaluator": evaluator,
-            "workers": n_workers if not scheduler else None,
-            "points_per_s": pts.shape[0] / wall}
-    return cols, table, info
-
-
-def write_table(path, cols, table) -> Path:
-    """CSV (or Parquet for a ``.parquet`` path, with pyarrow), written atomically
-    (:func:`~torsionchain.config.atomic_path`); other suffixes are refused (:func:`check_table_path`)."""
-    from .config import atomic_path
-
-    path = check_table_path(path)
-    with atomic_path(path, "out") as tmp:
-        if path.suffix.lower() == ".parquet":
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
-            pq.write_table(pa.table({c: table[:, i] for i, c in enumerate(cols)}), tmp)
+    if progress:
+        print(f"sweep: {P} points, {evaluator} evaluator, "
+              + (f"scheduler {scheduler}" if scheduler else f"starting {n_workers} local worker(s)") + " ...",
+              file=sys.stderr, flush=True)
+    with cluster_client(scheduler, n_workers, timeout) as client:
+        t0 = time.perf_counter()
+        calls, idx, chunk, threads = _tasks(client, grid, evaluator, base, speed, body, chunk, fmu_path, dt)
+        keep = out is None or P <= KEEP_MAX
+        window = IN_FLIGHT_PER_THREAD * threads
+        bar = _Progress(progress, len(calls), P)
+        if writer is not None:
+            writer.cols = cols
+            with writer:
+                table = _collect(client, calls, idx, P, len(cols), writer, keep, bar, window)
         else:
-            np.savetxt(tmp, table, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
-    return path
+            table = _collect(client, calls, idx, P, len(cols), None, True, bar, window)
+        wall = time.perf_counter() - t0         # the sweep itself, not the cluster's start or shutdown
+        workers = len(client.nthreads())
+    info = {"points": int(P), "wall_time_s": wall, "evaluator": evaluator, "workers": workers,
+            "threads": threads, "tasks": len(calls), "chunk": int(chunk), "points_per_s": P / wall}
+    if out is not None:
+        info["table"] = str(writer.path)
+    return cols, table, info
 
 
 def _label_log_axis(axis, values) -> None:

@@ -3,14 +3,20 @@
 1. Peers (:mod:`.peers`): the core's batch path for the paper's 8 s run-up and braking at
    dt = 1e-5 s against Exudyn and scipy ``solve_ivp``, each at 1e-6 relative error; the floor
    is numpy filling an output array of the same size.
+   The fill floor at 800 001 and 200 001 samples: numpy filling an output array of the same
+   size, timed alternately with the batch call in >= 5 pairs (:func:`.peers.fill_floor`).
 2. Memory (:mod:`.memory`): peak RSS of the 800k-step run against its output array.
+   Loaded machine (:mod:`.loaded`): the batch path with the default BLAS threads against one
+   thread, idle and with a CPU burner per core.
 3. Sweep (:mod:`.sweep`): closed-form points per second, FMU sweep speed-up on 2 workers.
 4. FMU step (:mod:`.fmu_step`): cost per step through fmpy and libcosim against an FMU whose
    ``do_step`` does nothing (the wrapper's floor).
+5. Cost growth (:mod:`.scaling`): the batch path against samples and masses, the train FMU's
+   step against masses, with fitted exponents.
 
 :func:`run` measures everything and returns the ``bench --json`` document;
 :func:`format_report` turns it into readable lines.  Each ratio comes with its target; a
-missed target is reported as missed.
+missed target is reported as missed, every ratio measured in pairs with its spread.
 """
 from __future__ import annotations
 
@@ -21,22 +27,35 @@ import sys
 import numpy as np
 
 from .fmu_step import bench_fmu_step, build_null_fmu
+from .loaded import bench_loaded, cpu_burner
 from .memory import bench_memory
-from .peers import DT, T_END, TARGET_ACC, bench_peers, setup_case
+from .peers import DT, T_END, TARGET_ACC, bench_peers, fill_floor, setup_case
 from .ratios import paired_ratio, targets
 from .scaling import plot_scaling, scaling
 from .sweep import bench_sweep
 
-__all__ = ["run", "format_report", "targets", "missed", "paired_ratio", "bench_peers", "bench_memory",
-           "bench_sweep", "bench_fmu_step",
+__all__ = ["run", "format_report", "targets", "missed", "unmeasured", "paired_ratio", "bench_peers", "bench_memory",
+           "bench_sweep", "bench_fmu_step", "bench_loaded", "cpu_burner", "fill_floor",
            "build_null_fmu", "setup_case", "T_END", "DT", "TARGET_ACC"]
+
+
+def _blas() -> str:
+    """The BLAS pools of this process in words (threadpoolctl), e.g. ``openblas 0.3.31, 2 threads``."""
+    try:
+        from threadpoolctl import threadpool_info  # noqa: PLC0415
+    except ImportError:
+        return "unknown (no threadpoolctl)"
+    pools = [p for p in threadpool_info() if p.get("user_api") == "blas"]
+    return "; ".join(f"{p.get('internal_api')} {p.get('version') or ''} ({p.get('threading_layer', '')}, "
+                     f"{p['num_threads']} threads)".replace("  ", " ") for p in pools) or "none loaded"
 
 
 def _machine() -> dict:
     import scipy  # noqa: PLC0415
 
     info = {"machine": {"python": sys.version.split()[0], "platform": platform.platform(),
-                        "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count()},
+                        "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+                        "blas": _blas()},
             "versions": {"numpy": np.__version__, "scipy": scipy.__version__}}
     try:
         import exudyn  # noqa: PLC0415
@@ -47,53 +66,131 @@ def _machine() -> dict:
     return info
 
 
+def _part(f, *args, **kw) -> dict:
+    try:
+        return f(*args, **kw)
+    except Exception as exc:  # noqa: BLE001 - a part that cannot run is reported
+        return {"error": str(exc)[:300]}
+
+
 def run(quick: bool = False, log=print, plot=None) -> dict:
     """Run every benchmark; the ``bench --json`` document.
 
-    Keys: ``machine``, ``versions``, ``peers``, ``memory``, ``sweep``, ``fmu_step`` (a part that
-    cannot run holds ``{"error": ...}``), and ``targets``: every target in one flat list
-    (:func:`.ratios.targets`), and ``scaling``: the batch path's cost against the number of
-    samples and of masses with the fitted exponents (:mod:`.scaling`; plotted to ``plot``, a
-    PNG path, when given).  ``log`` receives one line per measurement.
+    Keys: ``machine``, ``versions``, ``peers`` (with ``fill_floor``: the ratio to the fill floor
+    at 800 001 and 200 001 samples), ``memory``, ``loaded`` (default BLAS threads over one
+    thread, idle and busy: :mod:`.loaded`), ``sweep``, ``fmu_step`` (a part that cannot run holds
+    ``{"error": ...}``), ``scaling``: the batch path's cost against the number of samples and of
+    masses and the train FMU's step against masses, with the fitted exponents (:mod:`.scaling`;
+    plotted to ``plot``, a PNG path, when given), and ``targets``: every target in one flat list
+    (:func:`.ratios.targets`).  ``log`` receives one line per measurement.
     """
     info = _machine()
     info["peers"] = bench_peers(quick=quick, log=log)
     info["memory"] = bench_memory()
+    info["loaded"] = _part(bench_loaded, quick=quick, log=log)
     info["scaling"] = scaling(quick=quick, log=log)
     if plot:
         plot_scaling(info["scaling"], plot)
-    try:
-        info["sweep"] = bench_sweep(quick=quick, log=log)
-    except Exception as exc:  # noqa: BLE001 - a part that cannot run is reported
-        info["sweep"] = {"error": str(exc)[:300]}
-    try:
-        info["fmu_step"] = bench_fmu_step(quick=quick, log=log)
-    except Exception as exc:  # noqa: BLE001
-        info["fmu_step"] = {"error": str(exc)[:300]}
+    info["sweep"] = _part(bench_sweep, quick=quick, log=log)
+    info["fmu_step"] = _part(bench_fmu_step, quick=quick, log=log)
     info["targets"] = targets(info)
     return info
 
 
 def missed(doc: dict) -> list[str]:
-    """Names of the targets a :func:`run` document misses (``bench --check`` fails on any)."""
-    return [t["name"] for t in doc.get("targets", targets(doc)) if not t["met"]]
+    """Names of the targets a :func:`run` document misses (``bench --check`` fails on any); a
+    target that could not be measured (``met`` None) is not a miss (see :func:`unmeasured`)."""
+    return [t["name"] for t in _targets(doc) if t["met"] is False]
 
 
-def _met(ok) -> str:
-    return "met" if ok else "MISSED"
+def unmeasured(doc: dict) -> list[str]:
+    """Names of the targets a :func:`run` document could not measure (a part's ``error``)."""
+    return [t["name"] for t in _targets(doc) if t["met"] is None]
 
 
-def _sweep_line(sw: dict) -> str:
+def _targets(doc: dict) -> list:
+    return doc.get("targets") or targets(doc)
+
+
+def _spread(d: dict, fmt: str = ".2f") -> str:
+    s = d.get("ratio_spread")
+    return f"spread {s[0]:{fmt}}..{s[1]:{fmt}}" if s else "no spread"
+
+
+def _status(doc: dict, name: str) -> str:
+    """``target <= 5: met`` for the target ``name`` of ``doc``."""
+    for t in _targets(doc):
+        if t["name"] == name:
+            return f"target {t['sense']} {t['target']:g}: {t['status']}"
+    return "no target"
+
+
+def _peer_lines(doc: dict) -> list:
+    p = doc["peers"]
+    cb = p["core_batch"]
+    lines = [f"core batch: {cb['wall_time_s'] * 1e3:.1f} ms for {p['samples']} samples "
+             f"(error {cb['max_rel_error']:.1e} against eq 26)"]
+    sp = p.get("speedup_vs_fastest_peer")
+    lines.append(f"speed-up vs the fastest peer at <= {TARGET_ACC:g} error: "
+                 f"{'n/a' if sp is None else f'{sp:.0f}x'} ({_status(doc, 'speedup_vs_fastest_peer')})")
+    sizes = {f["samples"] for f in p.get("fill_floor", [])}
+    if "ratio_to_floor" in p and p["samples"] not in sizes:
+        lines.append(f"ratio to the numpy fill floor at {p['samples']} samples (this run's size, no target): "
+                     f"{p['ratio_to_floor']:.1f}x ({_spread({'ratio_spread': p.get('ratio_to_floor_spread')}, '.1f')})")
+    for f in p.get("fill_floor", []):
+        lines.append(f"ratio to the numpy fill floor at {f['samples']} samples: {f['ratio']:.1f}x "
+                     f"(median of {f['pairs']} alternating pairs, {_spread(f, '.1f')}; batch {f['core_s'] * 1e3:.1f} ms, "
+                     f"fill {f['floor_s'] * 1e3:.2f} ms; {_status(doc, 'ratio_to_floor_' + str(f['samples']))})")
+    return lines
+
+
+def _loaded_lines(doc: dict) -> list:
+    ld = doc.get("loaded")
+    if not ld:
+        return []
+    if "error" in ld:
+        return [f"loaded machine: unavailable: {ld['error']}"]
+    lines = []
+    for case, words in (("idle", "idle"), ("busy", f"with {ld['burners']} CPU burners"),
+                        ("busy_uncontrolled", "kernel without its thread limit, with the burners (reference)")):
+        d = ld.get(case)
+        if not d:
+            continue
+        st = _status(doc, f"default_vs_one_thread_{case}") if case != "busy_uncontrolled" else "no target"
+        lines.append(f"default / one BLAS thread, {words}: {d['ratio']:.2f} (median of {ld['pairs']} pairs, "
+                     f"{_spread(d)}; {d['default_s'] * 1e3:.1f} vs {d['one_thread_s'] * 1e3:.1f} ms; {st})")
+    return lines
+
+
+def _scaling_lines(sc: dict) -> list:
+    if not sc:
+        return []
+    s, m = sc["samples"], sc["masses"]
+    lines = [f"cost growth of the batch path: time ~ samples^{s['exponent']:.2f} "
+             f"({s['fit_range'][0]}..{s['fit_range'][1]} samples), ~ masses^{m['exponent']:.2f} "
+             f"({m['fit_range'][0]}..{m['fit_range'][1]} masses, {m['samples']} samples)"]
+    f = sc.get("fmu_step_masses", {})
+    if "error" in f:
+        lines.append(f"cost growth of the FMU step: unavailable: {f['error']}")
+    elif f:
+        pts = ", ".join(f"{r['masses']}: {r['best_s'] * 1e6:.0f} us" for r in f["points"])
+        lines.append(f"cost growth of the train FMU step (fmpy): time ~ masses^{f['exponent']:.2f} ({pts})")
+    return lines
+
+
+def _sweep_line(doc: dict) -> str:
+    sw = doc["sweep"]
     if "error" in sw:
         return f"sweep: unavailable: {sw['error']}"
-    cf = sw["closed_form_points_per_s_one_worker"]
-    sp = sw["fmu_speedup_2_workers"]
-    return (f"sweep: closed form {cf:.3g} points/s on one Dask worker (target >= 1e5: {_met(cf >= 1e5)}), "
+    return (f"sweep: closed form {sw['closed_form_points_per_s_one_worker']:.3g} points/s on one Dask worker "
+            f"({_status(doc, 'closed_form_points_per_s_one_worker')}), "
             f"{sw['closed_form_points_per_s_one_core_in_process']:.3g} points/s in process; "
-            f"FMU sweep speed-up on 2 workers {sp:.2f}x (target >= 1.7: {_met(sp >= 1.7)})")
+            f"FMU sweep speed-up on 2 workers {sw['fmu_speedup_2_workers']:.2f}x "
+            f"({_status(doc, 'fmu_speedup_2_workers')})")
 
 
-def _fmu_step_lines(fs: dict) -> list:
+def _fmu_step_lines(doc: dict) -> list:
+    fs = doc["fmu_step"]
     if "error" in fs:
         return [f"fmu step: unavailable: {fs['error']}"]
     lines = []
@@ -102,39 +199,30 @@ def _fmu_step_lines(fs: dict) -> list:
         if "error" in d or not d:
             lines.append(f"fmu step via {host}: unavailable: {d.get('error', 'not measured')}")
         else:
-            spread = d.get("ratio_spread") or [d["ratio"], d["ratio"]]
             lines.append(f"fmu step via {host}: {d['per_step_s'] * 1e6:.1f} us vs floor "
                          f"{d['floor_per_step_s'] * 1e6:.1f} us, ratio {d['ratio']:.2f} "
-                         f"(spread {spread[0]:.2f}..{spread[1]:.2f}) "
-                         f"(target <= {d['target_ratio']:g}: {_met(d['ratio'] <= d['target_ratio'])}; "
-                         f"{fs['steps']} steps)")
+                         f"(median of {len(d.get('ratio_runs') or [0])} pairs, {_spread(d)}; {fs['steps']} steps; "
+                         f"{_status(doc, 'fmu_step_' + host + '_ratio')})")
     return lines
 
 
 def format_report(doc: dict) -> str:
-    """Readable lines of a :func:`run` document (machine, versions, each ratio with its target)."""
-    m, p, mem = doc["machine"], doc["peers"], doc["memory"]
+    """Readable lines of a :func:`run` document: machine, versions, each measurement with its
+    spread and its target's status (met / MISSED / not measured), and a summary line."""
+    m, mem = doc["machine"], doc["memory"]
     versions = ", ".join(f"{k} {v}" for k, v in doc["versions"].items())
-    lines = [f"machine: Python {m['python']} on {m['platform']}, {m['processor']}, {m['cpus']} CPUs",
-             f"versions: {versions}",
-             f"core batch {p['core_batch']['wall_time_s']:.4f} s for {p['samples']} samples "
-             f"(error {p['core_batch']['max_rel_error']:.1e})"]
-    sp = p["speedup_vs_fastest_peer"]
-    lines.append(f"speed-up vs the fastest peer at <= {TARGET_ACC:g} error: "
-                 f"{'n/a' if sp is None else f'{sp:.0f}x'} (target >= 100x: {_met(sp and sp >= 100)})")
-    r = p["ratio_to_floor"]
-    spread = p.get("ratio_to_floor_spread")
-    sp_txt = f", spread {spread[0]:.1f}..{spread[1]:.1f}" if spread else ""
-    lines.append(f"ratio to the numpy fill floor: {r:.1f}x (median of alternating runs{sp_txt}; "
-                 f"target <= 5x: {_met(r <= 5)})")
-    lines.append(f"memory: (peak - baseline) / output = {mem['ratio']:.2f} (target <= 2: {_met(mem['ratio'] <= 2)})")
-    sc = doc.get("scaling")
-    if sc:
-        lines.append(f"cost growth: time ~ samples^{sc['samples']['exponent']:.2f}, "
-                     f"~ masses^{sc['masses']['exponent']:.2f} (batch path)")
-    lines.append(_sweep_line(doc["sweep"]))
-    lines += _fmu_step_lines(doc["fmu_step"])
-    miss = missed(doc)
-    lines.append(f"targets: {len(doc.get('targets', [])) - len(miss)} met, "
-                 f"{len(miss)} missed{': ' + ', '.join(miss) if miss else ''}")
+    lines = [f"machine: Python {m['python']} on {m['platform']}, {m['processor']}, {m['cpus']} CPUs"
+             + (f"; BLAS {m['blas']}" if m.get("blas") else ""),
+             f"versions: {versions}"]
+    lines += _peer_lines(doc)
+    lines.append(f"memory: (peak - baseline) / output = {mem['ratio']:.2f} ({_status(doc, 'memory_ratio')})"
+                 if "ratio" in mem else f"memory: unavailable: {mem.get('error')}")
+    lines += _loaded_lines(doc)
+    lines += _scaling_lines(doc.get("scaling"))
+    lines.append(_sweep_line(doc))
+    lines += _fmu_step_lines(doc)
+    ts, miss, unm = _targets(doc), missed(doc), unmeasured(doc)
+    lines.append(f"targets: {len(ts) - len(miss) - len(unm)} met, {len(miss)} MISSED"
+                 f"{' (' + ', '.join(miss) + ')' if miss else ''}, {len(unm)} not measured"
+                 f"{' (' + ', '.join(unm) + ')' if unm else ''}")
     return "\n".join(lines)

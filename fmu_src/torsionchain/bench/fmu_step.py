@@ -17,7 +17,7 @@ from pathlib import Path
 from ..hosts.isolated import run_isolated, safe_tempdir
 from .ratios import paired_ratio
 
-__all__ = ["build_null_fmu", "bench_fmu_step", "fmpy_step_child"]
+__all__ = ["build_null_fmu", "bench_fmu_step", "fmpy_step_child", "fmpy_train_step_child"]
 
 _OUTPUTS = ("q0", "q1", "q2", "q3", "w0", "theta1", "theta2", "theta3", "T01", "F12", "T23", "err3")
 
@@ -73,6 +73,42 @@ def fmpy_step_child(spec, workdir) -> dict:
     return {"per_step_s": (time.perf_counter() - t0) / n, "steps": n}
 
 
+def fmpy_train_step_child(spec, workdir) -> dict:
+    """In a fresh process: seconds per step of a train's fixed-end FMU ``spec["fmu"]`` via fmpy.
+
+    One step: set ``eps0`` and ``Mc``, ``doStep``, get every output (a master reading the whole
+    train).  ``spec["repeats"]`` blocks of ``spec["steps"]`` steps after a warm-up; returns
+    ``per_step_s`` (one per block) and ``outputs`` (how many are read per step).
+    """
+    from fmpy import extract, read_model_description  # noqa: PLC0415
+    from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
+
+    path, n = spec["fmu"], int(spec["steps"])
+    md = read_model_description(path)
+    d = extract(path, unzipdir=os.path.join(workdir, "fmu"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    vout = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="bench")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    vin = [vr["eps0"], vr["Mc"]]
+    h, t = 1e-4, 0.0
+    per_step = []
+    for block in range(int(spec.get("repeats", 5)) + 1):
+        t0 = time.perf_counter()
+        for _ in range(n if block else 200):       # block 0: warm-up (caches, first discretization)
+            fmu.setReal(vin, [10.0, -3.0])
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            fmu.getReal(vout)
+            t += h
+        if block:
+            per_step.append((time.perf_counter() - t0) / n)
+    return {"per_step_s": per_step, "steps": n, "outputs": len(vout)}
+
+
 def build_null_fmu(out_dir) -> Path:
     """Build ``GearTrainTorqueNull.fmu`` (same variables, empty ``do_step``) into ``out_dir``."""
     from pythonfmu import FmuBuilder  # noqa: PLC0415
@@ -124,13 +160,13 @@ def _per_step_libcosim(fmu: Path, n: int) -> float:
 def bench_fmu_step(quick: bool = False, log=print) -> dict:
     """Per-step cost of GearTrainTorque vs the null FMU through fmpy and libcosim; ratios.
 
-    Each host runs the two FMUs alternately, 5 pairs (2 with ``quick``); ``ratio`` is the
+    Each host runs the two FMUs alternately, 5 pairs (also with ``quick``); ``ratio`` is the
     median of the pair ratios, ``ratio_spread`` their [min, max] (:func:`.ratios.paired_ratio`).
     """
     from ..fmu.build import build_all  # noqa: PLC0415
 
     n = 5000 if quick else 50000
-    pairs = 2 if quick else 5
+    pairs = 5
     with safe_tempdir("tc_bench_") as tmp:
         real = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainTorque"]
         null = build_null_fmu(tmp)

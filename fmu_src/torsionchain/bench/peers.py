@@ -3,7 +3,15 @@
 The paper's 8 s run-up and braking at dt = 1e-5 s (800 001 samples) by
 :func:`torsionchain.response.batch_response`, against Exudyn on the same physical model and
 ``solve_ivp`` (Radau, LSODA), each at the coarsest setting that reaches 1e-6 relative error
-against the exact solution (eq 26); the floor is numpy filling an output array of that size.
+against the exact solution (eq 26).
+
+The fill floor (:func:`fill_floor`): numpy filling (``np.full``) an output array of the same
+size, ``(samples, dof)`` float64, as :func:`~torsionchain.response.batch_response` returns.  The
+batch call and the fill are measured alternately, one of each per pair, so that both see the same
+page state (each allocates a fresh output array and faults its pages in) and the same load; the
+ratio is the median of >= 5 pair ratios with its spread ([min, max]).  Targets: <= 5x at the
+paper's 800 001 samples, <= 8x at 200 001 (fixed costs amortize over fewer samples there)
+(:data:`FLOOR_TARGETS`).
 """
 from __future__ import annotations
 
@@ -13,10 +21,12 @@ import numpy as np
 
 from .ratios import paired_ratio, timed
 
-__all__ = ["setup_case", "bench_peers", "best_of", "T_END", "DT", "TARGET_ACC"]
+__all__ = ["setup_case", "bench_peers", "best_of", "fill_floor", "T_END", "DT", "TARGET_ACC", "FLOOR_TARGETS"]
 
 T_END, DT = 8.0, 1e-5
 TARGET_ACC = 1e-6
+#: (samples, target ratio to the fill floor): the 8 s run-up, and a four times shorter run
+FLOOR_TARGETS = ((800_001, 5.0), (200_001, 8.0))
 
 
 def setup_case():
@@ -110,7 +120,12 @@ def _relerr(x, ref):
 
 
 def bench_peers(quick: bool = False, log=print) -> dict:
-    """Wall time and error of the core batch path and its peers; speed-up and ratio to the floor."""
+    """Wall time and error of the core batch path and its peers; speed-up and ratio to the floor.
+
+    ``ratio_to_floor`` (with ``_spread``, ``floor_fill_s``) is measured at the run's own size;
+    ``fill_floor`` lists :func:`fill_floor` at each size of :data:`FLOOR_TARGETS` with its
+    ``target`` (>= 5 pairs each, 7 without ``quick``).
+    """
     from ..response import batch_response, transient_error  # noqa: PLC0415
 
     ch, prof, lam = setup_case()
@@ -137,11 +152,38 @@ def bench_peers(quick: bool = False, log=print) -> dict:
     out["speedup_vs_fastest_peer"] = (min(peers) / t_core) if peers else None
     out["speedup_target"] = 100.0
 
-    # the floor: numpy fills an output array of the same size; core and floor in alternating pairs
-    m = paired_ratio(lambda: timed(lambda: batch_response(fx, t, eps, hold="zoh")),
-                     lambda: timed(lambda: np.full((t.size, fx.n_dof), 1.0)), pairs=5)
-    out["floor_fill_s"] = m["b_s"]
+    # the floor at the run's own size (the old keys), then at the two target sizes
+    sizes = {int(t.size): None, **{n: tgt for n, tgt in FLOOR_TARGETS}}
+    pairs = 5 if quick else 7
+    floors = {n: fill_floor(fx, prof, n, pairs=pairs) for n in sizes}
+    m = floors[int(t.size)]
+    out["floor_fill_s"] = m["floor_s"]
     out["ratio_to_floor"] = m["ratio"]
     out["ratio_to_floor_spread"] = m["ratio_spread"]
     out["floor_target"] = 5.0
+    out["fill_floor"] = [{**floors[n], "target": tgt} for n, tgt in FLOOR_TARGETS]
+    for f in out["fill_floor"]:
+        log(f"fill floor at {f['samples']} samples: batch {f['core_s'] * 1e3:.1f} ms, fill {f['floor_s'] * 1e3:.2f} ms, "
+            f"ratio {f['ratio']:.1f} ({f['ratio_spread'][0]:.1f}..{f['ratio_spread'][1]:.1f}, {pairs} pairs; "
+            f"target <= {f['target']:g})")
     return out
+
+
+def fill_floor(fx, prof, samples: int, pairs: int = 5) -> dict:
+    """The batch path over the numpy fill floor at ``samples`` samples (dt = :data:`DT`), in pairs.
+
+    Each pair times one :func:`~torsionchain.response.batch_response` call of the run-up ``prof``
+    on ``fx`` and one ``np.full((samples, dof), 1.0)`` (an output array of the same size),
+    alternately, so both see the same page state and load.  Returns ``samples``, ``pairs``,
+    ``ratio`` (median of the pair ratios), ``ratio_spread`` ([min, max]), ``ratio_runs``,
+    ``core_s`` and ``floor_s`` (medians) [s].
+    """
+    from ..response import batch_response  # noqa: PLC0415
+
+    t = np.arange(samples) * DT
+    eps = prof.eps(t)
+    batch_response(fx, t, eps, hold="zoh")                     # warm-up: discretization, block maps
+    m = paired_ratio(lambda: timed(lambda: batch_response(fx, t, eps, hold="zoh")),
+                     lambda: timed(lambda: np.full((samples, fx.n_dof), 1.0)), pairs=pairs)
+    return {"samples": int(samples), "pairs": pairs, "ratio": m["ratio"], "ratio_spread": m["ratio_spread"],
+            "ratio_runs": m["ratio_runs"], "core_s": m["a_s"], "floor_s": m["b_s"]}

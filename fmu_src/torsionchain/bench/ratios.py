@@ -38,33 +38,50 @@ def paired_ratio(measure_a, measure_b, pairs: int = 5) -> dict:
             "a_s": statistics.median(a), "b_s": statistics.median(b)}
 
 
-def _entry(name, value, target, sense, spread=None) -> dict:
-    met = value is not None and (value <= target if sense == "<=" else value >= target)
-    return {"name": name, "value": value, "target": target, "sense": sense, "met": bool(met),
-            "spread": spread}
+def _entry(name, label, value, target, sense, spread=None) -> dict:
+    if value is None:
+        met = None
+    else:
+        met = bool(value <= target if sense == "<=" else value >= target)
+    return {"name": name, "label": label, "value": value, "target": target, "sense": sense, "met": met,
+            "status": {True: "met", False: "MISSED", None: "not measured"}[met], "spread": spread}
 
 
 def targets(doc: dict) -> list[dict]:
-    """Every target of a :func:`torsionchain.bench.run` document: ``name``, ``value``, ``target``,
-    ``sense`` (``"<="`` or ``">="``), ``met``, ``spread`` ([min, max] where measured, else None).
-    A part that could not run gives its targets with ``value`` None (missed)."""
+    """Every target of a :func:`torsionchain.bench.run` document, in one flat list.
+
+    Each: ``name`` (a key), ``label`` (words, as the CLI prints it), ``value``, ``target``,
+    ``sense`` (``"<="`` or ``">="``), ``met`` (True, False, or None where the part could not be
+    measured: its ``error``, or no value, e.g. no peer reached the accuracy), ``status``
+    (``"met"``, ``"MISSED"``, ``"not measured"``) and ``spread`` ([min, max] of the pair
+    ratios where measured in pairs, else None).  :func:`torsionchain.bench.missed` lists the
+    ``met is False`` ones; ``bench --check`` fails on those.
+    """
     out = []
     p = doc.get("peers", {})
-    if "speedup_vs_fastest_peer" in p:
-        out.append(_entry("speedup_vs_fastest_peer", p["speedup_vs_fastest_peer"], p["speedup_target"], ">="))
-    if "ratio_to_floor" in p:
-        out.append(_entry("ratio_to_floor", p["ratio_to_floor"], p["floor_target"], "<=",
-                          p.get("ratio_to_floor_spread")))
+    out.append(_entry("speedup_vs_fastest_peer", "speed-up vs the fastest peer", p.get("speedup_vs_fastest_peer"),
+                      p.get("speedup_target", 100.0), ">="))
+    fills = {f["samples"]: f for f in p.get("fill_floor", [])}
+    for n, tgt in ((800_001, 5.0), (200_001, 8.0)):
+        f = fills.get(n, {})
+        out.append(_entry(f"ratio_to_floor_{n}", f"ratio to the numpy fill floor at {n} samples", f.get("ratio"),
+                          f.get("target", tgt), "<=", f.get("ratio_spread")))
     mem = doc.get("memory", {})
-    if "ratio" in mem:
-        out.append(_entry("memory_ratio", mem["ratio"], mem["target_ratio"], "<="))
+    out.append(_entry("memory_ratio", "memory over output array", mem.get("ratio"), mem.get("target_ratio", 2.0),
+                      "<="))
+    ld = doc.get("loaded", {})
+    for case, words in (("idle", "idle"), ("busy", "with a CPU burner per core")):
+        d = ld.get(case, {})
+        out.append(_entry(f"default_vs_one_thread_{case}", f"default / one BLAS thread, {words}", d.get("ratio"),
+                          ld.get("target_ratio", 1.2), "<=", d.get("ratio_spread")))
     sw = doc.get("sweep", {})
-    out.append(_entry("closed_form_points_per_s_one_worker", sw.get("closed_form_points_per_s_one_worker"),
-                      1e5, ">="))
-    out.append(_entry("fmu_speedup_2_workers", sw.get("fmu_speedup_2_workers"), 1.7, ">="))
+    out.append(_entry("closed_form_points_per_s_one_worker", "closed-form points/s (one worker)",
+                      sw.get("closed_form_points_per_s_one_worker"), sw.get("closed_form_target_per_s", 1e5), ">="))
+    out.append(_entry("fmu_speedup_2_workers", "FMU sweep speed-up on 2 workers", sw.get("fmu_speedup_2_workers"),
+                      sw.get("fmu_speedup_target", 1.7), ">="))
     fs = doc.get("fmu_step", {})
     for host in ("fmpy", "libcosim"):
         d = fs.get(host, {})
-        out.append(_entry(f"fmu_step_{host}_ratio", d.get("ratio"), d.get("target_ratio", 1.5), "<=",
-                          d.get("ratio_spread")))
+        out.append(_entry(f"fmu_step_{host}_ratio", f"FMU step via {host} over floor", d.get("ratio"),
+                          d.get("target_ratio", 1.5), "<=", d.get("ratio_spread")))
     return out

@@ -7,6 +7,15 @@
   log-uniform ``J`` and ``c``, stiffness-proportional damping with a first-mode decay of 1/s),
   at a fixed number of samples.
 
+* FMU step against masses (``fmu_step_masses``): the fixed-end FMU of the generic train
+  (:func:`torsionchain.fmu.train_build.build_spec_fmus`) of random chains of 4, 8, 16, 32 masses
+  (the same :func:`random_chain`, as all-shaft trains), built in a fresh process, each stepped
+  through fmpy in fresh processes, the sizes in turn (:func:`torsionchain.hosts.isolated.run_isolated`,
+  :func:`.fmu_step.fmpy_train_step_child`): per step, set ``eps0`` and ``Mc``, ``doStep``, get
+  every output (their number grows with the masses).  ``time ~ masses**c`` over all four: the
+  step is a fixed wrapper cost (fmpy, pythonfmu, the Python model) plus a part that grows with
+  the masses, so ``c`` is the slope over 4..32, not an asymptote.
+
 Each point is the best and the median of a few calls with their spread; the batch path runs
 one BLAS thread (it limits itself, :mod:`torsionchain.threads`).  The exponents are least-squares
 slopes on log-log axes: ``time ~ samples**a`` over the samples at or past ``FIT_FROM`` (below,
@@ -20,7 +29,8 @@ import time
 
 import numpy as np
 
-__all__ = ["scaling", "plot_scaling", "fit_exponent", "random_chain", "SAMPLES", "MASSES", "FIT_FROM"]
+__all__ = ["scaling", "plot_scaling", "fit_exponent", "random_chain", "fmu_step_masses", "SAMPLES", "MASSES",
+           "FMU_MASSES", "FIT_FROM"]
 
 #: samples of the cost curve (quick: up to 1e5)
 SAMPLES = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000, 3_000_000, 10_000_000)
@@ -28,6 +38,8 @@ SAMPLES = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000, 3_000_000,
 MASSES = (4, 8, 16, 32, 64)
 #: the samples exponent is fitted from here on (fixed costs dominate shorter runs)
 FIT_FROM = 10_000
+#: masses of the train FMUs stepped through fmpy
+FMU_MASSES = (4, 8, 16, 32)
 _DT = 1e-5
 
 
@@ -103,19 +115,95 @@ def _masses_curve(quick: bool, log, seed: int = 15) -> dict:
             "fit_range": [MASSES[0], MASSES[-1]]}
 
 
+def _train_spec(masses: int, rng):
+    from ..fmu.train import TrainSpec  # noqa: PLC0415
+    from ..params import GearTrain, Link  # noqa: PLC0415
+
+    ch = random_chain(masses, rng)
+    train = GearTrain(tuple(float(j) for j in ch.J),
+                      tuple(Link("shaft", float(c), float(b)) for c, b in zip(ch.c, ch.b)))
+    return TrainSpec.from_train(train, name=f"Bench{masses}")
+
+
+def fmu_step_masses(quick: bool = False, log=print, seed: int = 15) -> dict:
+    """The fixed-end train FMU's cost per step through fmpy against the number of masses.
+
+    Each size runs ``rounds`` times in a fresh process, the sizes in turn (round robin, so that a
+    spell of load on a shared machine hits all of them), ``steps`` steps after a warm-up.
+    Returns ``points`` (``masses``, ``outputs`` read per step, ``best_s``, ``median_s``,
+    ``spread_s`` per step over the rounds), ``steps``, ``rounds``, ``exponent`` (fitted to the
+    best of each size), ``fit_range``, ``seed`` (see module docstring).
+    """
+    from ..hosts.isolated import run_isolated, safe_tempdir  # noqa: PLC0415
+
+    steps, rounds = (1000, 3) if quick else (4000, 5)
+    rng = np.random.default_rng(seed)
+    specs = [_train_spec(m, rng) for m in FMU_MASSES]
+    per_step = {m: [] for m in FMU_MASSES}
+    outputs = {}
+    with safe_tempdir("tc_bench_train_") as tmp:
+        res = run_isolated("torsionchain.fmu.train_build:build_specs_child",
+                           {"specs": [s.to_dict() for s in specs], "out_dir": str(tmp), "validate": False},
+                           timeout=600, prefix="tc-bench-train-build-")
+        fixed = {m: p[1] for m, p in zip(FMU_MASSES, res["paths"])}
+        for _ in range(rounds):          # round robin: every size sees the same spells of load
+            for masses in FMU_MASSES:
+                r = run_isolated("torsionchain.bench.fmu_step:fmpy_train_step_child",
+                                 {"fmu": fixed[masses], "steps": steps, "repeats": 1}, timeout=600,
+                                 prefix="tc-bench-train-step-")
+                per_step[masses] += r["per_step_s"]
+                outputs[masses] = r["outputs"]
+    rows = []
+    for masses, ts in per_step.items():
+        rows.append({"masses": masses, "outputs": outputs[masses], "best_s": min(ts),
+                     "median_s": statistics.median(ts), "spread_s": [min(ts), max(ts)]})
+        log(f"scaling: FMU step, {masses:>3d} masses: {min(ts) * 1e6:8.1f} us "
+            f"(median {statistics.median(ts) * 1e6:.1f} of {rounds} runs, {outputs[masses]} outputs read)")
+    return {"points": rows, "steps": steps, "rounds": rounds, "seed": seed,
+            "exponent": fit_exponent([r["masses"] for r in rows], [r["best_s"] for r in rows]),
+            "fit_range": [FMU_MASSES[0], FMU_MASSES[-1]]}
+
+
 def scaling(quick: bool = False, log=print) -> dict:
-    """The batch path's cost curves: ``{"samples": {...}, "masses": {...}}`` (see module docstring).
+    """The cost curves: ``{"samples": {...}, "masses": {...}, "fmu_step_masses": {...}}`` (see
+    module docstring; ``fmu_step_masses`` holds ``{"error": ...}`` where pythonfmu or fmpy is missing).
 
     ``samples["points"]``: ``samples``, ``best_s``, ``median_s``, ``spread_s`` ([min, max]),
     ``floor_fill_s``, ``ratio_to_floor``; ``masses["points"]``: ``masses``, ``dof`` and the
-    timings.  ``exponent`` and ``fit_range`` in each.
+    timings; ``fmu_step_masses["points"]``: :func:`fmu_step_masses`.  ``exponent`` and
+    ``fit_range`` in each.
     """
-    return {"samples": _samples_curve(quick, log), "masses": _masses_curve(quick, log)}
+    out = {"samples": _samples_curve(quick, log), "masses": _masses_curve(quick, log)}
+    try:
+        out["fmu_step_masses"] = fmu_step_masses(quick, log)
+    except Exception as exc:  # noqa: BLE001 - a part that cannot run is reported
+        out["fmu_step_masses"] = {"error": str(exc)[:300]}
+    return out
+
+
+def _panel(ax, rows, x, color, label, exponent, xlabel, title):
+    """One log-log panel: best times, the spread of the runs, the fitted power law."""
+    k = np.array([r[x] for r in rows], float)
+    best = np.array([r["best_s"] for r in rows])
+    lo = np.array([r["spread_s"][0] for r in rows])
+    hi = np.array([r["spread_s"][1] for r in rows])
+    med = np.array([r["median_s"] for r in rows])
+    ax.errorbar(k, med, yerr=[med - lo, hi - med], fmt="none", ecolor="0.6", capsize=3,
+                label="spread of the runs (min…max)")
+    ax.loglog(k, best, "o-", color=color, label=label)
+    c = np.exp(np.mean(np.log(best) - exponent * np.log(k)))
+    ax.loglog(k, c * k**exponent, ":", color="k", label=f"fit: time ∝ {x}^{exponent:.2f}")
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(k, [str(int(v)) for v in k])
+    ax.set_xlabel(xlabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
 
 
 def plot_scaling(doc: dict, path):
-    """Two log-log panels: wall time against samples (with the fill floor and the fitted power
-    law) and against masses.  Returns the (closed) figure; written atomically as PNG."""
+    """Log-log panels: the batch path's wall time against samples (with the fill floor and the
+    fitted power law) and against masses, and the train FMU's step against masses (where
+    measured).  Returns the (closed) figure; written atomically as PNG."""
     import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
@@ -123,7 +211,10 @@ def plot_scaling(doc: dict, path):
 
     from ..plots import legend_outside, save  # noqa: PLC0415
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8.0, 7.5))
+    fsm = doc.get("fmu_step_masses") or {}
+    has_fmu = bool(fsm.get("points"))
+    fig, axes = plt.subplots(3 if has_fmu else 2, 1, figsize=(8.0, 10.5 if has_fmu else 7.5))
+    ax1, ax2 = axes[0], axes[1]
     s = doc["samples"]
     n = np.array([r["samples"] for r in s["points"]], float)
     best = np.array([r["best_s"] for r in s["points"]])
@@ -146,23 +237,25 @@ def plot_scaling(doc: dict, path):
     legend_outside(ax1)
 
     m = doc["masses"]
-    k = np.array([r["masses"] for r in m["points"]], float)
-    mb = np.array([r["best_s"] for r in m["points"]])
-    mlo = np.array([r["spread_s"][0] for r in m["points"]])
-    mhi = np.array([r["spread_s"][1] for r in m["points"]])
-    mmed = np.array([r["median_s"] for r in m["points"]])
-    ax2.errorbar(k, mmed, yerr=[mmed - mlo, mhi - mmed], fmt="none", ecolor="0.6", capsize=3,
-                 label="spread of the runs (min…max)")
-    ax2.loglog(k, mb, "o-", color="C1", label="batch_response, best")
-    b = m["exponent"]
-    cb = np.exp(np.mean(np.log(mb) - b * np.log(k)))
-    ax2.loglog(k, cb * k**b, ":", color="k", label=f"fit: time ∝ masses^{b:.2f}")
-    ax2.set_xscale("log", base=2)
-    ax2.set_xticks(k, [str(int(v)) for v in k])
-    ax2.set_xlabel("number of masses (random chains)")
+    _panel(ax2, m["points"], "masses", "C1", "batch_response, best", m["exponent"],
+           "number of masses (random chains)", f"batch path vs number of masses ({m['samples']} samples)")
     ax2.set_ylabel("wall time [s]")
-    ax2.set_title(f"batch path vs number of masses ({m['samples']} samples)", fontsize=10)
-    ax2.grid(True, which="both", alpha=0.3)
     legend_outside(ax2)
+    if has_fmu:
+        ax3 = axes[2]
+        rows = [{**r, "best_s": r["best_s"] * 1e6, "median_s": r["median_s"] * 1e6,
+                 "spread_s": [v * 1e6 for v in r["spread_s"]]} for r in fsm["points"]]
+        _panel(ax3, rows, "masses", "C3", "fixed-end train FMU via fmpy, best", fsm["exponent"],
+               "number of masses (random chains, fixed-end train FMU)",
+               "FMU step vs number of masses (set eps0, Mc; doStep; get every output)")
+        ax3.set_ylabel("time per step [µs]")
+        ax3.set_xticks([r["masses"] for r in rows],
+                       [f"{r['masses']}\n{r['outputs']} outputs" for r in rows])
+        from matplotlib.ticker import ScalarFormatter  # noqa: PLC0415
+
+        for axis in (ax3.yaxis,):
+            axis.set_major_formatter(ScalarFormatter())
+            axis.set_minor_formatter(ScalarFormatter())
+        legend_outside(ax3)
     fig.tight_layout()
     return save(fig, path)
