@@ -119,3 +119,20 @@ def test_plot_scaling_draws_the_fmu_step_panel_where_measured(tmp_path):
     assert "22 outputs" in [t.get_text() for t in fig.axes[2].get_xticklabels()][0]
     doc["fmu_step_masses"] = {"error": "fmpy missing"}
     assert len(plot_scaling(doc, tmp_path / "t.png").axes) == 2
+
+
+def test_native_step_targets_from_a_hand_made_document():
+    """Issue #11's three speed targets: <= 1 us in the C host, >= 50x cheaper than pythonfmu there,
+    <= 1.2x a null native FMU through fmpy."""
+    doc = {"native_step": {"c_host_native_ns": 190.0, "c_host_null_ns": 170.0, "c_host_pythonfmu_ns": 49600.0,
+                           "pythonfmu_over_native": 49600.0 / 190.0, "fmpy_native_us": 7.05, "fmpy_null_us": 6.96,
+                           "fmpy_native_over_null": 7.05 / 6.96}}
+    t = {e["name"]: e for e in targets(doc)}
+    assert t["native_step_c_host_us"]["value"] == pytest.approx(0.19) and t["native_step_c_host_us"]["met"]
+    assert t["native_vs_pythonfmu_c_host"]["met"] and t["native_fmpy_over_null"]["met"]
+    slow = {"native_step": dict(doc["native_step"], c_host_native_ns=1500.0, pythonfmu_over_native=33.0)}
+    t = {e["name"]: e for e in targets(slow)}
+    assert t["native_step_c_host_us"]["met"] is False and t["native_vs_pythonfmu_c_host"]["met"] is False
+    assert {e["name"] for e in targets({"native_step": {"error": "no compiler"}})
+            if e["name"].startswith("native")} == {"native_step_c_host_us", "native_vs_pythonfmu_c_host",
+                                                  "native_fmpy_over_null"}

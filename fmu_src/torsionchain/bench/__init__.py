@@ -23,6 +23,7 @@ from __future__ import annotations
 import os
 import platform
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -93,8 +94,24 @@ def run(quick: bool = False, log=print, plot=None) -> dict:
         plot_scaling(info["scaling"], plot)
     info["sweep"] = _part(bench_sweep, quick=quick, log=log)
     info["fmu_step"] = _part(bench_fmu_step, quick=quick, log=log)
+    info["native_step"] = _part(_native_step, quick=quick, log=log)
     info["targets"] = targets(info)
     return info
+
+
+def _native_step(quick: bool = False, log=print) -> dict:
+    """The native FMU's step (issue #11): the C harness on the native, a null native and the
+    pythonfmu fixed-end FMU, and fmpy on the native and null FMUs, in one run
+    (:func:`torsionchain.native.bench.bench_native`)."""
+    from ..fmu.build import build_all  # noqa: PLC0415
+    from ..hosts.isolated import safe_tempdir  # noqa: PLC0415
+    from ..native.bench import bench_native, format_native_bench  # noqa: PLC0415
+
+    with safe_tempdir("tc_bench_native_") as tmp:
+        py = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainFixedEnd"]
+        d = bench_native(py, quick=quick)
+    log(format_native_bench(d))
+    return d
 
 
 def missed(doc: dict) -> list[str]:
@@ -221,6 +238,20 @@ def format_report(doc: dict) -> str:
     lines += _scaling_lines(doc.get("scaling"))
     lines.append(_sweep_line(doc))
     lines += _fmu_step_lines(doc)
+    ns = doc.get("native_step", {})
+    if ns and "error" not in ns:
+        from ..native.bench import format_native_bench  # noqa: PLC0415
+
+        lines += [f"{line} ({what})" for line, what in zip(
+            format_native_bench(ns).splitlines(),
+            (_status(doc, "native_step_c_host_us"), _status(doc, "native_vs_pythonfmu_c_host"),
+             _status(doc, "native_fmpy_over_null")))]
+    elif ns:
+        lines.append(f"native step: not measured: {ns['error']}")
+    sw = doc.get("sweep", {})
+    if "monte_carlo_samples_per_s_one_core" in sw:
+        lines.append(f"monte carlo: {sw['monte_carlo_samples_per_s_one_core']:.3g} samples/s on one core; "
+                     f"closed-form sweep on 2 workers {sw['closed_form_points_per_s_two_workers']:.3g} points/s")
     ts, miss, unm = _targets(doc), missed(doc), unmeasured(doc)
     lines.append(f"targets: {len(ts) - len(miss) - len(unm)} met, {len(miss)} MISSED"
                  f"{' (' + ', '.join(miss) + ')' if miss else ''}, {len(unm)} not measured"

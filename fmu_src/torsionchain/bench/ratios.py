@@ -84,4 +84,13 @@ def targets(doc: dict) -> list[dict]:
         d = fs.get(host, {})
         out.append(_entry(f"fmu_step_{host}_ratio", f"FMU step via {host} over floor", d.get("ratio"),
                           d.get("target_ratio", 1.5), "<=", d.get("ratio_spread")))
+    if "native_step" not in doc:           # a document from before the native FMUs
+        return out
+    ns = doc["native_step"]
+    c_us = ns["c_host_native_ns"] / 1e3 if ns.get("c_host_native_ns") is not None else None
+    out.append(_entry("native_step_c_host_us", "native CS step in the C host [us]", c_us, 1.0, "<="))
+    out.append(_entry("native_vs_pythonfmu_c_host", "pythonfmu step over the native step, C host",
+                      ns.get("pythonfmu_over_native"), 50.0, ">="))
+    out.append(_entry("native_fmpy_over_null", "native FMU step via fmpy over a null native FMU",
+                      ns.get("fmpy_native_over_null"), 1.2, "<="))
     return out

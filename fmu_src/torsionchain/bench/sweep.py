@@ -33,6 +33,15 @@ def bench_sweep(quick: bool = False, log=print) -> dict:
            "closed_form_target_per_s": 1e5}
     log(f"sweep closed form: {cf['points_per_s']:.3g} points/s on one Dask worker, "
         f"{pts.shape[0] / t_kernel:.3g} points/s in process on one core")
+    _, _, cf2 = run_sweep(grid, "closed-form", n_workers=2, progress=False)
+    out["closed_form_points_per_s_two_workers"] = cf2["points_per_s"]
+    from ..tolerance import monte_carlo  # noqa: PLC0415
+
+    mc = monte_carlo(base, {"c12": ("normal", 0.05), "J3": ("uniform", 0.05)},
+                     n=20_000 if quick else 200_000, seed=0, n_workers=0)
+    out["monte_carlo_samples_per_s_one_core"] = mc.info["samples_per_s"]
+    log(f"sweep closed form on 2 workers: {cf2['points_per_s']:.3g} points/s; "
+        f"monte carlo: {mc.info['samples_per_s']:.3g} samples/s on one core")
     with safe_tempdir("tc_sweep_") as tmp:
         fmu = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainFixedEnd"]
         g = SweepGrid(np.array([0.8, 1.2]), np.array([0.8, 1.2]), np.linspace(0.3, 1.0, 16 if quick else 64),
