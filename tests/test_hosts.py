@@ -281,3 +281,13 @@ def test_real_fmus_state_reset_and_bad_steps_in_c_host(real_fmus, c_host, which)
         res = hosts.run_c_host(fmu, host=c_host, mode=mode, **run)
         failures += [f"{mode}/{n}: {c['detail']}" for n, c in res.info["checks"].items() if not c["passed"]]
     assert not failures, "\n".join(failures)
+
+
+def test_compile_c_host_into_a_relative_folder(tmp_path, monkeypatch):
+    """``compile_c_host(".")`` returns a path that runs from anywhere (a bare "fmi2_host" would be
+    looked up on PATH by subprocess): found by a user of the installed wheel."""
+    from torsionchain.hosts import compile_c_host
+
+    monkeypatch.chdir(tmp_path)
+    exe = compile_c_host(".")
+    assert exe.is_absolute() and exe == (tmp_path / "fmi2_host").resolve() and exe.is_file()

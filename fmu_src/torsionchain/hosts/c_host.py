@@ -54,7 +54,7 @@ def compile_c_host(out_dir: str | os.PathLike, source: str | os.PathLike | None 
     source = Path(source)
     if not source.exists():
         raise FileNotFoundError(f"C host source {source} not found")
-    exe = out_dir / "fmi2_host"
+    exe = (out_dir / "fmi2_host").resolve()       # absolute: a relative "fmi2_host" would be looked up on PATH
     cmd = [cc, "-O2", "-o", str(exe), str(source), "-ldl"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
