@@ -214,8 +214,6 @@ def build(models, out_dir="build", validate: bool = True) -> list:
 
 def _build_one(model: str, staging: Path, sources: dict, digest: str, validate: bool) -> Path:
     """Build ``<model>.fmu`` in ``staging`` (its runtime written there once); return its path."""
-    from pythonfmu import FmuBuilder  # noqa: PLC0415
-
     src = staging / "src"
     pkg = src / f"_tc_rt_{digest}"
     if not pkg.exists():
@@ -224,13 +222,22 @@ def _build_one(model: str, staging: Path, sources: dict, digest: str, validate: 
         (src / "requirements.txt").write_text(REQUIREMENTS)
     script = src / f"{model.lower()}_{digest}.py"
     script.write_text(_entry_script(model, pkg.name, digest))
+    return package_fmu(script, model, staging, [pkg, src / "requirements.txt"], reference_files(model), validate)
+
+
+def package_fmu(script: Path, model: str, staging: Path, project_files, extra_files, validate: bool) -> Path:
+    """pythonfmu's build of the entry ``script`` (with its capability flags), the ``extra/``
+    ``extra_files`` added and fmpy's validation: ``staging/<model>.fmu``.  Every pythonfmu FMU of
+    the package (the four models, the trains of :mod:`.train_build`) is packaged here."""
+    from pythonfmu import FmuBuilder  # noqa: PLC0415
+
     raw = FmuBuilder.build_FMU(
-        script, dest=staging / "raw" / f"{model}.fmu", project_files=[pkg, src / "requirements.txt"],
+        script, dest=staging / "raw" / f"{model}.fmu", project_files=list(project_files),
         needsExecutionTool=False, canHandleVariableCommunicationStepSize=True,
         canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
         canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     final = staging / f"{model}.fmu"
-    _finish_zip(Path(raw), final, reference_files(model))
+    _finish_zip(Path(raw), final, extra_files)
     if validate:
         _validate(final)
     return final

@@ -212,8 +212,6 @@ def _entry_script(spec: TrainSpec, variant: str, pkg: str, digest: str) -> str:
 
 
 def _build_one(spec, variant, staging: Path, sources: dict, digest: str, validate: bool) -> Path:
-    from pythonfmu import FmuBuilder  # noqa: PLC0415
-
     src = staging / "src"
     pkg = src / f"_tc_rt_{digest}"
     if not pkg.exists():
@@ -224,16 +222,8 @@ def _build_one(spec, variant, staging: Path, sources: dict, digest: str, validat
     edigest = hashlib.sha256(f"{digest}/{spec.digest()}".encode()).hexdigest()[:12]
     script = src / f"{model.lower()}_{edigest}.py"
     script.write_text(_entry_script(spec, variant, pkg.name, digest))
-    raw = FmuBuilder.build_FMU(
-        script, dest=staging / "raw" / f"{model}.fmu", project_files=[pkg, src / "requirements.txt"],
-        needsExecutionTool=False, canHandleVariableCommunicationStepSize=True,
-        canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
-        canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    final = staging / f"{model}.fmu"
-    _B._finish_zip(Path(raw), final, train_reference_files(spec, variant))  # noqa: SLF001 (request: public)
-    if validate:
-        _B._validate(final)  # noqa: SLF001 (request: public)
-    return final
+    return _B.package_fmu(script, model, staging, [pkg, src / "requirements.txt"],
+                          train_reference_files(spec, variant), validate)
 
 
 def build_spec_fmus(spec: TrainSpec, out_dir="build", validate: bool = True) -> list:
