@@ -32,7 +32,20 @@ Parameter file — exactly one of three tables:
 An optional ``[damping]`` table (``model = "viscous" | "proportional" | "positional"``,
 ``lambda``, ``psi``, ``nu``) sets the link dampings of either file; a scenario file holds
 ``[damping]``, ``[load]`` (``M30``, ``M31``, ``nu``), ``[motion]`` (``eps0``, ``tp``,
-``tT``, ``t_end``) and ``n1``.
+``tT``, ``t_end``) and ``n1``.  Either file may hold the nonlinear links of issue 14 (optional;
+without them the chain is linear and every result as before):
+
+.. code-block:: toml
+
+    [backlash]              # total gaps; a missing key is 0 (and printed)
+    mesh = 1e-4             # m, along the line of action of the mesh 1-2
+    shaft01 = 0.0           # rad, coupling 0-1
+    shaft23 = 0.0           # rad, coupling 2-3
+    [friction]              # on the actuating element (or the rotor)
+    Mf = 2.0                # N m, Coulomb (physical, the body's own axis)
+    bv = 0.0                # N m s/rad, viscous
+    Mst = 3.0               # N m, stiction (>= Mf)
+    on = "actuator"         # or "rotor"
 
 A key with a default may be left out (link dampings 0, the whole scenario: the paper's load
 case); the value used is reported (:func:`read_chain`, :func:`read_scenario`) and the command
@@ -48,7 +61,7 @@ from .params import (FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, Damping, GearTrain,
 from .presets import preset_chain
 
 __all__ = ["chain_from_mapping", "load_chain", "read_chain", "scenario_from_mapping", "load_scenario",
-           "read_scenario", "MAX_BODIES"]
+           "read_scenario", "links_from_mapping", "read_links", "MAX_BODIES"]
 
 #: the most bodies (inertias) a chain may have
 MAX_BODIES = 1000
@@ -192,6 +205,52 @@ def _train_chain(t: dict, defaults: dict) -> Chain:
 
 _CHAIN_TABLES = {"gear_train": _gear_train_chain, "chain": _reduced_chain, "train": _train_chain}
 
+#: the optional tables of the nonlinear links (issue 14): key -> default
+_LINK_TABLES = {"backlash": {"mesh": 0.0, "shaft01": 0.0, "shaft23": 0.0},
+                "friction": {"Mf": 0.0, "bv": 0.0, "Mst": 0.0, "on": "actuator"}}
+
+
+def links_from_mapping(d: dict, defaults: dict | None = None) -> tuple:
+    """``(backlash, friction)`` of a file's optional ``[backlash]`` and ``[friction]`` tables.
+
+    An absent table is ``None`` (the linear chain, nothing recorded); in a given table a missing
+    key takes its default (0, ``on = "actuator"``) and is recorded in ``defaults`` (field → value);
+    an unknown key, a negative gap, ``Mst < Mf`` or NaN raise :class:`ParameterError` naming the
+    field (``backlash.mesh``, ``friction.Mst``).
+    """
+    from .nonlinear import Backlash, Friction  # noqa: PLC0415
+
+    defaults = {} if defaults is None else defaults
+    out = []
+    for name, cls in (("backlash", Backlash), ("friction", Friction)):
+        if name not in d:
+            out.append(None)
+            continue
+        t = _table(d, name)
+        reject_unknown(name, t, set(_LINK_TABLES[name]))
+        for k, v in t.items():
+            if isinstance(v, bool) or (k != "on" and not isinstance(v, (int, float))):
+                raise ParameterError(f"{name}.{k}", v, "must be a number" if k != "on" else "must be a string")
+        out.append(cls(**_merge(name, t, dict(_LINK_TABLES[name]), defaults)))
+    return tuple(out)
+
+
+def read_links(*paths) -> tuple:
+    """``(backlash, friction)`` of the files ``paths`` (parameter and scenario files, ``None``
+    skipped): each table from the one file that has it; the same table in two files is refused."""
+    found: dict = {}
+    for path in paths:
+        if path is None:
+            continue
+        d = load_toml(path)
+        for name, val in zip(("backlash", "friction"), links_from_mapping(d)):
+            if val is None:
+                continue
+            if name in found:
+                raise ParameterError(name, str(path), f"also given in {found[name][0]}; give [{name}] in one file")
+            found[name] = (str(path), val)
+    return tuple(found[n][1] if n in found else None for n in ("backlash", "friction"))
+
 
 def chain_from_mapping(d: dict, defaults: dict | None = None) -> Chain:
     """Build a reduced :class:`Chain` from a parsed parameter file (see module docstring).
@@ -199,7 +258,8 @@ def chain_from_mapping(d: dict, defaults: dict | None = None) -> Chain:
     ``defaults``, when given, receives each value taken from a default (field → value).
     """
     defaults = {} if defaults is None else defaults
-    reject_unknown("", d, {*_CHAIN_TABLES, "damping"})
+    reject_unknown("", d, {*_CHAIN_TABLES, "damping", *_LINK_TABLES})
+    links_from_mapping(d, defaults)                 # validated here (used by errors, design)
     kinds = [k for k in _CHAIN_TABLES if k in d]
     if len(kinds) != 1:
         raise ParameterError("tables", kinds, "need exactly one of [gear_train], [chain], [train]")
@@ -238,7 +298,8 @@ def scenario_from_mapping(d: dict, defaults: dict | None = None) -> Scenario:
     ``motion.t_end`` to ``max(8, tT + 2)``.
     """
     defaults = {} if defaults is None else defaults
-    reject_unknown("", d, {"damping", "load", "motion", "n1"})
+    reject_unknown("", d, {"damping", "load", "motion", "n1", *_LINK_TABLES})
+    links_from_mapping(d, defaults)                 # validated here; :func:`read_links` returns them
     base = Scenario()
     damping = damping_from_mapping(_table(d, "damping") if "damping" in d else {}, defaults, base.damping)
     t = _table(d, "load") if "load" in d else {}

@@ -26,6 +26,10 @@ def register(subparsers) -> None:
     sp.add_argument("--vtol", type=float, default=0.05, help="EI shaper vibration tolerance")
     sp.add_argument("--verify", action="store_true",
                     help="check the recommendation and the baseline on the FMU and Exudyn (slow)")
+    sp.add_argument("--backlash", type=float, default=None, metavar="B",
+                    help="also run the recommendation and the baseline with a mesh gap B [m] (exact "
+                         "nonlinear solver) and report how much of the residual reduction survives "
+                         "(verification key 'backlash'; without --verify only this check runs)")
     add_json_option(sp)
     add_plot_option(sp)
     sp.set_defaults(func=run)
@@ -53,6 +57,27 @@ def _verify(res) -> dict:
                            "fmu": {"available": False, "reason": str(exc)},
                            "exudyn": {"available": False, "reason": str(exc)}}
     return out
+
+
+def _backlash(res, gap: float) -> dict:
+    """:func:`~torsionchain.motion.backlash.reduction_with_backlash` of the recommendation vs the baseline."""
+    from ..motion.backlash import reduction_with_backlash  # noqa: PLC0415
+
+    progress(f"design --backlash {gap:g}: {res.recommendation.name} and {res.baseline.name} with and without "
+             f"the gap ...")
+    return reduction_with_backlash(res.chain, res.recommendation.profile, res.baseline.profile, gap, res.body)
+
+
+def _print_backlash(d: dict, rec: str, base: str) -> None:
+    lin, nl = d["linear"], d["with_backlash"]
+    print(f"backlash {d['gap_m']:g} m in the mesh ({d['gap_motor_rad']:.4g} rad on the motor axis): residual = "
+          f"{d['measure']} theta_{d['body']} over {d['window_s'] * 1e3:.4g} ms")
+    for name, key in ((rec, "recommended"), (base, "baseline")):
+        print(f"  {name:16s} residual {lin[key]['residual_half_range_rad']:.4e} rad linear, "
+              f"{nl[key]['residual_half_range_rad']:.4e} rad with backlash "
+              f"({nl[key].get('n_impacts', 0)} impacts)")
+    print(f"  reduction {lin['reduction']:.4g} linear, {nl['reduction']:.4g} with backlash: "
+          f"{100 * d['surviving_fraction']:.3g} % survives")
 
 
 def _print_table(res) -> None:
@@ -100,11 +125,15 @@ def run(args) -> int:
         check_positive(name, getattr(args, name))
     if n1 is not None:
         check_nonnegative("n1", n1)
+    if args.backlash is not None:
+        check_nonnegative("--backlash", args.backlash)
     res = design(chain, args.angle, args.vmax, args.amax, n1=n1, body=body - 1, freq_error=args.freq_error,
                  vtol=args.vtol)
     doc = design_dict(res)
     if args.verify:
         doc["verification"] = _verify(res)
+    if args.backlash is not None:
+        doc.setdefault("verification", {})["backlash"] = _backlash(res, args.backlash)
     if args.plot:
         plot_design(res, args.plot)
     if args.json:
@@ -112,5 +141,7 @@ def run(args) -> int:
         return 0
     _print_table(res)
     if args.verify:
-        _print_verification(doc["verification"])
+        _print_verification({k: v for k, v in doc["verification"].items() if k != "backlash"})
+    if args.backlash is not None:
+        _print_backlash(doc["verification"]["backlash"], res.recommendation.name, res.baseline.name)
     return 0

@@ -1,5 +1,7 @@
 """``torsionchain errors``: static (eq 19), steady-state (eqs 22-24) and transient (eqs 25-27)
-dynamic errors of the fixed-end system for a scenario."""
+dynamic errors of the fixed-end system for a scenario; with ``[backlash]`` or ``[friction]`` in
+the scenario or parameter file also the errors of the nonlinear links (issue 14): lost motion and
+impact at the reversal of the run-up and braking, stop error and stick time."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,7 +9,7 @@ import numpy as np
 from ._output import (add_chain_options, add_json_option, add_plot_option, chain_from_args, check_output,
                       numbers, print_json)
 
-__all__ = ["register", "run", "errors_dict", "damping_dict"]
+__all__ = ["register", "run", "errors_dict", "damping_dict", "nonlinear_dict"]
 
 
 def register(subparsers) -> None:
@@ -16,8 +18,9 @@ def register(subparsers) -> None:
     add_json_option(sp)
     add_plot_option(sp)
     sp.add_argument("--scenario", metavar="FILE",
-                    help="scenario file (TOML): [load], [damping], [motion], n1; a missing key takes the "
-                         "paper's value, and the values used are printed (default: the paper's scenario)")
+                    help="scenario file (TOML): [load], [damping], [motion], n1, and optionally [backlash], "
+                         "[friction]; a missing key takes the paper's value (0 for the links), and the "
+                         "values used are printed (default: the paper's scenario)")
     sp.set_defaults(func=run)
 
 
@@ -32,13 +35,53 @@ def damping_dict(damping, n1=None) -> dict:
     return d
 
 
-def errors_dict(chain, scenario, defaults=None) -> dict:
+def nonlinear_dict(chain, motion, M30: float, backlash=None, friction=None) -> dict:
+    """The scenario's run-up and braking against the drag ``M30`` on the chain with backlash and
+    friction, through :func:`torsionchain.nonlinear.simulate` (exact pieces, located events).
+
+    The run starts at rest in static equilibrium under the drag, every gap closed on the loaded
+    flank (:func:`~torsionchain.motion.backlash.loaded_start`), so the impacts are those of the
+    reversals; the grid is refined after each closing for the peak force.  Keys: the links as
+    given, ``drag_M30_N_m``; with backlash ``lost_motion_rad`` (rotor travel while the mesh is
+    open, motor axis), ``gap_motor_rad`` (the mesh gap there), ``impact_force_N``,
+    ``impact_speed_m_s``, ``n_impacts``; with friction ``stop_error_rad`` (``theta_N`` on the
+    actuator axis at ``t_end``), ``stick_time_s``; ``n_events``, ``chatter``, ``method``.
+    """
+    from ..motion.backlash import loaded_start, move_errors, physical_chain, run_move  # noqa: PLC0415
+    from ..nonlinear import NonlinearChain, PiecewiseLinearInput  # noqa: PLC0415
+    from ..profiles import PiecewiseConstantAcceleration  # noqa: PLC0415
+
+    ch = physical_chain(chain, backlash)
+    model = NonlinearChain(ch, backlash, friction, system="fixed-end")
+    times, levels = motion.breakpoints()
+    M_N = -float(M30)
+    inputs = PiecewiseLinearInput.from_profile(PiecewiseConstantAcceleration(times, levels), motion.t_end, M_N)
+    x0, mode0 = loaded_start(model, float(levels[0]), M_N)
+    resp = run_move(model, inputs, motion.t_end, x0=x0, mode0=mode0, dt=min(1e-3, motion.t_end / 2000))
+    out: dict = {}
+    if backlash is not None:
+        out["backlash"] = {"mesh_m": backlash.mesh, "shaft01_rad": backlash.shaft01, "shaft23_rad": backlash.shaft23}
+    if friction is not None:
+        out["friction"] = {"Mf_N_m": friction.Mf, "bv_N_m_s_rad": friction.bv, "Mst_N_m": friction.Mst,
+                           "on": friction.on}
+    out["drag_M30_N_m"] = float(M30)
+    ne = move_errors(resp, model)
+    if model.gap_links:
+        out["gap_motor_rad"] = float(2.0 * model.half_gap[1])
+    out.update(ne)
+    out["method"] = resp.info.get("path", "piecewise-exact")
+    return out
+
+
+def errors_dict(chain, scenario, defaults=None, links=(None, None)) -> dict:
     """Static, steady-state and transient errors of the fixed-end system for a scenario.
 
     The transient's damping is the scenario's, or stiffness-proportional with first-mode decay
     rate ``n1`` when the scenario sets it (``lambda = 2 n1 / k1^2``).  The key ``"scenario"``
     holds the damping of each part, the load and the values taken from ``defaults`` (field →
     value); ``"_transient"`` the :func:`~torsionchain.response.transient_error` result (for the plot).
+    ``links = (backlash, friction)``: when either is given, ``"nonlinear"`` holds
+    :func:`nonlinear_dict` of the transient's chain (absent otherwise: the output is unchanged).
     """
     from ..modal import modal_analysis  # noqa: PLC0415
     from ..params import Damping  # noqa: PLC0415
@@ -59,7 +102,7 @@ def errors_dict(chain, scenario, defaults=None) -> dict:
     times, levels = motion.breakpoints()
     tr = transient_error(chain_t.fixed_end(), PiecewiseConstantAcceleration(times, levels), t)
     late = t >= motion.tT
-    return {
+    out = {
         "static": {"M30_N_m": load.M30, "theta_rad": st.theta, "z_rad": st.z},
         "steady_state": {
             "nu_rad_s": he.nu, "M31_N_m": load.M31, "static_rad": he.static, "amplitude_rad": he.amplitude,
@@ -81,6 +124,9 @@ def errors_dict(chain, scenario, defaults=None) -> dict:
         },
         "_transient": tr,
     }
+    if any(v is not None for v in links):
+        out["nonlinear"] = nonlinear_dict(chain_t, motion, load.M30, *links)
+    return out
 
 
 def _damping_text(d: dict) -> str:
@@ -104,13 +150,35 @@ def _print_scenario(sc: dict, path) -> None:
                                             for k, v in sc["defaults"].items()))
 
 
+def _print_nonlinear(d: dict) -> None:
+    parts = []
+    if "backlash" in d:
+        b = d["backlash"]
+        parts.append(f"backlash mesh = {b['mesh_m']:g} m, shaft01 = {b['shaft01_rad']:g} rad, "
+                     f"shaft23 = {b['shaft23_rad']:g} rad")
+    if "friction" in d:
+        f = d["friction"]
+        parts.append(f"friction on the {f['on']}: Mf = {f['Mf_N_m']:g} N m, bv = {f['bv_N_m_s_rad']:g} N m s/rad, "
+                     f"Mst = {f['Mst_N_m']:g} N m")
+    print(f"nonlinear links ({'; '.join(parts)}), run-up and braking against M30 = {d['drag_M30_N_m']:g} N m "
+          f"({d['method']}, {d['n_events']} events" + (f", {d['chatter']} chatter" if d["chatter"] else "") + "):")
+    if "lost_motion_rad" in d:
+        print(f"  lost motion (rotor travel, mesh open)       {d['lost_motion_rad']: .4e} rad "
+              f"(mesh gap on the motor axis {d['gap_motor_rad']:.4e} rad)")
+        print(f"  impacts {d['n_impacts']:<4d} peak mesh force            {d['impact_force_N']: .4e} N, "
+              f"closing speed {d['impact_speed_m_s']:.4e} m/s")
+    if "stop_error_rad" in d:
+        print(f"  stop error theta_N (actuator axis)          {d['stop_error_rad']: .4e} rad, "
+              f"stuck {d['stick_time_s']:.4g} s")
+
+
 def run(args) -> int:
-    from ..config import read_scenario  # noqa: PLC0415
+    from ..config import read_links, read_scenario  # noqa: PLC0415
 
     check_output("--plot", args.plot)
     chain = chain_from_args(args)
     scenario, defaults = read_scenario(args.scenario)
-    res = errors_dict(chain, scenario, defaults)
+    res = errors_dict(chain, scenario, defaults, read_links(args.params, args.scenario))
     tr = res.pop("_transient")
     if args.plot:
         from ..plots import plot_transient  # noqa: PLC0415
@@ -135,4 +203,6 @@ def run(args) -> int:
     if t["residual_abs_rad"] is not None:
         print(f"  residual |theta| after tT                   {numbers(t['residual_abs_rad'], ' .4e')}")
     print(f"  first-mode approximation error (eq 27)      {numbers(t['first_mode_max_error_rad'], ' .4e')}")
+    if "nonlinear" in res:
+        _print_nonlinear(res["nonlinear"])
     return 0
