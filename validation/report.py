@@ -8,43 +8,64 @@ import numpy as np
 
 from ..modal import modal_analysis
 
-__all__ = ["result_dict", "write_report"]
+__all__ = ["result_dict", "write_report", "backends_figure"]
 
-def _plot_backends(res, path: Path) -> Path:
-    """theta_s(t) of the run-up on the three backends, a zoom after the first switch, and the differences."""
-    from ..plots import _plt, save  # noqa: PLC0415
+
+def backends_figure(res):
+    """The run-up on the three backends: the whole run as each mass's oscillation envelope (a
+    line per sample would be a solid band: 58 Hz over 8 s), a zoom after the first switch with
+    every backend, and ``max_s |theta_s - closed form|`` per backend on a log scale."""
+    from ..plots import _plt  # noqa: PLC0415
     from .campaign import TP  # noqa: PLC0415
 
     plt = _plt()
     t = res.series["time"]
-    fig, axes = plt.subplots(3, 1, figsize=(9, 9))
-    styles = {"closed form": "-", "fmu": "--", "exudyn": ":"}
-    # a window of a few first-mode periods after the first switching time, where the
-    # three curves can be told apart
+    cf = res.series["closed form"]
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9.5))
+    # 1. the whole run: min/max over 20 ms windows and the window mean, per mass
+    w = max(1, int(round(0.02 / max(t[1] - t[0], 1e-12)))) if t.size > 1 else 1
+    nwin = t.size // w
+    for s in range(cf.shape[1]):
+        blk = cf[: nwin * w, s].reshape(nwin, w) * 1e6
+        tb = t[: nwin * w].reshape(nwin, w).mean(axis=1)
+        line, = axes[0].plot(tb, blk.mean(axis=1), lw=1.0, label=f"theta{s + 1}, 20 ms mean")
+        axes[0].fill_between(tb, blk.min(axis=1), blk.max(axis=1), color=line.get_color(), alpha=0.25, lw=0,
+                             label=f"theta{s + 1}, oscillation envelope")
     t_sw = TP if t[-1] > TP else 0.0
+    axes[0].axvspan(t_sw - 0.01, t_sw + 0.05, color="0.5", alpha=0.3, lw=0, label="zoom below")
+    # 2. a few first-mode periods after the first switching time: the three backends
+    styles = {"closed form": ("-", 2.2), "fmu": ("--", 1.2), "exudyn": (":", 1.2)}
     win = (t >= t_sw - 0.01) & (t <= t_sw + 0.05)
-    for name, st in styles.items():
+    for name, (st, lw) in styles.items():
         if name in res.series:
             th = res.series[name]
             for s in range(th.shape[1]):
-                axes[0].plot(t, th[:, s] * 1e6, st, lw=0.8, label=f"{name}, theta{s + 1}")
-                axes[1].plot(t[win], th[win, s] * 1e6, st, lw=1.0, label=f"{name}, theta{s + 1}")
+                axes[1].plot(t[win], th[win, s] * 1e6, st, lw=lw, label=f"{name}, theta{s + 1}")
+    # 3. |difference| per backend, log scale (the FMU is exact, Exudyn converges with its step)
     for name in ("fmu", "exudyn"):
         if name in res.series:
-            d = res.series[name] - res.series["closed form"]
-            for s in range(d.shape[1]):
-                axes[2].plot(t, d[:, s] * 1e6, lw=0.7, label=f"{name} - closed form, theta{s + 1}")
+            d = np.max(np.abs(res.series[name] - cf), axis=1)
+            d = np.where(d > 0, d, np.nan)          # exact agreement (t = 0) has no place on a log axis
+            axes[2].semilogy(t, d, lw=0.8, label=f"{name}: max_s |theta_s - closed form|")
     axes[0].set_ylabel(r"$\theta_s$ [$\mu$rad]")
     axes[1].set_ylabel(r"$\theta_s$ [$\mu$rad], zoom")
-    axes[2].set_ylabel(r"difference [$\mu$rad]")
+    axes[2].set_ylabel("|difference| [rad]")
+    axes[2].set_yscale("log")
     for a in axes:
         a.set_xlabel("t [s]")
-    axes[0].set_title("run-up and braking: closed form vs FMU vs Exudyn")
-    for a in axes:
         a.grid(alpha=0.3)
-        a.legend(fontsize=6, ncol=3)
+    axes[0].set_title("run-up and braking: closed form vs FMU vs Exudyn")
+    axes[0].legend(fontsize=6, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.18))
+    axes[1].legend(fontsize=6, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.18))
+    axes[2].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2)
     fig.tight_layout()
-    save(fig, path)
+    return fig
+
+
+def _plot_backends(res, path: Path) -> Path:
+    from ..plots import save  # noqa: PLC0415
+
+    save(backends_figure(res), path)
     return path
 
 
