@@ -19,6 +19,10 @@ from torsionchain.validation import result_dict, run_campaign  # noqa: E402
 # the paper's reduced chain (section 3), written out here
 J_PAPER = np.array([0.6, 2.9e-3, 1.5e-2, 2.7])
 C_PAPER = np.array([8e5, 1.44e6, 1.2e6])
+# the campaign's second train (rb1 = 0.05 m, rb2 = 0.2 m, i12 = 4), its reduced chain written out here
+J_SECOND = np.array([0.6, 4e-3, 2e-2, 2.0])
+C_SECOND = np.array([6e5, 2e6, 9e5])
+TRAINS = {"i12 = 3": (J_PAPER, C_PAPER), "i12 = 4": (J_SECOND, C_SECOND)}
 H_EXUDYN = 1e-5          # the campaign's Exudyn step [s]
 NU = 350.0               # the harmonic drag's frequency [rad/s]
 T_QUICK = 0.2            # length of the quick run-up and free runs [s]
@@ -32,13 +36,13 @@ def _stiffness(c, n):
     return K
 
 
-def _frequencies(free: bool) -> np.ndarray:
-    n = J_PAPER.size
-    K = _stiffness(C_PAPER, n)
+def _frequencies(free: bool, J=J_PAPER, C=C_PAPER) -> np.ndarray:
+    n = J.size
+    K = _stiffness(C, n)
     if free:
-        w2 = sla.eigh(K, np.diag(J_PAPER), eigvals_only=True)
+        w2 = sla.eigh(K, np.diag(J), eigvals_only=True)
         return np.sqrt(np.abs(w2[1:]))
-    return np.sqrt(sla.eigh(K[1:, 1:], np.diag(J_PAPER[1:]), eigvals_only=True))
+    return np.sqrt(sla.eigh(K[1:, 1:], np.diag(J[1:]), eigvals_only=True))
 
 
 def _phase_error(k, t, h=H_EXUDYN):
@@ -46,45 +50,88 @@ def _phase_error(k, t, h=H_EXUDYN):
     return k * t * (k * h) ** 2 / 12
 
 
-def _tolerances() -> dict:
-    """(check name, backend) -> (tolerance, which error: "rel" or "abs")."""
-    k1 = _frequencies(False)[0]                      # 364.6 rad/s
-    k1_free = _frequencies(True)[0]
+def _train_tolerances(tag, J, C) -> dict:
+    """(check name, backend) -> (tolerance, "rel" or "abs") for the checks of one train."""
+    k1 = _frequencies(False, J, C)[0]                # 364.6 rad/s (i12 = 3), 389.6 rad/s (i12 = 4)
+    k1_free = _frequencies(True, J, C)[0]
     t_harm = 3 * 2 * math.pi / NU                    # the quick harmonic run: 3 periods
     exact = 1e-9          # exact discretization (FMU) vs closed form: round-off of ~1e4 steps
+    n = lambda text: f"{text} ({tag})"  # noqa: E731
     return {
-        ("FMUs build", "fmu"): (0.0, "abs"),
         # Exudyn's eigenvalues: the connector Jacobian by forward differences is exact for linear
         # springs; what is left is the eigen solver's round-off
-        ("natural frequencies, fixed-end system", "exudyn"): (1e-9, "rel"),
-        ("natural frequencies, free system", "exudyn"): (1e-9, "rel"),
+        (n("natural frequencies, fixed-end system"), "exudyn"): (1e-9, "rel"),
+        (n("natural frequencies, free system"), "exudyn"): (1e-9, "rel"),
         # Newton with relative tolerance 1e-10 on a linear static problem
-        ("static deflection under M30", "exudyn"): (1e-8, "rel"),
-        ("static deflection under M30", "fmu"): (exact, "rel"),
+        (n("static deflection under M30"), "exudyn"): (1e-8, "rel"),
+        (n("static deflection under M30"), "fmu"): (exact, "rel"),
         # twice the accumulated phase error at nu plus 1e-5 for the stiff modes' start-up
-        ("steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "exudyn"):
+        (n("steady-state harmonic error at nu = 350 rad/s (psi = 0.4)"), "exudyn"):
             (2 * _phase_error(NU, t_harm) + 1e-5, "rel"),
         # the hold's harmonics at 2 pi/h +- nu (h = 1e-4 s) lie above all modes: their relative
         # amplitude nu h / (2 pi) = 6e-3 times the chain's compliance ratio there (< 1e-2)
-        ("steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "fmu"): (1e-4, "rel"),
-        ("run-up and braking transient theta_s(t) (Fig. 4)", "fmu"): (exact, "rel"),
+        (n("steady-state harmonic error at nu = 350 rad/s (psi = 0.4)"), "fmu"): (1e-4, "rel"),
+        (n("run-up and braking transient theta_s(t) (Fig. 4)"), "fmu"): (exact, "rel"),
         # the first mode's phase error over the quick run (it dominates theta_s) plus 2e-5
-        ("run-up and braking transient theta_s(t) (Fig. 4)", "exudyn"):
+        (n("run-up and braking transient theta_s(t) (Fig. 4)"), "exudyn"):
             (_phase_error(k1, T_QUICK) + 2e-5, "rel"),
-        ("torque-driven free run: torque step and sinusoidal drag", "fmu"): (exact, "rel"),
+        (n("torque-driven free run: torque step and sinusoidal drag"), "fmu"): (exact, "rel"),
         # three times the first elastic mode's phase error plus 1e-4 for the stiff mesh modes
-        # (k h ~ 0.3 at 29 000 rad/s, excited little by the step and damped)
-        ("torque-driven free run: torque step and sinusoidal drag", "exudyn"):
+        # (k h ~ 0.3 at 27 000-29 000 rad/s, excited little by the step and damped)
+        (n("torque-driven free run: torque step and sinusoidal drag"), "exudyn"):
             (3 * _phase_error(k1_free, T_QUICK) + 1e-4, "rel"),
         # the battery: constant torques, zeta_1 = 0.3; after 0.24 s the transients have decayed
-        # to e^{-0.3 k1 0.24} ~ 1e-11 of their start
-        ("gear kinematic ratio w1/w2 = i12 in steady state", None): (1e-6, "rel"),
-        # trapezoid-rule integrals of the sampled power at h = 1e-4 s: error (k h)^2/12 of the
-        # oscillating share of the power, which the damping removes within a few periods
-        ("energy balance: work = kinetic + potential + dissipated", None): (1e-5, "rel"),
-        ("rest under zero input", None): (1e-12, "abs"),
-        ("sign of the reaction torque while accelerating", None): (0.0, "abs"),
+        # to e^{-0.3 k1 0.24} ~ 1e-11 of their start: what is left is the ratio's round-off
+        # (w1, w2 ~ 30 rad/s against deformation rates of 1e-3 rad/s), 1e-9 with a margin
+        (n("gear kinematic ratio w1/w2 = i12 in steady state"), None): (1e-9, "rel"),
+        # trapezoid-rule integrals of the sampled power at h = 1e-4 s (Exudyn: 1e-5 s): error
+        # (k h)^2/12 of the oscillating share of the power, which the damping removes within a
+        # few periods; 1e-6 of the input work (at k1 h = 0.04: 1.3e-4 of a share below 1 %)
+        (n("energy balance: work = kinetic + potential + dissipated"), None): (1e-6, "rel"),
+        # zero input from the zero state: every backend's linear map gives exactly zero
+        (n("rest under zero input"), None): (0.0, "abs"),
+        (n("sign of the reaction torque while accelerating"), None): (0.0, "abs"),
     }
+
+
+def _tolerances() -> dict:
+    """(check name, backend) -> (tolerance, which error: "rel" or "abs"), both trains."""
+    tol = {("FMUs build", "fmu"): (0.0, "abs")}
+    for tag, (J, C) in TRAINS.items():
+        tol.update(_train_tolerances(tag, J, C))
+    return tol
+
+
+def test_second_train_is_another_chain_with_ratio_4():
+    """The second train reduces to the chain written out above (eqs 1-8, by hand here), not the paper's."""
+    from torsionchain.validation.campaign import TRAINS as CAMPAIGN_TRAINS
+
+    p = CAMPAIGN_TRAINS["i12 = 4"]
+    i12 = p["rb2"] / p["rb1"]
+    assert i12 == pytest.approx(4.0, rel=1e-15)
+    J_red = np.array([p["J0"], p["J1"], p["J2"] / i12**2, p["J3"] / i12**2])
+    C_red = np.array([p["c01"], p["c12"] * p["rb1"] ** 2, p["c23"] / i12**2])
+    np.testing.assert_allclose(J_red, J_SECOND, rtol=1e-14)
+    np.testing.assert_allclose(C_red, C_SECOND, rtol=1e-14)
+    assert not np.allclose(_frequencies(False, J_SECOND, C_SECOND), _frequencies(False))
+
+
+def test_convergence_tolerance_bounds_a_second_order_error():
+    """x(h) = x* + a h^2 (+ a smaller h^3 term): factor 2 of |x_h - x_h/2| bounds the error at h/2."""
+    from torsionchain.validation.tolerances import convergence_tolerance, roundoff_tolerance
+
+    t = np.linspace(0.0, 1.0, 11)
+    exact = np.sin(t)
+    x = lambda h: exact + 3.0 * h**2 * np.cos(t) + 5.0 * h**3  # noqa: E731
+    h = 1e-2
+    tol = convergence_tolerance(x(h) - exact, x(h / 2) - exact)
+    err = float(np.max(np.abs(x(h / 2) - exact)))
+    assert err < tol < 7 * err                   # d = 3 err (h^2), factor 2: 6 err
+    assert convergence_tolerance(x(h), x(h / 2), ref=10 * exact) == pytest.approx(tol / (10 * np.sin(1.0)))
+    assert convergence_tolerance(x(h), x(h / 2), floor=1.0) == pytest.approx(tol + 1.0)
+    with pytest.raises(ValueError, match="same grid"):
+        convergence_tolerance(x(h), x(h / 2)[:-1])
+    assert roundoff_tolerance(100.0) == pytest.approx(1e3 * np.finfo(float).eps * 100.0)
 
 
 @pytest.fixture(scope="module")

@@ -1,15 +1,23 @@
 """Cross-validation campaign: closed form (core) vs FMU (fmpy) vs Exudyn.
 
-Run by ``torsionchain validate`` (through :func:`torsionchain.validation.run_campaign`).  The gear train is the ``paper-physical``
-preset: real base radii (rb1 = 0.04 m, rb2 = 0.12 m, i12 = 3) whose reduction
-to the motor axis equals the paper's chain.  The core works on the reduced
-chain (eqs 1–14), the FMUs on the same core stepper behind the FMI interface,
-and Exudyn on the PHYSICAL, unreduced coordinates q0..q3 with its own
-assembly, so agreement checks the reduction (eqs 1–8) too.
+Run by ``torsionchain validate`` (through :func:`torsionchain.validation.run_campaign`) on two
+physical gear trains (:data:`TRAINS`): the ``paper-physical`` preset (rb1 = 0.04 m, rb2 = 0.12 m,
+i12 = 3), whose reduction to the motor axis equals the paper's chain, and a second train with
+another ratio (rb1 = 0.05 m, rb2 = 0.2 m, i12 = 4) and another reduced chain.  Every check's name
+ends with its train's ratio, ``(i12 = 3)`` or ``(i12 = 4)``.  The core works on the reduced chain
+(eqs 1-14), the FMUs on the same core stepper behind the FMI interface, and Exudyn on the PHYSICAL,
+unreduced coordinates q0..q3 with its own assembly, so agreement checks the reduction (eqs 1-8) too.
 
-Each comparison is a :class:`Check` with its measured maximum error and a
-tolerance whose justification is in ``note``.  The physics battery (gear
-kinematics, energy balance, rest, reaction sign) runs on every backend.
+Each comparison is a :class:`Check` with its measured maximum error and a tolerance taken from
+the backends' own accuracy (:mod:`.tolerances`), its source stated in ``note``: Exudyn's runs are
+made at ``2h`` and ``h`` and held to :func:`~.tolerances.convergence_tolerance` of the two (plus
+Exudyn's Newton floor); exact-vs-exact comparisons (closed form vs an exact discretization) to
+:func:`~.tolerances.roundoff_tolerance` of the chain's ``(k_N/k_1)^2``; the energy balance to the
+quadrature's own convergence (the sampled power integrated at ``h`` and ``2h``).  The physics
+battery (gear kinematics, energy balance, rest, reaction sign) runs on every backend.
+
+This module is long because the campaign's parts share one context and one FMU
+plumbing; each part is a short function.
 """
 from __future__ import annotations
 
@@ -28,13 +36,25 @@ from ..presets import PAPER_PHYSICAL
 from ..profiles import trapezoid
 from ..response import harmonic_error, static_error, transient_error
 from ..stepper import simulate
+from .tolerances import EXUDYN_FLOOR, convergence_tolerance, roundoff_tolerance
 
-__all__ = ["Check", "CampaignResult", "run", "physical_params", "physical_chain",
-           "reduced_theta", "scalar_motion", "energy_terms", "physics_battery"]
+__all__ = ["Check", "CampaignResult", "run", "physical_params", "physical_chain", "TRAINS", "SECOND_PHYSICAL",
+           "reduced_theta", "scalar_motion", "energy_terms", "physics_battery", "run_fixed",
+           "convergence_tolerance"]
 
 PSI, NU = 0.4, 350.0           # positional damping and harmonic drag (section 3)
 M30, M31 = 10.0, 50.0          # motor-axis drag torques [N m]
 EPS0, TP, N1 = 10.0, 3.0, 1.0  # run-up and braking (section 4)
+
+_RB1, _RB2 = 0.05, 0.20
+_I2 = _RB2 / _RB1
+#: the second train: i12 = 4, reduced chain J* = (0.6, 4e-3, 2e-2, 2.0) kg m^2,
+#: c* = (6e5, 2e6, 9e5) N m/rad (k1 = 389.6 rad/s, the paper's is 364.6)
+SECOND_PHYSICAL = dict(J0=0.6, J1=4e-3, J2=2.0e-2 * _I2**2, J3=2.0 * _I2**2,
+                       c01=6e5, c12=2.0e6 / _RB1**2, c23=9e5 * _I2**2,
+                       b01=0.0, b12=0.0, b23=0.0, rb1=_RB1, rb2=_RB2)
+#: the campaign's trains: name suffix -> physical four-mass parameters
+TRAINS = {"i12 = 3": PAPER_PHYSICAL, "i12 = 4": SECOND_PHYSICAL}
 
 
 @dataclass
@@ -90,12 +110,20 @@ def _check(res, name, backend, err, ref, tol, note, rel=True):
     res.checks.append(Check(name, backend, a, r, tol, bool((r if rel else a) <= tol), note))
 
 
-def physical_params(lam: float = 0.0) -> dict:
-    """The paper-physical preset with stiffness-proportional damping ``b = lam c`` on every link.
+def _conv_note(h: float, tol: float, e_h: float, e_h2: float, floor: float = EXUDYN_FLOOR) -> str:
+    """The tolerance source of a check held to Exudyn's (or a held input's) step convergence."""
+    order = math.log2(e_h / e_h2) if e_h > 0 and e_h2 > 0 else float("nan")
+    return (f"tolerance {tol:.2e} = convergence_tolerance: 2 max|x_2h - x_h| / peak + {floor:g} (h = {h:g} s "
+            f"checked, 2h = {2 * h:g} s run too); errors {e_h:.2e} (2h), {e_h2:.2e} (h), observed order {order:.2f}")
+
+
+def physical_params(lam: float = 0.0, base: dict = PAPER_PHYSICAL) -> dict:
+    """The physical train ``base`` (default the paper-physical preset) with stiffness-proportional
+    damping ``b = lam c`` on every link.
 
     Proportional damping is invariant under the reduction (``b* = b d^2``, ``c* = c d^2``).
     """
-    p = dict(PAPER_PHYSICAL)
+    p = dict(base)
     p["b01"], p["b12"], p["b23"] = lam * p["c01"], lam * p["c12"], lam * p["c23"]
     return p
 
@@ -125,55 +153,117 @@ def energy_terms(p: dict, t, q, qd, M0, Mc):
     return cum(Pin), T - T[0], V - V[0], cum(Pd)
 
 
-def physics_battery(res: CampaignResult, backend: str, p: dict, free_run, fixed_run, rest_max: float, h: float):
+def _chain_numbers(p: dict):
+    """``cond = (k_N/k_1)^2`` of the fixed-end chain and the slowest decay rate [1/s] of the free
+    system's elastic modes under the proportional damping ``lam = b01/c01`` of ``p``."""
+    ch = physical_chain(dict(p, b01=0.0, b12=0.0, b23=0.0))
+    k = modal_analysis(ch.fixed_end()).k
+    kf = modal_analysis(ch.free()).k[1:]
+    lam = p["b01"] / p["c01"]
+    z = 0.5 * lam * kf
+    rate = np.where(z < 1.0, z * kf, kf * (z - np.sqrt(np.maximum(z**2 - 1.0, 0.0))))
+    return float((k[-1] / k[0]) ** 2), float(rate.min())
+
+
+def _battery_errors(p: dict, run):
+    """(t_late, w1/w2 - i12 on the last 20 %, energy residual W - (T + V + D), W) of a free run."""
+    t, q, qd, M0, Mc = run
+    late = t >= t[-1] * 0.8
+    ratio = qd[late, 1] / qd[late, 2] - p["rb2"] / p["rb1"]
+    W, T, V, D = energy_terms(p, t, q, qd, M0, Mc)
+    return t[late], ratio, W - (T + V + D), W
+
+
+def _every_other(run):
+    t, q, qd, M0, Mc = run
+    return t[::2], q[::2], qd[::2], M0, Mc
+
+
+def physics_battery(res: CampaignResult, backend: str, p: dict, free_run, fixed_run, rest_max: float, h: float,
+                    tag: str = "", coarse_run=None):
     """Gear kinematics, energy balance, rest and reaction sign on one backend's runs.
 
-    ``free_run``: (t, q, qd, M0, Mc) of a damped torque-driven run with constant M0, Mc.
+    ``free_run``: (t, q, qd, M0, Mc) of a damped torque-driven run with constant M0, Mc (step ``h``,
+    an even number of steps); ``coarse_run``: the same run at ``2h`` (a time-stepping backend: its
+    tolerances then come from the convergence between the two).
     ``fixed_run``: (t, q, T01, M0_drive) of a fixed-end run-up (accelerating rotor).
+    ``tag``: appended to the check names, e.g. ``"i12 = 3"``.
     """
-    t, q, qd, M0, Mc = free_run
+    sfx = f" ({tag})" if tag else ""
     i12 = p["rb2"] / p["rb1"]
-    late = t >= t[-1] * 0.8
-    ratio = qd[late, 1] / qd[late, 2]
-    _check(res, "gear kinematic ratio w1/w2 = i12 in steady state", backend, ratio - i12, i12, 1e-3,
-           "damped run with constant torques: after the transients decay the deformations are "
-           "constant, so w1/w2 -> rb2/rb1 up to the decaying remainder (tolerance 1e-3)")
-    W, T, V, D = energy_terms(p, t, q, qd, M0, Mc)
-    bal = W - (T + V + D)
-    tol = 1e-5
-    _check(res, "energy balance: work = kinetic + potential + dissipated", backend, bal, W, tol,
-           f"trapezoid-rule integrals of sampled power at h = {h:g} s (error O((k1 h)^2) = "
-           "1e-3 of the first mode's share); the damping (zeta_1 = 0.3) keeps the stiff modes small; "
-           "tolerance 1e-5 of the input work")
-    _check(res, "rest under zero input", backend, np.array([rest_max]), np.array([1.0]), 1e-12,
-           "from rest with zero torques every angle must stay at 0 (absolute, rad)", rel=False)
+    cond, rate = _chain_numbers(p)
+    t_late, ratio, bal, W = _battery_errors(p, free_run)
+    remainder = math.exp(-rate * t_late[0])
+    if coarse_run is None:
+        tol = roundoff_tolerance(cond) + remainder
+        src = (f"exact samples: round-off 1e3 eps (k_N/k_1)^2 = {roundoff_tolerance(cond):.2e} plus the "
+               f"transients' remainder exp(-n_min t) = {remainder:.1e} at t = {t_late[0]:g} s")
+    else:
+        _, ratio_c, _, _ = _battery_errors(p, coarse_run)
+        conv = convergence_tolerance(ratio_c, ratio[::2][: ratio_c.size], ref=i12, floor=EXUDYN_FLOOR)
+        tol = conv + remainder
+        src = (f"convergence_tolerance of the ratio at 2h and h (h = {h:g} s) + Newton floor {EXUDYN_FLOOR:g} = "
+               f"{conv:.2e}, plus the transients' remainder exp(-n_min t) = {remainder:.1e} at t = {t_late[0]:g} s")
+    _check(res, "gear kinematic ratio w1/w2 = i12 in steady state" + sfx, backend, ratio, i12, tol,
+           "damped run with constant torques: after the transients decay (slowest elastic decay rate "
+           f"n_min = {rate:.3g} 1/s) the deformations are constant, so w1/w2 -> rb2/rb1; tolerance {tol:.2e}: {src}")
+    floor = bal.size * np.finfo(float).eps
+    if coarse_run is None:
+        _, _, bal_2h, _ = _battery_errors(p, _every_other(free_run))
+        src = f"the trapezoid-rule quadrature of the sampled power at h = {h:g} s against 2h (every other sample)"
+    else:
+        _, _, bal_2h, _ = _battery_errors(p, coarse_run)
+        src = f"the backend run and its quadrature at h = {h:g} s against the run at 2h"
+    tol = convergence_tolerance(bal_2h, bal[::2][: bal_2h.size], ref=W, floor=floor)
+    _check(res, "energy balance: work = kinetic + potential + dissipated" + sfx, backend, bal, W, tol,
+           f"tolerance {tol:.2e} of the input work = convergence_tolerance: 2 max|residual_2h - residual_h| "
+           f"(both O(h^2)) from {src}, + n eps = {floor:.1e} for the summation")
+    _check(res, "rest under zero input" + sfx, backend, np.array([rest_max]), np.array([1.0]), 0.0,
+           "from rest with zero torques every angle must stay exactly 0 (absolute, rad): a linear map "
+           "of the zero state and zero input is 0 in floating point (tolerance 0)", rel=False)
     tf, qf, T01, M0d = fixed_run
     acc = (tf > 0.05) & (tf < TP)
     frac_ok = float(np.mean(T01[acc] < 0))
     m0_ok = float(np.mean(M0d[acc] > 0)) if M0d is not None else 1.0
     err = np.array([1.0 - min(frac_ok, m0_ok)])
-    res.checks.append(Check("sign of the reaction torque while accelerating", backend, float(err[0]),
+    res.checks.append(Check("sign of the reaction torque while accelerating" + sfx, backend, float(err[0]),
                             float(err[0]), 0.0, bool(err[0] == 0.0),
                             "run-up: the shaft torque T01 = c01 (q1 - q0) < 0 (gear lags the rotor) and "
-                            "the drive torque M0 > 0 at every sample (fraction of violating samples)"))
+                            "the drive torque M0 > 0 at every sample (fraction of violating samples, tolerance 0)"))
 
 
 # ----------------------------------------------------------------------------- campaign
 class _Context:
-    """What every part of the campaign shares: the result, the FMUs, the Exudyn class, the
-    undamped paper-physical chain (``k1``, ``i12``) and the run-up profile."""
+    """What every part of the campaign shares for one train: the result, the FMUs, the Exudyn
+    class, the undamped chain (``k1``, ``i12``, ``cond = (k_N/k_1)^2``), the run-up profile, and
+    ``tag`` (the train's name suffix)."""
 
-    def __init__(self, res: CampaignResult, fmus, exudyn_cls, quick: bool):
+    def __init__(self, res: CampaignResult, fmus, exudyn_cls, quick: bool, base: dict = PAPER_PHYSICAL,
+                 tag: str = "i12 = 3", primary: bool = True):
         self.res, self.fmus, self.Ex, self.quick = res, fmus, exudyn_cls, quick
-        self.p0 = physical_params(0.0)
+        self.base, self.tag, self.primary = base, tag, primary    # primary: its run-up is the report's plot
+        self.p0 = physical_params(0.0, base)
         self.ch0 = physical_chain(self.p0)
-        self.k1 = modal_analysis(self.ch0.fixed_end()).k[0]
+        k = modal_analysis(self.ch0.fixed_end()).k
+        self.k1, self.cond = k[0], float((k[-1] / k[0]) ** 2)
         self.i12 = self.ch0.ratio[-1]
         self.prof = trapezoid(EPS0, TP)
 
+    def params(self, lam: float) -> dict:
+        return physical_params(lam, self.base)
+
+    def name(self, text: str) -> str:
+        return f"{text} ({self.tag})"
+
+    def roundoff(self) -> tuple:
+        """The exact-vs-exact tolerance and its note."""
+        tol = roundoff_tolerance(self.cond)
+        return tol, f"tolerance {tol:.2e} = round-off 1e3 eps (k_N/k_1)^2, (k_N/k_1)^2 = {self.cond:.3g}"
+
 
 def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignResult:
-    """Run all comparisons.  ``quick`` shortens the runs (as in the test suite).
+    """Run all comparisons on both trains (:data:`TRAINS`).  ``quick`` shortens the runs (as in the
+    test suite).
 
     Exudyn is the optional ``validation`` extra; without it this raises :class:`ImportError`
     naming the extra.  A failed FMU build is a failed check (the FMU checks are then left out).
@@ -181,7 +271,11 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     from .exudyn_model import ExudynGearTrain  # noqa: PLC0415 - Exudyn: the optional validation extra
 
     res = CampaignResult(quick=quick)
-    prog = _Progress(8 if quick else 9) if progress else (lambda s: None)
+    parts = ((_natural_frequencies, "natural frequencies"), (_static_deflection, "static deflection"),
+             (_harmonic, "steady-state harmonic"), (_transient, "run-up and braking transient"),
+             (_exudyn_sweep, "Exudyn solver/step sweep"), (_free_run, "torque-driven free run"),
+             (_battery, "physics battery"))
+    prog = _Progress(1 + len(parts) * len(TRAINS) + (0 if quick else 1)) if progress else (lambda s: None)
     try:
         fmus = _fmus(fmu_dir)
         res.checks.append(Check("FMUs build", "fmu", 0.0, 0.0, 0.0, True, "torsionchain.fmu.build.build_all"))
@@ -189,30 +283,36 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
         fmus = None
         res.checks.append(Check("FMUs build", "fmu", math.inf, math.inf, 0.0, False, f"build failed: {exc}"))
     prog("FMUs built")
-    ctx = _Context(res, fmus, ExudynGearTrain, quick)
-    for part, label in ((_natural_frequencies, "natural frequencies"), (_static_deflection, "static deflection"),
-                        (_harmonic, "steady-state harmonic"), (_transient, "run-up and braking transient"),
-                        (_exudyn_sweep, "Exudyn solver/step sweep"), (_free_run, "torque-driven free run"),
-                        (_battery, "physics battery")):
-        part(ctx)
-        prog(label)
+    for first, (tag, base) in zip((True, False), TRAINS.items()):
+        ctx = _Context(res, fmus, ExudynGearTrain, quick, base, tag, primary=first)
+        for part, label in parts:
+            if part is _exudyn_sweep and not first:
+                prog(f"{label} (paper's train only)")
+                continue                       # the solver/step table: on the paper's train only
+            part(ctx)
+            prog(f"{label} ({tag})")
     if not quick:
         prog("done")
     return res
 
+
+def _exudyn_pair(simulate_at, h: float):
+    """Exudyn's run at ``2h`` and at ``h`` (``simulate_at(step)`` returns its result)."""
+    return simulate_at(2 * h), simulate_at(h)
 
 
 def _natural_frequencies(c: _Context) -> None:
     """Exudyn's eigenvalues on physical coordinates vs the reduced chain's."""
     res, ExudynGearTrain, p0, ch0 = c.res, c.Ex, c.p0, c.ch0
     ex0 = ExudynGearTrain.from_dict(p0)
+    tol, src = c.roundoff()
     for kind in ("fixed-end", "free"):
         kc = modal_analysis(ch0.fixed_end() if kind == "fixed-end" else ch0.free()).k
         ke = ex0.natural_frequencies(kind)
         sl = slice(1, None) if kind == "free" else slice(None)
-        _check(res, f"natural frequencies, {kind} system", "exudyn", ke[sl] - kc[sl], kc[sl], 1e-6,
+        _check(res, c.name(f"natural frequencies, {kind} system"), "exudyn", ke[sl] - kc[sl], kc[sl], tol,
                "Exudyn ComputeODE2Eigenvalues on physical coordinates (connector Jacobian by numerical "
-               "differentiation, exact for linear springs up to round-off) vs eigh of the reduced chain")
+               f"differentiation, exact for linear springs up to round-off) vs eigh of the reduced chain; {src}")
 
 
 def _static_deflection(c: _Context) -> None:
@@ -223,110 +323,116 @@ def _static_deflection(c: _Context) -> None:
     th_cf = static_error(ch0.fixed_end(), [0.0, 0.0, -M30]).theta
     q_cf = np.r_[0.0, th_cf] / ch0.ratio
     q_ex = ex0.static_deflection(Mc_static)
-    _check(res, "static deflection under M30", "exudyn", q_ex - q_cf, q_cf, 1e-8,
-           "Exudyn static solver (Newton, relative tolerance 1e-10) on physical angles vs C^-1 M")
+    tol, src = c.roundoff()
+    _check(res, c.name("static deflection under M30"), "exudyn", q_ex - q_cf, q_cf, tol,
+           "Exudyn static solver (Newton on a linear problem: one step, exact Jacobian) on physical angles "
+           f"vs C^-1 M; {src}")
     lam_s = 2 * 0.5 / k1   # heavy damping: zeta_1 = 0.5, settles in a few periods
-    ps = physical_params(lam_s)
-    fr = _run_fixed(fmus, ps, stop=2.0, h=2.0 / 4, eps=lambda t: 0 * t, Mc=Mc_static)
+    ps = c.params(lam_s)
+    fr = run_fixed(fmus, ps, stop=2.0, h=2.0 / 4, eps=lambda t: 0 * t, Mc=Mc_static)
     if fr is not None:
         q_f = np.array([fr[f"q{s}"][-1] for s in range(4)])
-        _check(res, "static deflection under M30", "fmu", q_f - q_cf, q_cf, 1e-9,
+        _check(res, c.name("static deflection under M30"), "fmu", q_f - q_cf, q_cf, tol,
                "fixed-end FMU with damping zeta_1 = 0.5 stepped in 4 exact steps of 0.5 s: the exact "
-               "discretization has settled to round-off")
+               f"discretization has settled (remainder exp(-k1) = 0 in double); {src}")
 
 
 def _harmonic(c: _Context) -> None:
     """Steady-state harmonic error with positional damping (eq 24) on Exudyn and the FMU."""
-    res, fmus, ExudynGearTrain, quick, i12 = c.res, c.fmus, c.Ex, c.quick, c.i12
+    res, ExudynGearTrain, quick, i12 = c.res, c.Ex, c.quick, c.i12
     lam_h = PSI / (2 * np.pi * NU)
-    ph = physical_params(lam_h)
+    ph = c.params(lam_h)
     chh = physical_chain(ph)
     he = harmonic_error(chh.fixed_end(), Load(M30=0.0, M31=M31, nu=NU))
-    per = 2 * np.pi / NU
-    t_end = (3 if quick else 20) * per
-    h_ex = 1e-5
-    n_ex = int(round(t_end / h_ex))
-    t_end = n_ex * h_ex
+    h_f, h_ex = 1e-4, 1e-5
+    t_end = round((3 if quick else 20) * 2 * np.pi / NU / (2 * h_f)) * 2 * h_f   # every step divides it
     th0 = he.amplitude * np.sin(he.phase)          # steady state at t = 0
     thd0 = he.amplitude * NU * np.cos(he.phase)
     exh = ExudynGearTrain.from_dict(ph)
-    Mc_h = lambda t: i12 * M31 * math.sin(NU * t)
-    rm0 = lambda t: (0.0, 0.0, 0.0)
+    Mc_h = lambda t: i12 * M31 * math.sin(NU * t)  # noqa: E731
+    rm0 = lambda t: (0.0, 0.0, 0.0)  # noqa: E731
     q_init = np.r_[0.0, th0] / chh.ratio
     qd_init = np.r_[0.0, thd0] / chh.ratio
-    r = exh.simulate_fixed_end(rm0, Mc_h, t_end, h_ex, solver="trapezoidal", q_init=q_init, qdot_init=qd_init)
-    th_ex = reduced_theta(chh, r.states[:, :4])
-    th_ref = he(r.time)
-    _check(res, "steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "exudyn", th_ex - th_ref,
-           th_ref, 2e-4, f"started on the closed-form steady state (eq 24), trapezoidal rule h = {h_ex:g} s: "
-           "phase error (nu h)^2/12 per radian plus the stiff modes' start-up, tolerance 2e-4")
-    h_f = 1e-4
-    n_f = int(round(t_end / h_f))
+    r2, r1 = _exudyn_pair(lambda hh: exh.simulate_fixed_end(rm0, Mc_h, t_end, hh, solver="trapezoidal",
+                                                            q_init=q_init, qdot_init=qd_init), h_ex)
+    e2 = reduced_theta(chh, r2.states[:, :4]) - he(r2.time)
+    th_ref = he(r1.time)
+    e1 = reduced_theta(chh, r1.states[:, :4]) - th_ref
+    tol = convergence_tolerance(e2, e1[::2][: len(e2)], ref=th_ref, floor=EXUDYN_FLOOR)
+    name = c.name("steady-state harmonic error at nu = 350 rad/s (psi = 0.4)")
+    _check(res, name, "exudyn", e1, th_ref, tol, "started on the closed-form steady state (eq 24), trapezoidal "
+           "rule (phase error (nu h)^2/12 per radian plus the stiff modes' start-up); "
+           + _conv_note(h_ex, tol, _rel(e2, th_ref), _rel(e1, th_ref)))
     # The FMU holds Mc constant over each step (ZOH): the held sine's fundamental is the sine
     # delayed by h/2 and scaled by sinc(nu h/2), its other harmonics lie at 2 pi/h +- nu, far above
     # every mode.  The closed form with that correction is the reference, and the FMU starts on it.
-    x = NU * h_f / 2
-    gain, delay = np.sinc(x / np.pi), h_f / 2
-    th0z = he.amplitude * gain * np.sin(-NU * delay + he.phase)
-    thd0z = he.amplitude * gain * NU * np.cos(-NU * delay + he.phase)
-    fr = _run_fixed(fmus, ph, stop=n_f * h_f, h=h_f, eps=lambda t: 0 * t, Mc=lambda t: i12 * M31 * np.sin(NU * t),
-                    theta0=th0z, dtheta0=thd0z)
-    if fr is not None:
+    errs = []
+    for hh in (2 * h_f, h_f):
+        gain, delay = np.sinc(NU * hh / 2 / np.pi), hh / 2
+        th0z = he.amplitude * gain * np.sin(-NU * delay + he.phase)
+        thd0z = he.amplitude * gain * NU * np.cos(-NU * delay + he.phase)
+        fr = run_fixed(c.fmus, ph, stop=t_end, h=hh, eps=lambda t: 0 * t, Mc=lambda t: i12 * M31 * np.sin(NU * t),
+                       theta0=th0z, dtheta0=thd0z)
+        if fr is None:
+            return
         th_f = np.column_stack([fr[f"theta{s}"] for s in (1, 2, 3)])
         ref_zoh = he.amplitude * gain * np.sin(NU * (fr.time[:, None] - delay) + he.phase)
-        _check(res, "steady-state harmonic error at nu = 350 rad/s (psi = 0.4)", "fmu", th_f - ref_zoh,
-               ref_zoh, 1e-4, f"FMU with zero-order-hold input at h = {h_f:g} s, started on eq 24 corrected "
-               "for the hold (delay h/2, gain sinc(nu h/2)); what remains is the response to the hold's "
-               "harmonics at 2 pi/h +- nu, above all modes (tolerance 1e-4)")
+        errs.append(th_f - ref_zoh)
+    tol = convergence_tolerance(errs[0], errs[1][::2][: len(errs[0])], ref=ref_zoh, floor=c.roundoff()[0])
+    _check(res, name, "fmu", errs[1], ref_zoh, tol, f"FMU with zero-order-hold input at h = {h_f:g} s, started on "
+           "eq 24 corrected for the hold (delay h/2, gain sinc(nu h/2)); what remains is the response to the hold's "
+           "harmonics at 2 pi/h +- nu (first order in h); " + _conv_note(h_f, tol, _rel(errs[0], ref_zoh),
+                                                                        _rel(errs[1], ref_zoh), c.roundoff()[0]))
 
 
 def _transient(c: _Context) -> None:
     """The paper's run-up and braking (Fig. 4): FMU and Exudyn vs Duhamel's integral (eq 26)."""
     res, fmus, ExudynGearTrain, quick, k1, prof = c.res, c.fmus, c.Ex, c.quick, c.k1, c.prof
-    lam_t = 2 * N1 / k1**2
-    pt = physical_params(lam_t)
+    pt = c.params(2 * N1 / k1**2)
     cht = physical_chain(pt)
-    prof = trapezoid(EPS0, TP)
     t_stop = 0.2 if quick else 8.0
     h_f = 1e-3
     n_f = int(round(t_stop / h_f))
     tt = np.arange(n_f + 1) * h_f
-    tr = transient_error(cht.fixed_end(), prof, tt)
     t0 = time.perf_counter()
     tr_cf = transient_error(cht.fixed_end(), prof, tt)
-    res.timings["closed form (run-up, 1 ms grid)"] = time.perf_counter() - t0
-    res.series["time"] = tt
-    res.series["closed form"] = tr.theta
-    fr = _run_fixed(fmus, pt, stop=t_stop, h=h_f, eps=prof.eps, Mc=0.0, prof=prof)
+    res.timings[c.name("closed form (run-up, 1 ms grid)")] = time.perf_counter() - t0
+    if c.primary:
+        res.series["time"] = tt
+        res.series["closed form"] = tr_cf.theta
+    name = c.name("run-up and braking transient theta_s(t) (Fig. 4)")
+    fr = run_fixed(fmus, pt, stop=t_stop, h=h_f, eps=prof.eps, Mc=0.0, prof=prof)
     if fr is not None:
         th_f = np.column_stack([fr[f"theta{s}"] for s in (1, 2, 3)])
-        res.series["fmu"] = th_f
-        res.timings["fmu (fmpy, run-up, 1 ms steps)"] = fr.info["wall_s"]
-        _check(res, "run-up and braking transient theta_s(t) (Fig. 4)", "fmu", th_f - tr_cf.theta,
-               tr_cf.theta, 1e-9, "exact discretization with the piecewise-constant acceleration held "
-               "over 1 ms steps aligned with tp and tT vs Duhamel's integral in closed form (eq 26)")
+        if c.primary:
+            res.series["fmu"] = th_f
+        res.timings[c.name("fmu (fmpy, run-up, 1 ms steps)")] = fr.info["wall_s"]
+        tol, src = c.roundoff()
+        _check(res, name, "fmu", th_f - tr_cf.theta, tr_cf.theta, tol, "exact discretization with the "
+               "piecewise-constant acceleration held over 1 ms steps aligned with tp and tT vs Duhamel's integral "
+               f"in closed form (eq 26); {src}")
     h_ex = 1e-5
     ex_t = ExudynGearTrain.from_dict(pt)
-    r = ex_t.simulate_fixed_end(scalar_motion(prof), 0.0, t_stop, h_ex, solver="trapezoidal")
-    res.timings[f"exudyn (trapezoidal, run-up, h = {h_ex:g} s)"] = r.info["wall_s"]
-    th_ex = reduced_theta(cht, r.states[:, :4])
-    stride = int(round(h_f / h_ex))
-    th_ex_s = th_ex[::stride][: tt.size]
-    res.series["exudyn"] = th_ex_s
-    t_life = min(t_stop, 1.0 / N1)   # an excited first-mode oscillation lives about 1/n1
-    tol = 3 * k1 * t_life * (k1 * h_ex) ** 2 / 12 + 2e-5
-    _check(res, "run-up and braking transient theta_s(t) (Fig. 4)", "exudyn", th_ex_s - tr_cf.theta,
-           tr_cf.theta, tol, f"trapezoidal rule h = {h_ex:g} s: the first-mode phase error k1 t (k1 h)^2/12 "
-           f"accumulates over the life of each excited oscillation, t = min(run, 1/n1) = {t_life:g} s; "
-           "tolerance 3x that + 2e-5 for the stiff modes")
+    r2, r1 = _exudyn_pair(lambda hh: ex_t.simulate_fixed_end(scalar_motion(prof), 0.0, t_stop, hh,
+                                                             solver="trapezoidal"), h_ex)
+    res.timings[c.name(f"exudyn (trapezoidal, run-up, h = {h_ex:g} s)")] = r1.info["wall_s"]
+    th2 = reduced_theta(cht, r2.states[:, :4])[:: int(round(h_f / (2 * h_ex)))][: tt.size]
+    th1 = reduced_theta(cht, r1.states[:, :4])[:: int(round(h_f / h_ex))][: tt.size]
+    if c.primary:
+        res.series["exudyn"] = th1
+    e2, e1 = th2 - tr_cf.theta, th1 - tr_cf.theta
+    tol = convergence_tolerance(e2, e1, ref=tr_cf.theta, floor=EXUDYN_FLOOR)
+    _check(res, name, "exudyn", e1, tr_cf.theta, tol, "trapezoidal rule vs Duhamel's integral (eq 26) on the 1 ms "
+           "grid; " + _conv_note(h_ex, tol, _rel(e2, tr_cf.theta), _rel(e1, tr_cf.theta)))
 
 
 def _exudyn_sweep(c: _Context) -> None:
     """Exudyn's error against solver and step on the run-up (a table, no check)."""
     res, ExudynGearTrain, quick, k1, prof = c.res, c.Ex, c.quick, c.k1, c.prof
     h_f = 1e-3                      # the run-up's output grid (see _transient)
-    pt = physical_params(2 * N1 / k1**2)
+    pt = c.params(2 * N1 / k1**2)
     cht = physical_chain(pt)
+    k_max = float(modal_analysis(cht.fixed_end()).k[-1])
     ex_t = ExudynGearTrain.from_dict(pt)
     t_sw = 0.1 if quick else 0.5
     nn = int(round(t_sw / h_f))
@@ -340,17 +446,16 @@ def _exudyn_sweep(c: _Context) -> None:
             th = reduced_theta(cht, rr.states[:, :4])[:: int(round(h_f / hh))][: ts.size]
             err = _rel(th - ref, ref)
             res.exudyn_sweep.append({"solver": solver, "step_size_s": hh, "max_rel_error": err,
-                                     "wall_time_s": rr.info["wall_s"], "k3_h": 29048.0 * hh})
+                                     "wall_time_s": rr.info["wall_s"], "k3_h": k_max * hh})
         except Exception as exc:  # noqa: BLE001 - an unstable or failing setting is a result
             res.exudyn_sweep.append({"solver": solver, "step_size_s": hh, "max_rel_error": None,
-                                     "wall_time_s": None, "k3_h": 29048.0 * hh, "failed": str(exc)[:200]})
+                                     "wall_time_s": None, "k3_h": k_max * hh, "failed": str(exc)[:200]})
 
 
 def _free_run(c: _Context) -> None:
     """Torque-driven free system (torque step, sinusoidal drag): FMU and Exudyn vs the exact stepper."""
     res, fmus, ExudynGearTrain, quick, k1, i12 = c.res, c.fmus, c.Ex, c.quick, c.k1, c.i12
-    lam_f = 2 * 0.05 / k1     # zeta_1 = 5 %
-    pf = physical_params(lam_f)
+    pf = c.params(2 * 0.05 / k1)     # zeta_1 = 5 %
     chf = physical_chain(pf)
     t_stop = 0.2 if quick else 1.0
     h_f = 1e-4
@@ -361,28 +466,29 @@ def _free_run(c: _Context) -> None:
     u = np.column_stack([M0v, Mcv / i12])
     t0 = time.perf_counter()
     sim = simulate(chf.free(), tg, u, hold="zoh")
-    res.timings["core exact stepper (free run)"] = time.perf_counter() - t0
+    res.timings[c.name("core exact stepper (free run)")] = time.perf_counter() - t0
     q_cf = chf.to_physical(sim.x)
+    d_cf = reduced_theta(chf, q_cf)
+    name = c.name("torque-driven free run: torque step and sinusoidal drag")
     fr = _run_torque(fmus, pf, stop=t_stop, h=h_f, M0=M0v, Mc=Mcv, t=tg)
     if fr is not None:
         q_f = np.column_stack([fr[f"q{s}"] for s in range(4)])
-        res.timings["fmu (fmpy, free run)"] = fr.info["wall_s"]
-        _check(res, "torque-driven free run: torque step and sinusoidal drag", "fmu",
-               reduced_theta(chf, q_f) - reduced_theta(chf, q_cf), reduced_theta(chf, q_cf), 1e-9,
-               "both hold the inputs over the step; FMU through fmpy vs the core's exact stepper")
+        res.timings[c.name("fmu (fmpy, free run)")] = fr.info["wall_s"]
+        tol, src = c.roundoff()
+        _check(res, name, "fmu", reduced_theta(chf, q_f) - d_cf, d_cf, tol,
+               f"both hold the inputs over the step; FMU through fmpy vs the core's exact stepper; {src}")
     h_ex = 1e-5
     exf = ExudynGearTrain.from_dict(pf)
-    zoh = lambda f: (lambda t: f(math.floor(t / h_f + 1e-9) * h_f))
-    rf = exf.simulate_free(zoh(lambda t: 300.0), zoh(lambda t: -150.0 + 60.0 * math.sin(NU * t)), t_stop, h_ex,
-                           solver="trapezoidal")
-    res.timings[f"exudyn (trapezoidal, free run, h = {h_ex:g} s)"] = rf.info["wall_s"]
-    stride = int(round(h_f / h_ex))
-    q_ex = rf.states[:, :4][::stride][: tg.size]
-    d_ex, d_cf = reduced_theta(chf, q_ex), reduced_theta(chf, q_cf)
-    _check(res, "torque-driven free run: torque step and sinusoidal drag", "exudyn", d_ex - d_cf, d_cf, 1e-3,
-           f"deformations theta_s; Exudyn sees the same held inputs; trapezoidal rule at h = {h_ex:g} s "
-           "has phase error (k h)^2/12 on the mesh modes (k h = 0.29 at 29 000 rad/s), which the "
-           "step excites, damped at zeta_1 = 5 %; tolerance 1e-3 of the peak deformation")
+    zoh = lambda f: (lambda t: f(math.floor(t / h_f + 1e-9) * h_f))  # noqa: E731
+    r2, r1 = _exudyn_pair(lambda hh: exf.simulate_free(zoh(lambda t: 300.0), zoh(lambda t: -150.0 + 60.0 * math.sin(NU * t)),
+                                                       t_stop, hh, solver="trapezoidal"), h_ex)
+    res.timings[c.name(f"exudyn (trapezoidal, free run, h = {h_ex:g} s)")] = r1.info["wall_s"]
+    e2 = reduced_theta(chf, r2.states[:, :4][:: int(round(h_f / (2 * h_ex)))][: tg.size]) - d_cf
+    e1 = reduced_theta(chf, r1.states[:, :4][:: int(round(h_f / h_ex))][: tg.size]) - d_cf
+    tol = convergence_tolerance(e2, e1, ref=d_cf, floor=EXUDYN_FLOOR)
+    _check(res, name, "exudyn", e1, d_cf, tol, "deformations theta_s; Exudyn sees the same held inputs; "
+           "trapezoidal rule, the mesh modes excited by the step and damped at zeta_1 = 5 %; "
+           + _conv_note(h_ex, tol, _rel(e2, d_cf), _rel(e1, d_cf)))
 
 
 def _battery(c: _Context) -> None:
@@ -393,8 +499,7 @@ def _battery(c: _Context) -> None:
     nb = int(round(t_stop_b / h_b))
     tb = np.arange(nb + 1) * h_b
     M0c, Mcc = 300.0, -150.0
-    lam_b = 2 * 0.3 / k1
-    pb = physical_params(lam_b)
+    pb = c.params(2 * 0.3 / k1)
     chb = physical_chain(pb)
     cfb = simulate(chb.free(), tb, np.column_stack([np.full(tb.size, M0c), np.full(tb.size, Mcc / i12)]), hold="zoh")
     q_b, qd_b = chb.to_physical(cfb.x), chb.to_physical(cfb.xdot)
@@ -405,25 +510,27 @@ def _battery(c: _Context) -> None:
     T01 = chb.link_forces(np.column_stack([np.zeros_like(t_run), trb.theta]))[:, 0]
     M0d = chb.fixed_end().drive_torque(trb.theta[:, 0], trb.theta_dot[:, 0], prof.eps(t_run))
     physics_battery(res, "closed form", pb, (tb, q_b, qd_b, M0c, Mcc), (t_run, None, T01, M0d),
-                    float(np.abs(rest.x).max()), h_b)
+                    float(np.abs(rest.x).max()), h_b, tag=c.tag)
     frb = _run_torque(fmus, pb, stop=t_stop_b, h=h_b, M0=np.full(tb.size, M0c), Mc=np.full(tb.size, Mcc), t=tb,
                       extra=["w0", "w1", "w2", "w3"])
     fr0 = _run_torque(fmus, pb, stop=0.01, h=h_b, M0=np.zeros(101), Mc=np.zeros(101), t=np.arange(101) * h_b)
-    frr = _run_fixed(fmus, pb, stop=t_fix, h=1e-3, eps=prof.eps, Mc=0.0, prof=prof, extra=["T01", "M0"])
+    frr = run_fixed(fmus, pb, stop=t_fix, h=1e-3, eps=prof.eps, Mc=0.0, prof=prof, extra=["T01", "M0"])
     if frb is not None and fr0 is not None and frr is not None:
         qf = np.column_stack([frb[f"q{s}"] for s in range(4)])
         qdf = np.column_stack([frb[f"w{s}"] for s in range(4)])
         rest_f = max(float(np.abs(fr0[f"q{s}"]).max()) for s in range(4))
         physics_battery(res, "fmu", pb, (frb.time, qf, qdf, M0c, Mcc),
-                        (frr.time, None, frr["T01"], frr["M0"]), rest_f, h_b)
+                        (frr.time, None, frr["T01"], frr["M0"]), rest_f, h_b, tag=c.tag)
     exb = ExudynGearTrain.from_dict(pb)
     h_e = 1e-5
-    reb = exb.simulate_free(M0c, Mcc, t_stop_b, h_e, solver="trapezoidal")
+    reb2, reb = _exudyn_pair(lambda hh: exb.simulate_free(M0c, Mcc, t_stop_b, hh, solver="trapezoidal"), h_e)
     re0 = exb.simulate_free(0.0, 0.0, 0.01, h_e, solver="trapezoidal")
     rer = exb.simulate_fixed_end(scalar_motion(prof), 0.0, t_fix, h_e, solver="trapezoidal")
     T01e = pb["c01"] * (rer.states[:, :4][:, 1] - rer.states[:, :4][:, 0])
-    physics_battery(res, "exudyn", pb, (reb.time, reb.states[:, :4], reb.states[:, 4:], M0c, Mcc), (rer.time, None, T01e, None),
-                    float(np.abs(re0.states[:, :4]).max()), h_e)
+    run_of = lambda r: (r.time, r.states[:, :4], r.states[:, 4:], M0c, Mcc)  # noqa: E731
+    physics_battery(res, "exudyn", pb, run_of(reb), (rer.time, None, T01e, None),
+                    float(np.abs(re0.states[:, :4]).max()), h_e, tag=c.tag, coarse_run=run_of(reb2))
+
 
 def scalar_motion(prof):
     """A fast scalar ``t -> (phi0, w0, eps0)`` of a piecewise-constant acceleration (for Exudyn's
@@ -463,7 +570,13 @@ def _start_values(p, extra=None):
     return sv
 
 
-def _run_fixed(fmus, p, stop, h, eps, Mc, prof=None, theta0=None, dtheta0=None, extra=()):
+def run_fixed(fmus, p, stop, h, eps, Mc, prof=None, theta0=None, dtheta0=None, extra=()):
+    """Run the fixed-end FMU ``fmus["GearTrainFixedEnd"]`` (a fresh process) on the physical
+    parameters ``p`` for ``stop`` s in steps ``h``: the motion ``prof`` (else the acceleration
+    ``eps(t)`` from rest) and the drag ``Mc`` (a number or ``Mc(t)``) sampled at the step times and
+    held over each step, optional start deformations ``theta0``, ``dtheta0`` (bodies 1..3).
+    Returns the :class:`~torsionchain.timeresp.TimeResponse` (outputs theta1..3, q0..3 and
+    ``extra``), or ``None`` when ``fmus`` is ``None`` (the build failed)."""
     from .fmu_runner import run_fmu  # noqa: PLC0415
 
     if fmus is None:

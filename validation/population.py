@@ -41,11 +41,12 @@ from ..modal import modal_analysis
 from ..params import FOUR_MASS_KEYS, GearTrain, ParameterError
 from ..profiles import trapezoid
 from ..response import transient_error
+from .tolerances import CONVERGENCE_FACTOR, convergence_tolerance
 
 __all__ = ["CONVERGENCE_MULTIPLE", "ROUNDOFF", "FMU_ROUNDOFF", "DAMPING_MODELS", "PopulationResult",
            "random_train", "run_train", "run_population", "population_dict", "format_population"]
 
-CONVERGENCE_MULTIPLE = 2.0   # error(h/2) ~ d/3 for a second-order rule: a factor 6 of headroom
+CONVERGENCE_MULTIPLE = CONVERGENCE_FACTOR   # 2: error(h/2) ~ d/3 for a second-order rule, 6x headroom
 ROUNDOFF = 1e-9              # Exudyn's Newton relative tolerance 1e-10, ten times
 FMU_ROUNDOFF = 2e-15         # times (k_N/k_1)^2: the exact discretization's rounding (about 10 eps)
 K_N_H_MAX = 1.0              # Exudyn step: k_N h at most this
@@ -122,9 +123,9 @@ def _exudyn(p: dict, chain: Chain, prof, t_stop: float, h: float, stride: int):
 
 
 def _fmu(fmu_path, p: dict, prof, t_stop: float, h: float):
-    from .campaign import _run_fixed  # noqa: PLC0415 - the campaign's aligned, held fixed-end run
+    from .campaign import run_fixed  # noqa: PLC0415 - the campaign's aligned, held fixed-end run
 
-    fr = _run_fixed({"GearTrainFixedEnd": fmu_path}, p, stop=t_stop, h=h, eps=prof.eps, Mc=0.0, prof=prof)
+    fr = run_fixed({"GearTrainFixedEnd": fmu_path}, p, stop=t_stop, h=h, eps=prof.eps, Mc=0.0, prof=prof)
     return np.column_stack([fr[f"theta{s}"] for s in (1, 2, 3)]), fr.info["wall_s"]
 
 
@@ -157,14 +158,16 @@ def run_train(train: dict, fmu_path=None, quick: bool = False) -> dict:
             m *= 2
     h_ex = h_f / m
     scale = float(np.max(np.abs(th_cf)))
+    n_common = min(len(th_h), len(th_h2))
     d = _err(th_h, th_h2)
     r = ROUNDOFF * scale
     r_fmu = FMU_ROUNDOFF * (k[-1] / k[0]) ** 2 * scale
-    checks = [("exudyn vs closed form", _err(th_h2, th_cf), CONVERGENCE_MULTIPLE * d + r)]
+    tol_ex = convergence_tolerance(th_h[:n_common], th_h2[:n_common], factor=CONVERGENCE_MULTIPLE, floor=r)
+    checks = [("exudyn vs closed form", _err(th_h2, th_cf), tol_ex)]
     if fmu_path is not None:
         th_f, walls["fmu_s"] = _fmu(fmu_path, p, prof, t_stop, h_f)
         checks += [("fmu vs closed form", _err(th_f, th_cf), r_fmu + 64 * np.finfo(float).eps * scale),
-                   ("fmu vs exudyn", _err(th_f, th_h2), CONVERGENCE_MULTIPLE * d + r + r_fmu)]
+                   ("fmu vs exudyn", _err(th_f, th_h2), tol_ex + r_fmu)]
     out = {c: [{"name": n, "max_abs_error_rad": e, "tolerance_rad": t, "ratio": e / t, "passed": bool(e <= t)}
                for n, e, t in checks] for c in ("checks",)}
     margin = max(e / t for _, e, t in checks)
@@ -257,21 +260,11 @@ def _progress(on: bool, done: int, total: int, t0: float, last: dict) -> None:
 
 
 def _on_dask(n, seed, fmu_path, quick, scheduler, n_workers, progress, timeout):
-    from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
+    from dask.distributed import as_completed  # noqa: PLC0415
 
-    cluster = None
-    if scheduler:
-        client = Client(scheduler, timeout=timeout)
-    else:
-        cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None,
-                               env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
-        client = Client(cluster)
-    try:
-        try:
-            client.wait_for_workers(1, timeout=timeout)
-        except TimeoutError:
-            raise ParameterError("scheduler", scheduler, f"no worker joined within {timeout:g} s") from None
+    from ..cluster import cluster_client  # noqa: PLC0415 - the package's one way to open a cluster
+
+    with cluster_client(scheduler, int(n_workers), timeout) as client:
         t0 = time.perf_counter()
         futs = [client.submit(_train_task, seed, i, fmu_path, quick, pure=False) for i in range(n)]
         trains = [None] * n
@@ -280,10 +273,6 @@ def _on_dask(n, seed, fmu_path, quick, scheduler, n_workers, progress, timeout):
             trains[index[fut.key]] = fut.result()
             _progress(progress, done, n, t0, trains[index[fut.key]])
         workers = len(client.nthreads())
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return trains, workers
 
 

@@ -86,13 +86,17 @@ def write_report(res, out_dir) -> list:
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     lines = ["# torsionchain cross-validation report", "",
-             f"Variant: {'quick' if res.quick else 'full'}. Gear train: paper-physical preset "
-             "(rb1 = 0.04 m, rb2 = 0.12 m, i12 = 3; reduced values equal the paper's chain).", "",
+             f"Variant: {'quick' if res.quick else 'full'}. Gear trains: the paper-physical preset "
+             "(rb1 = 0.04 m, rb2 = 0.12 m, i12 = 3; reduced values equal the paper's chain), checks marked "
+             "(i12 = 3), and a second train (rb1 = 0.05 m, rb2 = 0.2 m, i12 = 4; reduced J* = 0.6, 4e-3, "
+             "2e-2, 2.0 kg m^2, c* = 6e5, 2e6, 9e5 N m/rad), checks marked (i12 = 4). Each tolerance's source "
+             "(Exudyn's convergence between 2h and h, round-off, the quadrature's convergence) is in the "
+             "Tolerances section; the plots show the paper's train.", "",
              "| check | backend | max abs error | max rel error | tolerance | passed |",
              "|---|---|---|---|---|---|"]
     for c in res.checks:
         lines.append(f"| {c.name} | {c.backend} | {c.max_abs_error:.3e} | {c.max_rel_error:.3e} | "
-                     f"{c.tolerance:.1e} | {'yes' if c.passed else '**NO**'} |")
+                     f"{c.tolerance:.2e} | {'yes' if c.passed else '**NO**'} |")
     lines += ["", "## Tolerances", ""]
     seen = set()
     for c in res.checks:

@@ -32,6 +32,7 @@ from ..params import GearTrain, Load, ParameterError
 from ..profiles import trapezoid
 from ..response import harmonic_error, static_error, transient_error
 from .campaign import CampaignResult, Check, scalar_motion
+from .tolerances import convergence_tolerance
 
 __all__ = ["run_train_campaign", "write_train_report", "fmu_frequencies", "proportional"]
 
@@ -58,8 +59,7 @@ def _add(res, name, backend, err, ref, tol, note):
 def _converged(res, name, x_h, x_h2, ref, h, floor=1e-9):
     """The Exudyn check with its tolerance from the step-size convergence (module docstring)."""
     e_h, e_h2 = _rel(x_h - ref, ref), _rel(x_h2 - ref, ref)
-    est = _rel(x_h - x_h2, ref) / 3.0
-    tol = 2.0 * est + floor
+    tol = convergence_tolerance(x_h, x_h2, factor=2.0 / 3.0, floor=floor, ref=ref)
     order = math.log2(e_h / e_h2) if e_h2 > 0 and e_h > 0 else float("nan")
     _add(res, name, "exudyn", x_h2 - ref, ref, tol,
          f"trapezoidal rule at h = {h / 2:g} s; tolerance 2x Richardson's estimate |x_h - x_h/2|/3 "

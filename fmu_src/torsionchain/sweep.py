@@ -32,7 +32,7 @@ chunks sized from the cost per point measured on the client, each task building 
 (a 1e8-point grid never exists in one piece), results streamed in the grid's order to CSV
 (``repr`` floats) or Parquet; a client path is resolved before the run and the FMU's bytes go to
 workers that cannot read it; with no worker the run stops after ``timeout`` with one line.
-:func:`cluster_client` is the one way this package opens a cluster (the Monte Carlo studies of
+:func:`torsionchain.cluster.cluster_client` is the one way this package opens a cluster (the Monte Carlo studies of
 :mod:`torsionchain.tolerance` use it too).
 
 This module is long because the grid, its two evaluators, the cluster driver and the table
@@ -40,18 +40,17 @@ writer share one chunk layout (row ranges of the grid); each part is a short fun
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import sys
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .chain import Chain
+from .cluster import ONE_BLAS_THREAD, cluster_client  # noqa: F401 - re-exported (__all__)
 from .modal import modal_analysis
 from .params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_positive
 
@@ -293,48 +292,11 @@ def check_table_path(path) -> Path:
 
 
 # ----------------------------------------------------------------------------- cluster
-#: environment of LocalCluster workers: one BLAS thread each (tasks also limit it with threadpoolctl)
-ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 TARGET_TASK_S = 1.0          # work per task (Dask's overhead per task is about a millisecond)
 MIN_TASK_S = 0.05            # ... never below this, even to balance the threads
 TASKS_PER_THREAD = 4         # tasks per cluster thread, for balance, where tasks stay above MIN_TASK_S
 IN_FLIGHT_PER_THREAD = 3     # tasks submitted ahead per thread: the results waiting to be written stay few
 KEEP_MAX = 5_000_000         # a streamed table is also kept in memory (for the plot) up to this many points
-
-
-@contextlib.contextmanager
-def cluster_client(scheduler=None, n_workers: int = 2, timeout: float = 60.0):
-    """A ``dask.distributed`` client: on ``scheduler`` (an address), or on a LocalCluster of
-    ``n_workers`` one-thread processes with one BLAS thread each.  Waits at most ``timeout`` s for a
-    worker, then raises :class:`ParameterError` (field ``scheduler``); closes what it started."""
-    from dask.distributed import Client, LocalCluster  # noqa: PLC0415
-
-    cluster = None
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout=timeout)
-        except (OSError, TimeoutError) as exc:
-            raise ParameterError("scheduler", scheduler, f"cannot connect within {timeout:g} s: "
-                                                         f"{str(exc).splitlines()[0][:120]}") from None
-    else:
-        if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
-            raise ParameterError("workers", n_workers, "must be an integer >= 1")
-        with warnings.catch_warnings():      # its HTTP server moves off a busy port 8787: not news
-            warnings.filterwarnings("ignore", message="Port .* is already in use")
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env=dict(ONE_BLAS_THREAD))
-        client = Client(cluster)
-    try:
-        try:
-            client.wait_for_workers(1, timeout=timeout)
-        except TimeoutError:
-            raise ParameterError("scheduler", scheduler, f"no worker joined within {timeout:g} s "
-                                                         f"(start one: dask worker {scheduler})") from None
-        yield client
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def plan_chunk(n_points: int, cost_per_point: float, n_threads: int) -> int:

@@ -466,7 +466,8 @@ def _nominal(plan: _Plan) -> np.ndarray:
 def _run_on_dask(plan: _Plan, n_blocks: int, scheduler, n_workers: int, progress: bool, timeout: float):
     """Blocks dealt to tasks sized (:func:`torsionchain.sweep.plan_chunk`) from the cluster's threads
     and the cost per sample measured here on 256 samples."""
-    from .sweep import cluster_client, plan_chunk  # noqa: PLC0415 - the package's one way to open a cluster
+    from .cluster import cluster_client  # noqa: PLC0415 - the package's one way to open a cluster
+    from .sweep import plan_chunk  # noqa: PLC0415
 
     t0 = time.perf_counter()
     _task(_small(plan), [0])
