@@ -197,6 +197,7 @@ def _point_params(params: dict, cs: float, js: float, psi: float) -> tuple:
     lam = psi / (2 * np.pi * k1)
     for b, c in zip(FOUR_MASS_DAMPING_KEYS, _STIFFNESS_KEYS):
         p[b] = lam * p[c]
+    GearTrain.four_mass(**p)      # the whole point within params.RANGES before any FMU sees it (#17.4)
     return p, k1
 
 
