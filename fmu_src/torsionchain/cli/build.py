@@ -2,7 +2,8 @@
 
 The four pythonfmu FMUs go to ``--out``; their native (C) builds to ``--out/native`` when a C
 compiler is found (``--no-native`` skips them; with no compiler one line says so and the
-command still exits 0).  With ``--params`` the train's two FMUs are built instead."""
+command still exits 0).  With ``--params`` the train's two FMUs are built instead (and their native
+builds into ``--out/native``, with the same switch and note)."""
 from __future__ import annotations
 
 import sys
@@ -52,10 +53,13 @@ def run(args) -> int:
             from ..fmu.train_build import build_train_fmus  # noqa: PLC0415
 
             paths = build_train_fmus(args.params, args.name, out)
-        if args.params is None and not args.no_native:
-            from ..native import build_native_for_cli  # noqa: PLC0415
+        if not args.no_native:
+            from ..native import build_native_for_cli, build_native_train_for_cli  # noqa: PLC0415
 
-            native, note = build_native_for_cli(out / "native")
+            if args.params is None:
+                native, note = build_native_for_cli(out / "native")
+            else:
+                native, note = build_native_train_for_cli(args.params, args.name, out / "native")
             paths = list(paths) + list(native)
             if note:
                 print(note, file=sys.stderr)

@@ -49,7 +49,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..chain import Chain
-from ..params import GearTrain, Link, ParameterError, check_finite, check_nonnegative, check_positive
+from ..params import (GearTrain, Link, ParameterError, check_finite, check_nonnegative, check_positive,
+                      check_range)
 from .model import _FreeDeformationSystem, _Model
 from .variables import TINY, Var
 
@@ -334,13 +335,18 @@ class _TrainModel(_Model):
     @classmethod
     def _build(cls, values):
         spec = cls.SPEC
-        J = [check_positive(f"J_{b}", values[f"J_{b}"]) for b in spec.bodies]
+        # each value checked (and its accurate range, params.RANGES) under the FMU's own name
+        J = [check_range(f"J_{b}", check_positive(f"J_{b}", values[f"J_{b}"]), "inertia") for b in spec.bodies]
         links = []
         for l, k in zip(spec.links, spec.kinds):
-            c = check_positive(f"c_{l}", values[f"c_{l}"])
-            b = check_nonnegative(f"b_{l}", values[f"b_{l}"])
-            rin = check_positive(f"rb_in_{l}", values[f"rb_in_{l}"]) if k == "mesh" else None
-            rout = check_positive(f"rb_out_{l}", values[f"rb_out_{l}"]) if k == "mesh" else None
+            c = check_range(f"c_{l}", check_positive(f"c_{l}", values[f"c_{l}"]), f"{k}_stiffness")
+            b = check_range(f"b_{l}", check_nonnegative(f"b_{l}", values[f"b_{l}"]), f"{k}_damping")
+            rin = rout = None
+            if k == "mesh":
+                rin = check_range(f"rb_in_{l}", check_positive(f"rb_in_{l}", values[f"rb_in_{l}"]), "base_radius")
+                rout = check_range(f"rb_out_{l}", check_positive(f"rb_out_{l}", values[f"rb_out_{l}"]),
+                                   "base_radius")
+                check_range(f"rb_out_{l}/rb_in_{l}", rout / rin, "gear_ratio")
             links.append(Link(k, c, b, rin, rout))
         for v in cls.STARTS:
             check_finite(v.name, values[v.name])

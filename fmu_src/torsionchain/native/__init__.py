@@ -8,6 +8,8 @@ interface (names, value references, units, start values, ModelStructure, Default
 * :func:`build_native` -- build the FMUs into a folder (``build/native`` for the CLI);
 * :func:`find_compiler` -- the C compiler used (``$CC``, gcc, cc, clang), or None;
 * :func:`native_description` -- the native FMU's modelDescription.xml text and its sources;
+* :func:`build_native_train` -- the native builds of a user's train FMUs (``<Name>_Torque.fmu``,
+  ``<Name>_FixedEnd.fmu``, issue 16) from its TOML file; :func:`build_native_train_for_cli`;
 * :func:`build_native_for_cli` -- ``(paths, note)`` for ``torsionchain build`` (a note, no error,
   without a compiler); :func:`native_fmu` -- ``build/native/<model>.fmu``;
 * :mod:`.bench` -- step costs in a C harness and through fmpy (``bench_native``);
@@ -18,9 +20,11 @@ from the installed fmpy package at build time.  Importing this package compiles 
 """
 from .build import (NATIVE_MODELS, NativeBuildError, build_native, build_native_for_cli, c_source_dir,
                     compile_binary, find_compiler, fmi_headers_dir, native_description)
+from .train import build_native_spec, build_native_train, build_native_train_for_cli
 
 __all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_for_cli", "c_source_dir",
-           "compile_binary", "find_compiler", "fmi_headers_dir", "native_description", "native_fmu"]
+           "compile_binary", "find_compiler", "fmi_headers_dir", "native_description", "native_fmu",
+           "build_native_train", "build_native_spec", "build_native_train_for_cli"]
 
 
 def native_fmu(model: str, build_dir="build"):

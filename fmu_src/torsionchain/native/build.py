@@ -31,6 +31,7 @@ from .toolchain import (CFLAGS, NativeBuildError, c_source_dir, compile_binary, 
                         fmi_headers_dir, platform_dir)
 
 __all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_for_cli", "build_one",
+           "write_native_fmu", "toolchain_note",
            "find_compiler", "fmi_headers_dir", "c_source_dir", "compile_binary", "native_description",
            "model_table", "reference_files", "CFLAGS"]
 
@@ -108,11 +109,19 @@ def build_one(model: str, out_dir, cc: str | None = None, validate: bool = True,
 
     ``extra_flags`` go to the compiler (``-DTC_NULL_STEP``: the bench's FMU whose step does nothing).
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     xml, sources = native_description(model)
     outputs = [sv.get("name") for sv in fromstring(xml.encode()).find("ModelVariables")
                if sv.get("causality") == "output"]
+    return write_native_fmu(model, xml, sources, reference_files(model, outputs), out_dir, cc=cc,
+                            validate=validate, extra_flags=extra_flags)
+
+
+def write_native_fmu(model: str, xml: str, sources: dict, extra: dict, out_dir, cc: str | None = None,
+                     validate: bool = True, extra_flags=()) -> Path:
+    """Compile ``sources`` and write ``<out_dir>/<model>.fmu``: ``xml``, ``sources/``, the binary and
+    the ``extra`` files (``{zip path: bytes}``); validated with fmpy, moved into place atomically."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="tc-native-") as tmp:
         src = Path(tmp) / "sources"
         src.mkdir()
@@ -122,7 +131,7 @@ def build_one(model: str, out_dir, cc: str | None = None, validate: bool = True,
         members = {"modelDescription.xml": xml.encode()}
         members.update({f"sources/{n}": d for n, d in sorted(sources.items())})
         members[f"binaries/{platform_dir()}/{model}.so"] = lib.read_bytes()
-        members.update(reference_files(model, outputs))
+        members.update(extra)
         final = out / f"{model}.fmu"
         if validate:
             staged = Path(tmp) / f"{model}.fmu"
@@ -161,15 +170,24 @@ def build_native(out_dir, models=None, validate: bool = True, cc: str | None = N
     return [build_one(m, out_dir, cc=cc, validate=validate) for m in models]
 
 
+def toolchain_note() -> str | None:
+    """The one-line note of ``torsionchain build`` when native FMUs cannot be built here (no C
+    compiler, no fmpy headers); None when they can."""
+    if find_compiler() is None:
+        return "no C compiler found (set CC or install gcc): native FMUs not built"
+    try:
+        fmi_headers_dir()
+    except NativeBuildError as e:
+        return f"{e}: native FMUs not built"
+    return None
+
+
 def build_native_for_cli(out_dir, models=None, validate: bool = True) -> tuple:
     """``(paths, note)`` for ``torsionchain build``: the native FMUs built into ``out_dir`` (the CLI
     passes ``build/native``), or ``[]`` and a one-line note when there is no C compiler or no fmpy
     headers (the pythonfmu FMUs are built anyway and the command exits 0).  A compile or
     validation failure still raises :class:`NativeBuildError`."""
-    if find_compiler() is None:
-        return [], "no C compiler found (set CC or install gcc): native FMUs not built"
-    try:
-        fmi_headers_dir()
-    except NativeBuildError as e:
-        return [], f"{e}: native FMUs not built"
+    note = toolchain_note()
+    if note:
+        return [], note
     return build_native(out_dir, models=models, validate=validate), None

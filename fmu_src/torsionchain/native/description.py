@@ -6,8 +6,9 @@ offers: the ModelExchange element, the Model Exchange states and derivatives as 
 pythonfmu variables (value references go on from there), ``<SourceFiles>`` in both interfaces
 and, for the chain models, ``canInterpolateInputs="true"``.  :func:`model_table` gives every
 variable a role for the C code (tc_chain.h, motor_fmu.h); the C code knows no names and no number
-of bodies, so a chain of any length is a different table (issue #16).  The GUID is a hash of the
-sources and the table.
+of bodies, so a chain of any length is a different table (issue #16: :mod:`.train` builds a user's
+train's table with :func:`table_rows`/:func:`add_derivatives` and describes it with :func:`describe`).
+The GUID is a hash of the sources and the table.
 """
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ from xml.etree.ElementTree import Element, SubElement, fromstring, tostring
 from .. import __version__
 from .toolchain import FMI_HEADERS, NativeBuildError, c_source_dir, fmi_headers_dir
 
-__all__ = ["NATIVE_MODELS", "CHAIN_SOURCES", "MOTOR_SOURCES", "MOTORS", "model_table", "native_description"]
+__all__ = ["NATIVE_MODELS", "CHAIN_SOURCES", "MOTOR_SOURCES", "MOTORS", "model_table", "native_description",
+           "describe", "table_rows", "add_derivatives"]
 
 #: the native FMUs this module can build
 NATIVE_MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
@@ -102,16 +104,11 @@ _DER_UNIT = {"rad": ("rad/s", "AngularVelocity"), "rad/s": ("rad/s2", "AngularAc
              "A": ("A/s", None), "N.m": ("N.m/s", None)}
 
 
-def model_table(model: str, base_xml: str) -> dict:
-    """The native FMU's variables from the pythonfmu description: ``{"rows": [...], "me": [...]}``.
-
-    ``rows``: ``(name, causality, role, index, start, unit, quantity)`` in value-reference order,
-    the pythonfmu variables first, then the derivatives ``der(<state>)`` (local); ``me``: the
-    value references of the Model Exchange states.
-    """
+def table_rows(model: str, base_xml: str, role_of) -> list:
+    """The rows ``(name, causality, role, index, start, unit, quantity, integer)`` of the pythonfmu
+    variables in value-reference order; ``role_of(name, causality, counts)`` gives ``(role, index)``
+    (``counts``: the variables of that causality before this one)."""
     root = fromstring(base_xml.encode())
-    kind = _KIND[model]
-    motor = model in MOTORS
     rows = []
     count = {"parameter": 0, "output": 0, "input": 0}
     for vr, sv in enumerate(root.find("ModelVariables")):
@@ -120,23 +117,44 @@ def model_table(model: str, base_xml: str) -> dict:
         integer = sv.find("Integer") is not None
         el = sv.find("Integer") if integer else sv.find("Real")
         name, caus = sv.get("name"), sv.get("causality")
-        if motor:
-            role = {"parameter": "TC_R_M_PARAM", "output": "TC_R_M_OUT"}.get(caus) or \
-                {"w0": "TC_R_M_IN_W0", "w_ref": "TC_R_M_IN_WREF"}[name]
-            index = count[caus]
-        else:
-            role, index = _chain_role(name, caus, kind, 4)
+        role, index = role_of(name, caus, count[caus])
         count[caus] += 1
         rows.append((name, caus, role, index, float(el.get("start", "0")), el.get("unit"),
                      el.get("quantity"), integer))
-    if model == "DCServoMotor":                       # the integrator state, a local for ME
-        rows.append(("z", "local", "TC_R_M_STATE", 1, 0.0, "rad", "Angle", False))
+    return rows
+
+
+def add_derivatives(rows: list, me_states, der_role: str) -> list:
+    """Append ``der(<state>)`` (local) for each Model Exchange state; return the states' value references."""
     names = [r[0] for r in rows]
-    me = [names.index(n) for n in _me_states(model)]
+    me = [names.index(n) for n in me_states]
     for k, vr in enumerate(me):
         unit, quantity = _DER_UNIT[rows[vr][5]]
-        rows.append((f"der({rows[vr][0]})", "local", "TC_R_M_DER" if motor else "TC_R_O_DER", k, 0.0,
-                     unit, quantity, False))
+        rows.append((f"der({rows[vr][0]})", "local", der_role, k, 0.0, unit, quantity, False))
+    return me
+
+
+def model_table(model: str, base_xml: str) -> dict:
+    """The native FMU's variables from the pythonfmu description: ``{"rows": [...], "me": [...]}``.
+
+    ``rows``: ``(name, causality, role, index, start, unit, quantity)`` in value-reference order,
+    the pythonfmu variables first, then the derivatives ``der(<state>)`` (local); ``me``: the
+    value references of the Model Exchange states.
+    """
+    kind = _KIND[model]
+    motor = model in MOTORS
+
+    def role_of(name, caus, index):
+        if motor:
+            role = {"parameter": "TC_R_M_PARAM", "output": "TC_R_M_OUT"}.get(caus) or \
+                {"w0": "TC_R_M_IN_W0", "w_ref": "TC_R_M_IN_WREF"}[name]
+            return role, index
+        return _chain_role(name, caus, kind, 4)
+
+    rows = table_rows(model, base_xml, role_of)
+    if model == "DCServoMotor":                       # the integrator state, a local for ME
+        rows.append(("z", "local", "TC_R_M_STATE", 1, 0.0, "rad", "Angle", False))
+    me = add_derivatives(rows, _me_states(model), "TC_R_M_DER" if motor else "TC_R_O_DER")
     links = () if motor else _FOUR_MASS_LINKS
     table = {"rows": rows, "me": me, "kind": kind, "links": links, "motor": motor}
     if not motor:
@@ -218,7 +236,12 @@ def native_description(model: str, base_xml: str | None = None) -> tuple:
     if model not in NATIVE_MODELS:
         raise NativeBuildError(f"no native FMU {model!r} (have {', '.join(NATIVE_MODELS)})")
     base_xml = base_xml or _base_xml(model)
-    table = model_table(model, base_xml)
+    return describe(model, base_xml, model_table(model, base_xml))
+
+
+def describe(model: str, base_xml: str, table: dict) -> tuple:
+    """``(xml_text, sources)`` of a native FMU from the pythonfmu description ``base_xml`` and the
+    variable table (:func:`model_table`, or a train's: :mod:`.train`)."""
     guid = _guid(model, table)
     sources = _sources(model, table, guid)
     root = fromstring(base_xml.encode())
