@@ -15,18 +15,18 @@ Layout of each FMU::
 
 The variable table gives every variable a role (tc_chain.h): the C code knows no names and no
 number of bodies.  The GUID is derived from the sources and the table, so it changes exactly
-when the code or the interface does.  Each FMU is written to a temporary file in ``out_dir`` and
-moved into place with :func:`os.replace`.
+when the code or the interface does.  Each FMU is written into place by the package's one atomic
+writer (:func:`torsionchain.files.atomic_write_bytes`).
 """
 from __future__ import annotations
 
-import os
+import io
 import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree.ElementTree import fromstring
 
-from .description import MOTORS, NATIVE_MODELS, model_table, native_description
+from .description import NATIVE_MODELS, model_table, native_description
 from .toolchain import (CFLAGS, NativeBuildError, c_source_dir, compile_binary, find_compiler,
                         fmi_headers_dir, platform_dir)
 
@@ -39,69 +39,25 @@ LS_REF_DIR = "extra/org.fmi-standard.fmi-ls-ref"
 
 
 # ----------------------------------------------------------------------------- reference results
-def _manifest(model: str) -> str:
-    return "\n".join([
-        '<?xml version="1.0" encoding="UTF-8"?>',
-        "<fmiReferences",
-        '    xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"',
-        '    xmlns:fmi-ls="http://fmi-standard.org/fmi-ls-manifest"',
-        '    fmi-ls:fmi-ls-name="org.fmi-standard.fmi-ls-ref"',
-        '    fmi-ls:fmi-ls-version="1.0.0-alpha.1">',
-        f'    <Related type="text/csv" source="{model}_out.csv" role="result" description="Output of the '
-        "default experiment (0..8 s, step 1 ms) from the closed form (not from the FMU); outputs at t use "
-        'the inputs at t (after the switch at 3 s and 6 s)"/>',
-        f'    <Related type="text/csv" source="{model}_in.csv" role="input" description="Input '
-        "signals of the default experiment; a switching time appears twice (value before, "
-        'value after); linear interpolation between rows reproduces them exactly on the grid"/>',
-        "</fmiReferences>", ""])
+def reference_files(model: str, output_names=None) -> dict:
+    """``{zip path: bytes}`` of ``extra/``: the same reference results as the pythonfmu FMU of
+    ``model`` (:func:`torsionchain.fmu.build.reference_files`; ``output_names`` is not needed)."""
+    from ..fmu.build import reference_files as pythonfmu_reference_files  # noqa: PLC0415
 
-
-def reference_files(model: str, output_names) -> dict:
-    """``{zip path: bytes}`` of ``extra/``: the closed-form results of :mod:`torsionchain.fmu.reference`
-    (the pythonfmu builder's own files where :func:`torsionchain.fmu.build.reference_files` exists)."""
-    try:
-        from ..fmu.build import reference_files as pythonfmu_reference_files  # noqa: PLC0415
-    except ImportError:
-        pythonfmu_reference_files = None
-    if pythonfmu_reference_files is not None:
-        try:
-            return dict(pythonfmu_reference_files(model))
-        except (KeyError, ValueError):
-            return {}
-    from ..fmu import reference as ref  # noqa: PLC0415
-
-    t = ref.grid()
-    if model in MOTORS:                            # the pythonfmu motor FMUs ship none either
-        return {}
-    if model == "GearTrainFixedEnd":
-        _, outputs = ref.fixed_end_default(t=t)
-        inputs = ref.fixed_end_input_table(t=t)
-    else:
-        _, outputs = ref.torque_default(t=t)
-        inputs = ref.torque_input_table()
-    cols = {"time": t}
-    cols.update({n: outputs[n] for n in output_names})
-    return {f"{LS_REF_DIR}/fmi-ls-manifest.xml": _manifest(model).encode(),
-            f"{LS_REF_DIR}/{model}_out.csv": ref.csv_text(cols).encode(),
-            f"{LS_REF_DIR}/{model}_in.csv": ref.csv_text(inputs).encode()}
+    return dict(pythonfmu_reference_files(model))
 
 
 # ----------------------------------------------------------------------------- build
 def _write_fmu(path: Path, members: dict) -> None:
-    """Write the zip next to ``path`` and move it into place (atomic; mode 0644 less the umask)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=".fmu.tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED) as z:
-            for name, data in members.items():
-                z.writestr(name, data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """The zip of ``members`` written to ``path`` by the package's one atomic writer (usual mode,
+    through symlinks: :func:`torsionchain.files.atomic_write_bytes`)."""
+    from ..files import atomic_write_bytes  # noqa: PLC0415
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    atomic_write_bytes(path, buf.getvalue(), "--out")
 
 
 def build_one(model: str, out_dir, cc: str | None = None, validate: bool = True, extra_flags=()) -> Path:
