@@ -30,13 +30,14 @@ import numpy as np
 from .fmu_step import bench_fmu_step, build_null_fmu
 from .loaded import bench_loaded, cpu_burner
 from .memory import bench_memory
+from .nonlinear import bench_nonlinear_step
 from .peers import DT, T_END, TARGET_ACC, bench_peers, fill_floor, setup_case
 from .ratios import paired_ratio, targets
 from .scaling import plot_scaling, scaling
 from .sweep import bench_sweep
 
 __all__ = ["run", "format_report", "targets", "missed", "unmeasured", "paired_ratio", "bench_peers", "bench_memory",
-           "bench_sweep", "bench_fmu_step", "bench_loaded", "cpu_burner", "fill_floor",
+           "bench_sweep", "bench_fmu_step", "bench_loaded", "bench_nonlinear_step", "cpu_burner", "fill_floor",
            "build_null_fmu", "setup_case", "T_END", "DT", "TARGET_ACC"]
 
 
@@ -95,6 +96,7 @@ def run(quick: bool = False, log=print, plot=None) -> dict:
     info["sweep"] = _part(bench_sweep, quick=quick, log=log)
     info["fmu_step"] = _part(bench_fmu_step, quick=quick, log=log)
     info["native_step"] = _part(_native_step, quick=quick, log=log)
+    info["nonlinear_step"] = _part(bench_nonlinear_step, quick=quick, log=log)
     info["targets"] = targets(info)
     return info
 
@@ -248,6 +250,12 @@ def format_report(doc: dict) -> str:
              _status(doc, "native_fmpy_over_null")))]
     elif ns:
         lines.append(f"native step: not measured: {ns['error']}")
+    nl = doc.get("nonlinear_step", {})
+    if nl and "error" not in nl:
+        lines.append(f"nonlinear step (1 ms, mesh backlash): {nl['no_event_s'] * 1e6:.0f} us without an event, "
+                     f"{nl['event_s'] * 1e6:.0f} us with one ({nl['event_over_no_event']:.1f}x, spread "
+                     f"{nl['event_over_no_event_spread'][0]:.1f}..{nl['event_over_no_event_spread'][1]:.1f}); "
+                     f"linear exact step {nl['linear_s'] * 1e6:.1f} us")
     sw = doc.get("sweep", {})
     if "monte_carlo_samples_per_s_one_core" in sw:
         lines.append(f"monte carlo: {sw['monte_carlo_samples_per_s_one_core']:.3g} samples/s on one core; "
