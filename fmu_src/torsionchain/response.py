@@ -30,7 +30,7 @@ from .linalg import phi1 as _phi1, phi2 as _phi2
 from .modal import ModalModel, modal_analysis
 from .params import Load
 from .profiles import PiecewiseConstantAcceleration
-from .stepper import ChainResponse, discretize, propagate
+from .stepper import ChainResponse, NonFiniteInput, discretize, propagate
 from .threads import single_blas_thread
 
 __all__ = [
@@ -359,7 +359,9 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
     exponential, any damping), run by :func:`torsionchain.stepper.propagate`: blocks of 16
     steps as one matrix product each, no Python loop over steps, no copy of a 1-D ``eps``.
     The products run on one BLAS thread (:func:`torsionchain.threads.single_blas_thread`):
-    they are small, and BLAS threads only cost, most of all on a busy machine (#15).
+    they are small, and BLAS threads only cost, most of all on a busy machine (#15).  The
+    subnormal guard and the finite check come from the block sums inside ``propagate``
+    (``auto_offset``), not from a pass of their own over the inputs; non-finite inputs raise.
 
     Returns
     -------
@@ -373,11 +375,25 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
         raise ValueError("time: must be a uniform, increasing grid")
     n = system.n_dof
     A, Bu = system.state_space()
+    C = np.eye(2 * n)[: (2 * n if rates else n)]
     with single_blas_thread():                     # small blocks: BLAS threads only cost (#15)
-        u, offset = _batch_inputs(t.size, eps, M_N)
+        u = _batch_samples(t.size, eps, M_N)
         d = _cached_discretization(A, Bu[:, :u.shape[1]], h, hold)
-        y = propagate(d, u, np.eye(2 * n)[: (2 * n if rates else n)], u_offset=offset)
+        y = None
+        if t.size > 2 * _BLOCK:
+            try:                                   # offset and finite check from the block sums
+                with np.errstate(over="ignore", invalid="ignore"):     # the retry below warns
+                    y = propagate(d, u, C, block=_BLOCK, auto_offset=_OFFSET_REL)
+            except NonFiniteInput:
+                y = None                           # look closer below (and raise with the name)
+        if y is None:
+            u, offset = _batch_inputs(t.size, eps, M_N)
+            y = propagate(d, u, C, block=_BLOCK, u_offset=offset)
     return (y[:, :n], y[:, n:]) if rates else y
+
+
+_BLOCK = 16                                        # steps per block of propagate
+_OFFSET_REL = 1e-250                               # the subnormal guard, relative to the inputs
 
 
 _DISCRETIZATIONS: dict = {}
@@ -395,31 +411,39 @@ def _cached_discretization(A, Bu, h: float, hold: str):
     return d
 
 
+def _batch_samples(N: int, eps, M_N):
+    """The input samples ``(N, m)``: a view of ``eps`` where it can be."""
+    cols = [np.broadcast_to(np.asarray(v, float), (N,)) for v in ((eps,) if M_N is None else (eps, M_N))]
+    if len(cols) == 1:
+        return np.ascontiguousarray(cols[0]).reshape(N, 1)
+    u = np.empty((N, len(cols)))
+    for j, c in enumerate(cols):
+        u[:, j] = c
+    return u
+
+
 def _batch_inputs(N: int, eps, M_N):
-    """The input samples ``(N, m)`` (a view of ``eps`` where it can be) and the offset that keeps
-    decaying states out of the subnormal range (10-100x slower arithmetic).
+    """The input samples ``(N, m)`` (see :func:`_batch_samples`) and the offset that keeps
+    decaying states out of the subnormal range (10-100x slower arithmetic), from the inputs.
 
     The offset is ``1e-250`` of the inputs' RMS, added by :func:`torsionchain.stepper.propagate`
     without a copy; it changes the result by a relative 1e-250.  Non-finite inputs raise.
+    The batch path takes this slower road only where ``propagate``'s own check (``auto_offset``,
+    from the block sums) found something not finite, or for short runs.
     """
     names = ("eps",) if M_N is None else ("eps", "M_N")
-    cols = [np.broadcast_to(np.asarray(v, float), (N,)) for v in ((eps,) if M_N is None else (eps, M_N))]
-    if len(cols) == 1:
-        u = np.ascontiguousarray(cols[0]).reshape(N, 1)
-    else:
-        u = np.empty((N, len(cols)))
-        for j, c in enumerate(cols):
-            u[:, j] = c
+    u = _batch_samples(N, eps, M_N)
     scale = 0.0
-    for j, (name, c) in enumerate(zip(names, cols)):
+    for j, name in enumerate(names):
+        c = u[:, j]
         with np.errstate(over="ignore", invalid="ignore"):
-            rms = float(np.sqrt(np.dot(u[:, j], u[:, j]) / N))     # one BLAS pass
+            rms = float(np.sqrt(np.dot(c, c) / N))     # one BLAS pass
         if not np.isfinite(rms):                   # NaN/inf, or squares past the range: look closer
             rms = max(float(c.max()), -float(c.min()))     # NaN propagates
             if not np.isfinite(rms):
                 raise ValueError(f"{name}: inputs must be finite (peak {rms!r})")
         scale = max(scale, rms)
-    offset = 1e-250 * scale
+    offset = _OFFSET_REL * scale
     return u, (offset if offset > 0 else None)
 
 

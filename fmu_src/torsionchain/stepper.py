@@ -232,8 +232,10 @@ def _maps(d: Discretization, C: np.ndarray, L: int):
 
     With ``s = x_{jL}`` and the block's inputs ``U = [u_{jL}, ..., u_{jL+L-1}]`` (row-major),
     the block's outputs are ``[s | U] @ W`` and the next block's start is
-    ``Phi^L s + U @ Gs + G1 u_{(j+1)L}``.  Returns ``(Phi^L, W, Gs, inner)``, ``inner`` being
-    the discretization ``s_{j+1} = Phi^L s_j + g_j`` of the block starts.
+    ``Phi^L s + U @ Gs + G1 u_{(j+1)L}``.  Returns ``(Phi^L, W, Gs, inner, gs_sum, W_off,
+    foh)``, ``inner`` being the discretization ``s_{j+1} = Phi^L s_j + g_j`` of the block
+    starts, ``gs_sum`` and ``W_off`` (``W`` with ``m`` more rows) the maps of a constant
+    input, and ``foh`` whether ``G1`` is nonzero.
     """
     cache = d.__dict__.setdefault("_block_cache", {})
     key = (L, C.shape, C.tobytes())
@@ -261,10 +263,99 @@ def _maps(d: Discretization, C: np.ndarray, L: int):
     W[n2:] = CM.transpose(1, 3, 0, 2).reshape(L * m, L * p)         # forced response
     Gs = M[L].transpose(0, 2, 1).reshape(L * m, n2)
     inner = Discretization(d.h * L, d.hold, P[L], np.eye(n2), np.zeros((n2, n2)))
+    # a constant input c adds c @ gs_sum to each block start and c @ w_sum to the outputs
+    gs_sum = Gs.reshape(L, m, n2).sum(axis=0)
+    W_off = np.vstack([W, W[n2:].reshape(L, m, L * p).sum(axis=0)])   # rows [s | U | c]
     if len(cache) >= 8:
         cache.pop(next(iter(cache)))
-    cache[key] = hit = (P[L], W, Gs, inner)
+    cache[key] = hit = (P[L], W, Gs, inner, gs_sum, W_off, bool(np.any(d.G1)))
     return hit
+
+
+def _auto_offset(g: np.ndarray, Gs: np.ndarray, m: int, rel: float):
+    """``rel`` times the inputs' scale, estimated from a sample of the block sums ``g``
+    (about 1000 rows; all of them where those are zero), or None for zero inputs.
+
+    Only the size matters (it sets the subnormal guard); the finite check of all inputs is
+    made on the block-start states afterwards (a NaN or inf never leaves the recursion)."""
+    if not np.all(Gs):                                  # a zero could hide a NaN input (BLAS)
+        raise NonFiniteInput("u: block maps with exact zeros; check the inputs directly")
+    for gv in (g[:: max(1, g.shape[0] // 1024)].reshape(-1), g.reshape(-1)):
+        with np.errstate(over="ignore", invalid="ignore"):
+            ss = float(np.dot(gv, gv))
+        if not np.isfinite(ss):
+            raise NonFiniteInput("u: inputs (or their block sums) are not finite")
+        if ss > 0:
+            off = rel * np.sqrt(ss / gv.size) / float(np.abs(Gs).max())
+            return np.full(m, off) if off > 0 else None
+    return None
+
+
+_SCAN_ROWS = 2048          # up to this many block starts, a scan beats another level (#15)
+
+
+def _block_starts(inner: Discretization, g, x, g_off, inner_block: int, chunk: int) -> np.ndarray:
+    """The block starts ``s_{j+1} = Phi^L s_j + g_j (+ g_off)``, ``s_0 = x``: by the doubling
+    scan for a few, else by :func:`propagate` on ``inner`` (the next level)."""
+    if g.shape[0] <= _SCAN_ROWS:
+        return _scan_starts(inner, g, x, g_off)
+    return propagate(inner, g, x0=x, block=inner_block, chunk=chunk, inner_block=inner_block,
+                     u_offset=g_off)
+
+
+def _scan_starts(inner: Discretization, g: np.ndarray, x: np.ndarray, g_off) -> np.ndarray:
+    """The block starts ``s_0 = x``, ``s_{j+1} = P s_j + g_j (+ g_off)`` (``P = inner.Phi``) by a
+    doubling scan: ``log2(n)`` passes ``w[k:] += w[:-k] @ (P^k)^T`` over ``w = [x, g_0, ...]``,
+    each a sum of the same terms as the recursion; the powers ``P^k`` are cached on ``inner``."""
+    nb = g.shape[0]
+    w = np.empty_like(g)
+    w[0] = x
+    w[1:] = g[:-1]
+    if g_off is not None:
+        w[1:] += g_off
+    levels = max(int(nb - 1).bit_length(), 1)
+    pw = inner.__dict__.get("_scan_powers")             # (P^(2^i))^T, i = 0, 1, ...
+    if pw is None or len(pw) < levels:                  # built whole, then stored (threads)
+        pw = [inner.Phi.T.copy()]
+        while len(pw) < max(levels, 12):
+            pw.append(pw[-1] @ pw[-1])
+        inner.__dict__["_scan_powers"] = pw
+    k, i = 1, 0
+    while k < nb:
+        w[k:] += w[:-k] @ pw[i]
+        k, i = 2 * k, i + 1
+    return w
+
+
+def _block_outputs(Y: np.ndarray, S: np.ndarray, U: np.ndarray, W: np.ndarray, chunk: int, off) -> None:
+    """``Y[j] = [S[j] | U[j] | off] @ W`` (``off`` left out when None), ``chunk`` rows at a
+    time: the rows of ``Z`` stay in cache and the products write into ``Y`` in place."""
+    n2, K, nb = S.shape[1], S.shape[1] + U.shape[1], S.shape[0]
+    c = max(min(int(chunk), nb), 1)
+    Z = np.empty((c, W.shape[0]))                       # [s | U | off] of a chunk of blocks
+    if off is not None:
+        Z[:, K:] = off
+    for j0 in range(0, nb, c):
+        j1 = min(j0 + c, nb)
+        z = Z[: j1 - j0]
+        z[:, :n2] = S[j0:j1]
+        z[:, n2:K] = U[j0:j1]
+        np.matmul(z, W, out=Y[j0:j1])
+
+
+def _tall_matmul(a: np.ndarray, b: np.ndarray, rows: int = 4096) -> np.ndarray:
+    """``a @ b`` for a tall, thin ``a``, in slices of ``rows`` rows (OpenBLAS takes about
+    twice as long for the whole product at once, measured at 12 500 and 50 000 rows, #15)."""
+    out = np.empty((a.shape[0], b.shape[1]))
+    for i in range(0, a.shape[0], rows):
+        np.matmul(a[i:i + rows], b, out=out[i:i + rows])
+    return out
+
+
+def _check_finite(*parts):
+    """:class:`NonFiniteInput` unless every array in ``parts`` is finite."""
+    if not all(np.isfinite(a).all() for a in parts):
+        raise NonFiniteInput("u: inputs (or the states they drive) are not finite")
 
 
 def _plain_loop(d: Discretization, u, C, x, offset) -> np.ndarray:
@@ -280,8 +371,12 @@ def _plain_loop(d: Discretization, u, C, x, offset) -> np.ndarray:
     return xs if C is None else xs @ C.T
 
 
+class NonFiniteInput(ValueError):
+    """Raised by :func:`propagate` with ``auto_offset`` when the inputs (or their block sums) are not finite."""
+
+
 def propagate(d: Discretization, u, C=None, x0=None, block: int = 16, chunk: int = 512,
-              inner_block: int = 8, u_offset=None) -> np.ndarray:
+              inner_block: int = 8, u_offset=None, auto_offset: float | None = None) -> np.ndarray:
     """Outputs ``y_k = C x_k`` (k = 0..N-1) of ``x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}``.
 
     The same recursion as stepping ``d``, without a Python loop over steps: the steps are
@@ -306,6 +401,10 @@ def propagate(d: Discretization, u, C=None, x0=None, block: int = 16, chunk: int
         Steps per block in the levels that solve for the block start states.
     u_offset : array (m,), optional
         A constant added to every input sample, without copying ``u``.
+    auto_offset : float, optional
+        Instead of ``u_offset``: ``auto_offset`` times the inputs' scale (from the block sums
+        ``U @ Gs``, no pass of its own over ``u``); raises :class:`NonFiniteInput` for inputs
+        that are not finite.  Only for runs longer than ``2 * block`` steps.
 
     Returns
     -------
@@ -318,43 +417,37 @@ def propagate(d: Discretization, u, C=None, x0=None, block: int = 16, chunk: int
     n2 = d.Phi.shape[0]
     x = np.zeros(n2) if x0 is None else np.asarray(x0, dtype=float).copy()
     N, m = u.shape
-    off = None if u_offset is None else np.broadcast_to(np.asarray(u_offset, float), (m,))
+    off = None if u_offset is None else np.asarray(u_offset, float)
+    if off is not None and off.shape != (m,):
+        off = np.broadcast_to(off, (m,))
     L = max(int(block), 2)
     if N <= 2 * L:
         return _plain_loop(d, u, None if C is None else np.asarray(C, float), x, off)
     C = np.eye(n2) if C is None else np.asarray(C, dtype=float)
     p = C.shape[0]
     nb, rem = divmod(N, L)
-    PL, W, Gs, inner = _maps(d, C, L)
+    PL, W, Gs, inner, gs_sum, W_off, foh = _maps(d, C, L)
     U = u[: nb * L].reshape(nb, L * m)                  # a view: block j is row j
-    g = U @ Gs                                          # block start states: s_{j+1} = PL s_j + g_j
-    foh = bool(np.any(d.G1))
+    g = _tall_matmul(U, Gs)                             # block start states: s_{j+1} = PL s_j + g_j
+    if auto_offset is not None:
+        off = _auto_offset(g, Gs, m, auto_offset)
     if foh:
         g[:-1] += u[L: nb * L: L] @ d.G1.T
         if rem:
             g[-1] += d.G1 @ u[nb * L]
     K = n2 + L * m
-    if off is not None:                                 # the offset's share, as one more column
-        w_off = np.tile(off, L)
-        g += w_off @ Gs
-        if foh:
-            g[: nb if rem else nb - 1] += d.G1 @ off
-        W = np.vstack([W, w_off @ W[n2:]])
-    S = propagate(inner, g, x0=x, block=inner_block, chunk=chunk, inner_block=inner_block)
+    g_off = None
+    if off is not None:                                 # the offset: a share of each block start
+        g_off = off @ gs_sum + (d.G1 @ off if foh else 0.0)    # (in the recursion, no pass over g)
+        W = W_off                                       # and m more columns of Z: [s | U | off]
+    S = _block_starts(inner, g, x, g_off, inner_block, chunk)
+    if auto_offset is not None:                         # a NaN or inf never leaves the recursion
+        _check_finite(S[-1], g[-1], u[nb * L:])
     y = np.empty((N, p))
-    Y = y[: nb * L].reshape(nb, L * p)                  # a view of the result
-    c = max(min(int(chunk), nb), 1)
-    Z = np.empty((c, W.shape[0]))                       # [s | U | 1] of a chunk of blocks
-    Z[:, K:] = 1.0
-    for j0 in range(0, nb, c):
-        j1 = min(j0 + c, nb)
-        z = Z[: j1 - j0]
-        z[:, :n2] = S[j0:j1]
-        z[:, n2:K] = U[j0:j1]
-        np.matmul(z, W, out=Y[j0:j1])
+    _block_outputs(y[: nb * L].reshape(nb, L * p), S, U, W, chunk, off)
     if rem:                                             # the last, partial block
         z = np.zeros(W.shape[0])
-        z[:n2] = PL @ S[-1] + g[-1]
+        z[:n2] = PL @ S[-1] + g[-1] + (0.0 if g_off is None else g_off)
         z[n2:n2 + rem * m] = u[nb * L:].reshape(-1)     # later inputs do not reach earlier outputs
         if off is not None:
             z[n2:n2 + rem * m] += np.tile(off, rem)
