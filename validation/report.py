@@ -22,13 +22,17 @@ def backends_figure(res):
     t = res.series["time"]
     cf = res.series["closed form"]
     fig, axes = plt.subplots(3, 1, figsize=(9, 9.5))
-    # 1. the whole run: min/max over 20 ms windows and the window mean, per mass
-    w = max(1, int(round(0.02 / max(t[1] - t[0], 1e-12)))) if t.size > 1 else 1
+    # 1. the whole run: min/max and mean over windows of three first-mode periods (of the paper's
+    # chain, the train plotted), so the mean does not beat with the oscillation
+    from ..presets import preset_chain  # noqa: PLC0415
+
+    period = 2 * np.pi / modal_analysis(preset_chain("paper").fixed_end()).k[0]
+    w = max(1, int(round(3 * period / max(t[1] - t[0], 1e-12)))) if t.size > 1 else 1
     nwin = t.size // w
     for s in range(cf.shape[1]):
         blk = cf[: nwin * w, s].reshape(nwin, w) * 1e6
         tb = t[: nwin * w].reshape(nwin, w).mean(axis=1)
-        line, = axes[0].plot(tb, blk.mean(axis=1), lw=1.0, label=f"theta{s + 1}, 20 ms mean")
+        line, = axes[0].plot(tb, blk.mean(axis=1), lw=1.0, label=f"theta{s + 1}, mean over 3 T1")
         axes[0].fill_between(tb, blk.min(axis=1), blk.max(axis=1), color=line.get_color(), alpha=0.25, lw=0,
                              label=f"theta{s + 1}, oscillation envelope")
     t_sw = TP if t[-1] > TP else 0.0
