@@ -357,3 +357,24 @@ def main(argv) -> None:
 
 if __name__ == "__main__":
     main(sys.argv)
+
+
+def run_runtime_model(model_cls, params: dict, steps, outputs) -> list:
+    """The pythonfmu FMUs' runtime model ``model_cls`` (a ``fmu.lifecycle.ModelBase``) stepped in this
+    process, no FMU: ``params`` set, initialized at t = 0, then ``steps`` = ``[(h, inputs, _), ...]``;
+    the rows of ``outputs`` at t = 0 and after each step (a refused step fails the test)."""
+    m = model_cls()
+    for k, v in params.items():
+        m.set(k, v)
+    m.setup(0.0)
+    m.enter_initialization()
+    m.exit_initialization()
+    rows, t = [[m.get(n) for n in outputs]], 0.0
+    for h, inputs, _ in steps:
+        for k, v in inputs.items():
+            m.set(k, v)
+        ok, msgs = m.step(t, h)
+        assert ok, msgs
+        t += h
+        rows.append([m.get(n) for n in outputs])
+    return rows

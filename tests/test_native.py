@@ -171,23 +171,10 @@ def test_reference_experiment_matches_pythonfmu_and_closed_form(native_dir, fmu_
 
 def _python_run(model: str, params: dict, steps, outputs):
     """The pythonfmu FMU's runtime (torsionchain.fmu.model), stepped in this process (no FMU)."""
+    from fmu_helpers import run_runtime_model
     from torsionchain.fmu.model import MODELS as PY
 
-    m = PY[model]()
-    for k, v in params.items():
-        m.set(k, v)
-    m.setup(0.0)
-    m.enter_initialization()
-    m.exit_initialization()
-    rows, t = [[m.get(n) for n in outputs]], 0.0
-    for h, inputs, _ in steps:
-        for k, v in inputs.items():
-            m.set(k, v)
-        ok, _msgs = m.step(t, h)
-        assert ok
-        t += h
-        rows.append([m.get(n) for n in outputs])
-    return np.array(rows)
+    return np.array(run_runtime_model(PY[model], params, steps, outputs))
 
 
 def _log_uniform(lo, hi):

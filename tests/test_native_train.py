@@ -217,19 +217,9 @@ def test_start_values_and_random_steps_match_python_runtime(built, variant):
     got = run_isolated("torsionchain.native.runners:drive", dict(fmu=str(_pair(built, "random", variant)[2]),
                                                                  parameters=params, outputs=outputs, steps=steps))
     assert got["status"] == [0] * n
-    m = model()
-    for k, v in params.items():
-        m.set(k, v)
-    m.setup(0.0)
-    m.enter_initialization()
-    m.exit_initialization()
-    ref, t = [[m.get(x) for x in outputs]], 0.0
-    for h, inputs, _ in steps:
-        for k, v in inputs.items():
-            m.set(k, v)
-        assert m.step(t, h)[0]
-        t += h
-        ref.append([m.get(x) for x in outputs])
+    from fmu_helpers import run_runtime_model
+
+    ref = run_runtime_model(model, params, steps, outputs)
     nat, ref = np.array(got["outputs"]), np.array(ref)
     starts = {f"{p}theta_{x}": params[f"{p}theta_{x}_start"] for x in spec.bodies[1:] for p in ("", "d")}
     if variant == "Torque":

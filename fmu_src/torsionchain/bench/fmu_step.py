@@ -41,21 +41,27 @@ class GearTrainTorqueNull(_Base):
 '''
 
 
-def fmpy_step_child(spec, workdir) -> dict:
-    """In a fresh process: seconds per set-inputs/doStep/get-outputs cycle of ``spec["fmu"]`` via fmpy."""
+def _initialized_slave(path: str, workdir: str):
+    """``(FMU2Slave, model description, {name: value reference})`` of ``path``, extracted into
+    ``workdir`` and initialized at t = 0 (in a child process of :func:`run_isolated`)."""
     from fmpy import extract, read_model_description  # noqa: PLC0415
     from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
 
-    path, n = spec["fmu"], int(spec["steps"])
     md = read_model_description(path)
     d = extract(path, unzipdir=os.path.join(workdir, "fmu"))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="bench")
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
+    return fmu, md, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def fmpy_step_child(spec, workdir) -> dict:
+    """In a fresh process: seconds per set-inputs/doStep/get-outputs cycle of ``spec["fmu"]`` via fmpy."""
+    n = int(spec["steps"])
+    fmu, _, vr = _initialized_slave(spec["fmu"], workdir)
     vin = [vr["M0"], vr["Mc"]]
     vout = [vr[k] for k in _OUTPUTS]
     h, t = 1e-4, 0.0
@@ -80,20 +86,9 @@ def fmpy_train_step_child(spec, workdir) -> dict:
     train).  ``spec["repeats"]`` blocks of ``spec["steps"]`` steps after a warm-up; returns
     ``per_step_s`` (one per block) and ``outputs`` (how many are read per step).
     """
-    from fmpy import extract, read_model_description  # noqa: PLC0415
-    from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
-
-    path, n = spec["fmu"], int(spec["steps"])
-    md = read_model_description(path)
-    d = extract(path, unzipdir=os.path.join(workdir, "fmu"))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
+    n = int(spec["steps"])
+    fmu, md, vr = _initialized_slave(spec["fmu"], workdir)
     vout = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="bench")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
     vin = [vr["eps0"], vr["Mc"]]
     h, t = 1e-4, 0.0
     per_step = []

@@ -55,9 +55,22 @@ def register(subparsers) -> None:
     sp.set_defaults(func=run)
 
 
+def _check_outputs(args) -> None:
+    """The table's suffix and both output paths, before any work (one line naming the flag)."""
+    from ..params import ParameterError  # noqa: PLC0415
+    from ..sweep import check_table_path  # noqa: PLC0415
+
+    try:
+        check_table_path(args.out)
+    except ParameterError as e:
+        raise ParameterError("--out", e.value, e.reason) from None
+    check_output("--out", args.out)
+    check_output("--plot", args.plot)
+
+
 def _monte_carlo(args) -> int:
     from ..params import ParameterError  # noqa: PLC0415
-    from ..sweep import check_table_path, write_table  # noqa: PLC0415
+    from ..sweep import write_table  # noqa: PLC0415
     from ..tolerance import monte_carlo, parse_vary, plot_monte_carlo  # noqa: PLC0415
 
     if args.vary is None:
@@ -70,12 +83,7 @@ def _monte_carlo(args) -> int:
         angle, vmax, amax = (float(x) for x in args.move.split(","))
     except ValueError:
         raise ParameterError("--move", args.move, "must be ANGLE,VMAX,AMAX, e.g. 90,30,10") from None
-    try:
-        check_table_path(args.out)
-    except ParameterError as e:
-        raise ParameterError("--out", e.value, e.reason) from None
-    check_output("--out", args.out)
-    check_output("--plot", args.plot)
+    _check_outputs(args)
     res = monte_carlo(model, vary, n=args.monte_carlo, seed=args.seed, move=dict(angle=angle, vmax=vmax, amax=amax),
                       shaped=args.shaped, scheduler=args.scheduler, n_workers=args.workers,
                       n1=None if args.n1 < 0 else args.n1, progress=True, timeout=args.timeout)
@@ -112,7 +120,7 @@ def _fmu_path(args):
 
 def run(args) -> int:
     from ..params import ParameterError, check_positive  # noqa: PLC0415
-    from ..sweep import SweepGrid, check_table_path, parse_range, plot_sweep, run_sweep  # noqa: PLC0415
+    from ..sweep import SweepGrid, parse_range, plot_sweep, run_sweep  # noqa: PLC0415
 
     if args.workers < 1:
         raise ParameterError("workers", args.workers, "must be >= 1")
@@ -126,12 +134,7 @@ def run(args) -> int:
     grid = SweepGrid(parse_range("c_scale", args.c_scale), parse_range("J_scale", args.J_scale),
                      parse_range("tp", args.tp), parse_range("psi", args.psi))
     check_positive("speed", args.speed)
-    try:
-        check_table_path(args.out)
-    except ParameterError as e:
-        raise ParameterError("--out", e.value, e.reason) from None
-    check_output("--out", args.out)
-    check_output("--plot", args.plot)
+    _check_outputs(args)
     fmu = _fmu_path(args)
     cols, table, info = run_sweep(grid, evaluator=args.evaluator, scheduler=args.scheduler,
                                   n_workers=args.workers, fmu_path=fmu, speed=args.speed, out=args.out,

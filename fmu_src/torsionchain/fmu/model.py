@@ -425,13 +425,18 @@ class _Model(ModelBase):
     def _outputs(self, chain, x, u) -> dict:
         """``{name: value}`` of every output from the state ``x`` and the inputs ``u`` (OUTPUT_INPUTS)."""
 
+    def _summary_head(self, chain) -> tuple:
+        """``(prefix, name of the overall ratio)`` of :meth:`summary` (the train models say more)."""
+        return "reduced chain ", "i12"
+
     def summary(self) -> str:
         ch = self._chain
         if ch is None:
             return f"{self.kind}: not initialized"
+        head, ratio = self._summary_head(ch)
         f = lambda a: "[" + ", ".join(f"{v:.6g}" for v in a) + "]"  # noqa: E731
-        return (f"reduced chain J* = {f(ch.J)} kg.m2, c* = {f(ch.c)} N.m/rad, "
-                f"b* = {f(ch.b)} N.m.s/rad, i12 = {ch.ratio[3]:.6g}; zero-order hold, exact steps")
+        return (f"{head}J* = {f(ch.J)} kg.m2, c* = {f(ch.c)} N.m/rad, "
+                f"b* = {f(ch.b)} N.m.s/rad, {ratio} = {ch.ratio[-1]:.6g}; zero-order hold, exact steps")
 
 
 class TorqueModel(_Model):

@@ -371,13 +371,8 @@ class _TrainModel(_Model):
         out[f"err_{last}_motor"] = th[-1]
         return out
 
-    def summary(self) -> str:
-        ch = self._chain
-        if ch is None:
-            return f"{self.kind}: not initialized"
-        f = lambda a: "[" + ", ".join(f"{v:.6g}" for v in a) + "]"  # noqa: E731
-        return (f"{self.kind}: {ch.n_bodies} bodies, reduced J* = {f(ch.J)} kg.m2, c* = {f(ch.c)} N.m/rad, "
-                f"b* = {f(ch.b)} N.m.s/rad, i_0N = {ch.ratio[-1]:.6g}; zero-order hold, exact steps")
+    def _summary_head(self, chain) -> tuple:
+        return f"{self.kind}: {chain.n_bodies} bodies, reduced ", "i_0N"
 
 
 class _TrainTorque(_TrainModel):
