@@ -95,6 +95,7 @@ class Instance:
             Instance._extracted[fmu] = extract(fmu)
         self.dir = Instance._extracted[fmu]
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.integer = {v.name for v in self.md.modelVariables if v.type == "Integer"}
         self.name = name
         self.logs = []
 
@@ -132,10 +133,17 @@ class Instance:
         return self.call("setReal", [self.vr[n] for n in names], [float(values[n]) for n in names])[0]
 
     def get(self, names) -> list:
-        st, val = self.call("getReal", [self.vr[n] for n in names])
-        if st:
-            raise RuntimeError(f"getReal failed with status {st}")
-        return list(val)
+        """The values of ``names`` (Reals by fmi2GetReal, Integers by fmi2GetInteger), in order."""
+        out = {}
+        for fn, group in (("getReal", [n for n in names if n not in self.integer]),
+                          ("getInteger", [n for n in names if n in self.integer])):
+            if not group:
+                continue
+            st, val = self.call(fn, [self.vr[n] for n in group])
+            if st:
+                raise RuntimeError(f"{fn} failed with status {st}")
+            out.update(zip(group, val))
+        return [out[n] for n in names]
 
     def init(self, params=None, inputs=None, start: float = 0.0) -> int:
         self.fmu.setupExperiment(startTime=start)

@@ -45,8 +45,13 @@ FIXED_IO = {
 }
 TRAIN = list(FOUR_MASS_KEYS)
 STARTS = [f"theta{s}_start" for s in (1, 2, 3)] + [f"dtheta{s}_start" for s in (1, 2, 3)]
-TORQUE_IO["parameter"] = TRAIN + ["q0_start", "w0_start"] + STARTS
-FIXED_IO["parameter"] = TRAIN + STARTS
+#: issue #14: the link parameters and the mode outputs come after everything else (no value reference moved)
+LINKS = ["backlash", "backlash01", "backlash23", "Mf", "bv", "Mst"]
+MODES = ["mesh_contact", "stuck3", "contact01", "contact23"]
+TORQUE_IO["parameter"] = TRAIN + ["q0_start", "w0_start"] + STARTS + LINKS
+FIXED_IO["parameter"] = TRAIN + STARTS + LINKS
+for _io in (TORQUE_IO, FIXED_IO):
+    _io["output"] = _io["output"] + MODES
 
 
 # ------------------------------------------------------------------------------ fixtures
@@ -146,7 +151,12 @@ def test_model_description(fmus, key, io):
     units = {u.name: [d.name for d in u.displayUnits] for u in md.unitDefinitions}
     assert "deg" in units["rad"] and "rev/min" in units["rad/s"]
     for v in md.modelVariables:
+        if v.name in MODES:
+            assert v.description and v.type == "Integer" and v.variability == "discrete", v.name
+            continue
         assert v.description and v.unit in units and v.type == "Real", v.name
+    vrs = [v.valueReference for v in md.modelVariables]
+    assert vrs == list(range(len(vrs))) and [v.name for v in md.modelVariables][-10:] == LINKS + MODES
     for n in TRAIN:
         assert float(by[n].start) == P[n], n
         if n in FOUR_MASS_DAMPING_KEYS:
@@ -165,14 +175,17 @@ def test_model_description(fmus, key, io):
         assert all(d == [] for d in deps.values())             # no direct feedthrough
         assert init["theta3"] == ["theta3_start"]
         assert init["F12"] == sorted(["c12", "b12", "rb1", "theta1_start", "theta2_start",
-                                      "dtheta1_start", "dtheta2_start"])
+                                      "dtheta1_start", "dtheta2_start", "backlash"])
     else:
         assert deps["M0"] == ["eps0"]
         for s in (1, 2, 3):
             assert deps[f"q{s}"] == deps[f"phi{s}"] == ["phi0"] and deps[f"w{s}"] == ["w0"]
             assert deps[f"theta{s}"] == deps[f"dtheta{s}"] == []
         assert deps["T01"] == deps["err3"] == []
-        assert init["M0"] == sorted(["eps0", "J0", "c01", "b01", "theta1_start", "dtheta1_start"])
+        assert init["M0"] == sorted(["eps0", "J0", "c01", "b01", "theta1_start", "dtheta1_start", "backlash01"])
+    knowns = [v.name for v in md.modelVariables if v.causality in ("input", "parameter")]
+    for m in MODES:                      # a mode may depend on every known at the start
+        assert deps[m] == [] and init[m] == sorted(knowns)
 
 
 def test_build_all_api_replaces_atomically(tmp_path):
@@ -286,6 +299,9 @@ def test_torque_default_experiment_matches_closed_form_and_scipy(fmus):
     res = simulate(fmus["torque"], t, {"M0": M0, "Mc": np.zeros_like(t)})["out"]
     _, closed = reference.torque_default(t=t)                  # modal superposition (core's modes)
     for n in TORQUE_IO["output"]:
+        if n in MODES:                  # the linear chain: every link always in contact, nothing sticks
+            assert np.all(res[n] == (0 if n == "stuck3" else 1)), n
+            continue
         assert rel(res[n], closed[n]) < 1e-9, n
     # an independent check of both: scipy expm on the free chain in absolute coordinates (eq 11);
     # there the rigid-body input gain is a tiny entry of a big exponential (~2e-9 relative error in
@@ -417,6 +433,9 @@ def test_results_do_not_depend_on_the_step(fmus, key):
     a = simulate(fmus[key], t1, inputs(t1), params)["out"]
     b = simulate(fmus[key], t2, inputs(t2), params)["out"]
     for n in a:
+        if n in MODES:
+            assert np.array_equal(a[n][::10], b[n]), n
+            continue
         assert rel(a[n][::10], b[n]) < 1e-10, n
 
 

@@ -88,7 +88,8 @@ def replays(shipped):
 
 
 def _outputs(md) -> list:
-    return [v.name for v in md.modelVariables if v.causality == "output"]
+    """The Real outputs (the mode outputs of issue #14 are Integers: the hosts compare Reals)."""
+    return [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
 
 
 @pytest.mark.parametrize("reading", ["as shipped", "pre-switch"])
@@ -96,7 +97,7 @@ def _outputs(md) -> list:
 def test_fmpy_replay_reproduces_every_output(shipped, replays, model, reading):
     s, r = shipped[model], replays[model, reading]
     out = s["out"]
-    assert list(out.dtype.names[1:]) == _outputs(s["md"])         # every output, in the model's order
+    assert list(out.dtype.names[1:]) == _outputs(s["md"])         # every Real output, in the model's order
     np.testing.assert_array_equal(r.time, out["time"])
     for n in out.dtype.names[1:]:
         assert rel(r[n], out[n]) <= 1e-9, (model, reading, n, rel(r[n], out[n]))

@@ -100,8 +100,10 @@ def test_default_names_and_the_four_mass_special_case():
     for variant, old in (("Torque", TorqueModel), ("FixedEnd", FixedEndModel)):
         mapped = [v.name.replace("_b", "").replace("_l", "").replace("rb_in12", "rb1").replace("rb_out12", "rb2")
                   for v in M[variant].variables()]
-        assert mapped == [v.name for v in old.variables()]   # same order: the same value references
-        units = [(v.unit, v.causality) for v in M[variant].variables()]
+        # same order: the same value references; the four-mass FMUs add their links (issue #14) last
+        links = old.LINK_PARAMETERS + old.LATE_OUTPUTS
+        assert mapped + [v.name for v in links] == [v.name for v in old.variables()]
+        units = [(v.unit, v.causality) for v in M[variant].variables() + links]
         assert units == [(v.unit, v.causality) for v in old.variables()]
 
 

@@ -46,8 +46,9 @@ __all__ = ["build", "build_all", "build_motor_fmus", "build_all_with_motors", "r
 
 _PKG_DIR = Path(__file__).resolve().parents[1]          # .../torsionchain
 #: the core modules and the ``fmu/`` modules every FMU carries (one runtime, one hash, for all four)
-RUNTIME_CORE = ("params.py", "chain.py", "linalg.py", "timeresp.py", "stepper.py", "presets.py", "profiles.py", "motor.py")
-RUNTIME_FMU = ("variables.py", "lifecycle.py", "model.py", "motor_model.py", "slave.py", "description.py")
+RUNTIME_CORE = ("params.py", "chain.py", "linalg.py", "timeresp.py", "stepper.py", "presets.py", "profiles.py", "motor.py",
+                "nonlinear/links.py", "nonlinear/model.py", "nonlinear/stepper.py")
+RUNTIME_FMU = ("variables.py", "lifecycle.py", "links.py", "model.py", "motor_model.py", "slave.py", "description.py")
 #: the gear-train FMUs :func:`build_all` makes, in order
 FMU_NAMES = ("GearTrainTorque", "GearTrainFixedEnd")
 #: the motor FMUs :func:`build_motor_fmus` makes, in order
@@ -138,6 +139,8 @@ def _write_runtime(dest: Path, sources: dict, digest: str) -> Path:
         'Imports numpy only (plus pythonfmu for the slaves)."""\n\n'
         f'__version__ = "{__version__}"\nRUNTIME_HASH = "{digest}"\n')
     (pkg / "fmu" / "__init__.py").write_text('"""FMU runtime (bundled)."""\n')
+    (pkg / "nonlinear").mkdir()
+    (pkg / "nonlinear" / "__init__.py").write_text('"""Backlash and friction: the stepper (bundled)."""\n')
     for rel, data in sources.items():
         (pkg / rel).write_bytes(data)
     return pkg

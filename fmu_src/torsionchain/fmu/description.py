@@ -182,7 +182,7 @@ def write_description(model_name: str, *, guid: str, runtime_id: str) -> Element
     SubElement(root, "DefaultExperiment", info.experiment)
     index = model_variables(root, variables)
     step, initial = info.dependencies(model)
-    model_structure(root, model.OUTPUTS, index, step, initial)
+    model_structure(root, model.output_variables(), index, step, initial)
     return root
 
 

@@ -53,6 +53,8 @@ class ModelBase(ABC):
     N_STATE = 0
     INPUTS: tuple = ()
     OUTPUTS: tuple = ()
+    #: outputs added later, placed after the parameters so that no earlier value reference moves
+    LATE_OUTPUTS: tuple = ()
     #: ``"format"`` of the snapshot and the header of its serialization
     STATE_FORMAT = ""
     MAGIC = b""
@@ -70,8 +72,13 @@ class ModelBase(ABC):
 
     @classmethod
     def variables(cls) -> tuple:
-        """All variables in value-reference order: inputs, outputs, parameters."""
-        return cls.INPUTS + cls.OUTPUTS + cls.parameters()
+        """All variables in value-reference order: inputs, outputs, parameters, late outputs."""
+        return cls.INPUTS + cls.OUTPUTS + cls.parameters() + cls.LATE_OUTPUTS
+
+    @classmethod
+    def output_variables(cls) -> tuple:
+        """Every output, in value-reference order."""
+        return cls.OUTPUTS + cls.LATE_OUTPUTS
 
     @classmethod
     def settable_names(cls) -> tuple:
@@ -114,6 +121,11 @@ class ModelBase(ABC):
     @abstractmethod
     def summary(self) -> str:
         """One line on what was built (logged at initialization)."""
+
+    def _commit(self) -> list:
+        """Called once a step's state is accepted: commit what :meth:`_advance` left pending
+        (a mode); return ``[(level, message), ...]`` to log."""
+        return []
 
     def _refuse_step(self, t: float, h: float):
         """Why the step ``(t, h)`` cannot be taken accurately (``None``: it can); a refusal is an
@@ -259,6 +271,7 @@ class ModelBase(ABC):
         self.x = x
         self.time = t + h
         self._out = None
+        msgs += self._commit()
         return True, msgs
 
     # ------------------------------------------------------------------ outputs
@@ -266,7 +279,8 @@ class ModelBase(ABC):
         if self._out is None:
             source, x = self._current()
             if source is None:
-                self._out = {v.name: float("nan") for v in self.OUTPUTS}
+                self._out = {v.name: float("nan") if v.type == "Real" else 0
+                             for v in self.output_variables()}
             else:
                 self._out = self._output_values(source, x)
         return self._out
@@ -297,12 +311,12 @@ class ModelBase(ABC):
             raise err(f"not an FMU state of {cls.kind} (got {type(s).__name__})")
         expected = {"format", "version", "model", "runtime", "phase", "start_time", "time", "x",
                     "values", "init_error", *cls.EXTRA_STATE_LISTS}
+        if s.get("format") != cls.STATE_FORMAT or s.get("version") != 1:
+            raise err(f"unknown state format {s.get('format')!r} version {s.get('version')!r}")
+        if s.get("model") != cls.kind:
+            raise err(f"state belongs to {s.get('model')!r}, not {cls.kind!r}")
         if set(s) != expected:
             raise err(f"state has keys {sorted(s)}, expected {sorted(expected)}")
-        if s["format"] != cls.STATE_FORMAT or s["version"] != 1:
-            raise err(f"unknown state format {s['format']!r} version {s['version']!r}")
-        if s["model"] != cls.kind:
-            raise err(f"state belongs to {s['model']!r}, not {cls.kind!r}")
         if s["runtime"] != RUNTIME_ID:
             raise err(f"state was made by runtime {s['runtime']!r}; this FMU runs {RUNTIME_ID!r}")
         if s["phase"] not in _PHASES:
@@ -377,7 +391,8 @@ class ModelBase(ABC):
             s["x"] = [float.fromhex(v) for v in enc["x"]]
             s["values"] = {k: float.fromhex(v) for k, v in enc["values"].items()}
             for k in cls.EXTRA_STATE_LISTS:
-                s[k] = [float.fromhex(v) for v in enc[k]]
+                if k in enc:                  # (a missing one: refused by check_snapshot, naming the model)
+                    s[k] = [float.fromhex(v) for v in enc[k]]
         except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as e:
             raise err(f"serialized {cls.kind} state is malformed: {e}") from None
         return cls.check_snapshot(s)
@@ -406,7 +421,7 @@ def probe_dependencies(model_cls, base: dict, state, *, t0=None, perturb=None, f
             m._out = None
         return m.outputs()
 
-    names = [v.name for v in model_cls.OUTPUTS]
+    names = [v.name for v in model_cls.output_variables()]
     ref_init, ref_step = outputs(base, False), outputs(base, True)
     initial = {n: [] for n in names}
     step = {n: [] for n in names}

@@ -46,6 +46,7 @@ from ..params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, Paramete
 from ..presets import PAPER_PHYSICAL
 from ..stepper import ExactStepper
 from .lifecycle import RUNTIME_ID, ModelBase, StateError, probe_dependencies
+from .links import LINEAR_MODE, LINK_NAMES, LINK_PARAMETERS, MODE_OUTPUTS, LinkedChain
 from .variables import TINY, UNITS, Var
 
 __all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel", "MODELS",
@@ -217,11 +218,15 @@ class _Model(ModelBase):
     STATE_FORMAT = "torsionchain-fmu-state"
     MAGIC = b"TCFMUST1"
     SET_CALL = "fmi2SetReal"
-    EXTRA_STATE_LISTS = ("h_cache",)
+    EXTRA_STATE_LISTS = ("h_cache", "mode")
+    #: the link parameters (backlash, friction: :mod:`.links`) of the four-mass FMUs, after the rest
+    LINK_PARAMETERS: tuple = ()
+    #: the nonlinear chain's system (:class:`~torsionchain.nonlinear.NonlinearChain`)
+    LINK_SYSTEM = ""
 
     @classmethod
     def parameters(cls) -> tuple:
-        return TRAIN_PARAMETERS + cls.STARTS
+        return TRAIN_PARAMETERS + cls.STARTS + cls.LINK_PARAMETERS
 
     #: the inputs the outputs depend on directly (besides the state), in the order ``_outputs`` takes them
     OUTPUT_INPUTS: tuple = ()
@@ -235,6 +240,9 @@ class _Model(ModelBase):
         self._stepper = None
         self._output_map = None
         self._long = None             # (A_dd, eigenvalues, ...) of the split long step, per system
+        self._linked = None           # the LinkedChain (backlash, friction), None: the linear chain
+        self._mode = ()               # its mode (contact01, mesh, contact23, friction); () linear
+        self._pending = None          # (mode, events) of the step being taken
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -254,18 +262,21 @@ class _Model(ModelBase):
     @classmethod
     def _assemble(cls, values):
         chain, system, x0 = cls._build(values)
-        return (chain, system), x0
+        linked = LinkedChain.from_values(chain, values, cls.LINK_SYSTEM) if cls.LINK_PARAMETERS else None
+        return (chain, system, linked), x0
 
     @staticmethod
     def _source(built):
-        return built[0]
+        return built[0], built[2]
 
     def _attach(self, built, s=None):
         """Install ``(chain, system)``; a restored snapshot's step sizes are discretized again."""
         if built is None:
-            self._chain = self._stepper = None
+            self._chain = self._stepper = self._linked = None
+            self._mode = ()
             return
-        chain, system = built
+        chain, system, self._linked = built
+        self._mode = () if s is None else tuple(int(m) for m in s["mode"])
         old_chain, old = self._chain, self._stepper
         if old_chain is not None and _same_chain(old_chain, chain):
             chain = old_chain            # a rollback keeps the output map (it is keyed on the chain)
@@ -276,7 +287,13 @@ class _Model(ModelBase):
         self._stepper.adopt(old, s["h_cache"] if s is not None else ())
 
     def _live(self):
-        return self._chain
+        return None if self._chain is None else (self._chain, self._linked)
+
+    def exit_initialization(self) -> list:
+        msgs = super().exit_initialization()
+        if self._linked is not None and self.phase == "step":
+            self._mode = self._linked.initial_mode(self._link_state(self.x), self._input_vector())
+        return msgs
 
     # ------------------------------------------------------------------ variable access
     def set(self, name: str, value) -> list:
@@ -286,9 +303,27 @@ class _Model(ModelBase):
     # ------------------------------------------------------------------ stepping / outputs
     def _advance(self, t, h):
         u = self._input_vector()
+        if self._linked is not None:                  # backlash, friction: exact pieces, events
+            x, mode, events = self._linked.step(self._link_state(self.x), self._mode, u, h, t)
+            self._pending = (mode, events)
+            return self._from_link_state(x)
         if h * self._long["rho"] > LONG_STEP_WH:       # (_refuse_step has built _long)
             return self._long_step(u, h)
         return self._stepper.step(self.x, u, u, h)
+
+    def _commit(self) -> list:
+        if self._pending is None:
+            return []
+        self._mode, events = self._pending
+        self._pending = None
+        return [self._linked.event_message(e) for e in events]
+
+    def _link_state(self, x):
+        """The nonlinear chain's state ``(phi0, theta1..3, w0, dtheta1..3)`` from the FMU's."""
+        return np.asarray(x, float)
+
+    def _from_link_state(self, x):
+        return x
 
     def _long_data(self) -> dict:
         """The deformation subsystem ``z' = A_dd z + B_d u`` (autonomous: the rigid-body state
@@ -359,7 +394,8 @@ class _Model(ModelBase):
                 out[R[0]] = phi0 + w0 * h + 0.5 * g * h * h + float(L["a"] @ I2e)
         return out
 
-    def _output_values(self, chain, x) -> dict:
+    def _output_values(self, source, x) -> dict:
+        chain, linked = source
         u = [self.values[n] for n in self.OUTPUT_INPUTS]
         if all(math.isfinite(v) for v in u):
             # every output is linear in the state and the inputs it uses: one matrix product
@@ -367,9 +403,35 @@ class _Model(ModelBase):
             if self._output_map is None or self._output_map[0] is not chain:
                 self._output_map = (chain,) + self._linear_output_map(chain)
             _, names, O = self._output_map
-            return dict(zip(names, (O @ np.concatenate([x, u])).tolist()))
-        with np.errstate(all="ignore"):
-            return {k: float(v) for k, v in self._outputs(chain, x, u).items()}
+            out = dict(zip(names, (O @ np.concatenate([x, u])).tolist()))
+        else:
+            with np.errstate(all="ignore"):
+                out = {k: float(v) for k, v in self._outputs(chain, x, u).items()}
+        if not self.LINK_PARAMETERS:
+            return out
+        if linked is None:
+            out.update(zip((v.name for v in MODE_OUTPUTS), (1, 0, 1, 1)))
+            return out
+        return self._linked_outputs(chain, linked, x, out)
+
+    def _linked_outputs(self, chain, linked, x, out) -> dict:
+        """The outputs the links change: the link loads (0 in a gap, the gap offset in contact), the
+        fixed-end drive torque ``M0`` (eq 13 with the link 0-1 torque), the mode."""
+        try:
+            u = self._input_vector(chain)
+            xl = self._link_state(x)
+            mode = self._mode if self.phase not in ("instantiated", "initialization") else \
+                linked.initial_mode(xl, u)
+            with np.errstate(all="ignore"):
+                red = linked.link_torques(xl, mode, u)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            mode, red = LINEAR_MODE, np.full(3, math.nan)
+        for s, name in enumerate(("T01", "F12", "T23")):
+            out[name] = float(red[s] / chain.link_factor[s])
+        if "M0" in out and self.kind == "GearTrainFixedEnd":
+            out["M0"] = float(chain.J[0] * self.values["eps0"] - red[0])
+        out.update(linked.mode_outputs(mode))
+        return out
 
     def _linear_output_map(self, chain):
         """``(names, O)`` with outputs = ``O @ [x, u]``: the columns are :meth:`_outputs` of unit vectors."""
@@ -393,17 +455,24 @@ class _Model(ModelBase):
 
     # ------------------------------------------------------------------ state
     def _snapshot_extra(self) -> dict:
-        return {"h_cache": _cache_keys(self._stepper) if self._stepper is not None else []}
+        return {"h_cache": _cache_keys(self._stepper) if self._stepper is not None else [],
+                "mode": [float(m) for m in self._mode]}
 
     @classmethod
     def _check_extra_fields(cls, s) -> None:
         if not isinstance(s["h_cache"], list):
             raise StateError("bad step-size cache")
+        if not isinstance(s["mode"], list):
+            raise StateError("bad link mode")
 
     @classmethod
     def _check_state_values(cls, s) -> None:
         if not all(math.isfinite(v) and v > 0 for v in s["h_cache"]):
             raise StateError("bad step-size cache")
+        nonlinear = any(s["values"].get(k, 0.0) != 0.0 for k in LINK_NAMES) and s["phase"] in ("step", "terminated")
+        if len(s["mode"]) != (4 if nonlinear and cls.LINK_PARAMETERS else 0) or \
+                not all(m in (-1.0, 0.0, 1.0) for m in s["mode"]):
+            raise StateError(f"bad link mode {s['mode']} for these parameters")
         super()._check_state_values(s)
 
     # ------------------------------------------------------------------ to implement
@@ -444,6 +513,9 @@ class TorqueModel(_Model):
 
     kind = "GearTrainTorque"
     N_STATE = 8
+    LINK_PARAMETERS = LINK_PARAMETERS
+    LATE_OUTPUTS = MODE_OUTPUTS
+    LINK_SYSTEM = "free"
     RIGID = (0, 4)                      # phi0, w0
     STARTS = (
         Var("q0_start", "parameter", "rad", "Angle", "Initial rotor angle q0 = phi0", 0.0),
@@ -475,8 +547,8 @@ class TorqueModel(_Model):
         return np.array([v["q0_start"], v["theta1_start"], v["theta2_start"], v["theta3_start"],
                          v["w0_start"], v["dtheta1_start"], v["dtheta2_start"], v["dtheta3_start"]])
 
-    def _input_vector(self):
-        return np.array([self.values["M0"], self.values["Mc"] / self._chain.ratio[3]])
+    def _input_vector(self, chain=None):
+        return np.array([self.values["M0"], self.values["Mc"] / (chain or self._chain).ratio[3]])
 
     def _outputs(self, chain, y, u) -> dict:
         phi0, th, w0, dth = y[0], y[1:4], y[4], y[5:8]
@@ -499,6 +571,9 @@ class FixedEndModel(_Model):
 
     kind = "GearTrainFixedEnd"
     N_STATE = 6
+    LINK_PARAMETERS = LINK_PARAMETERS
+    LATE_OUTPUTS = MODE_OUTPUTS
+    LINK_SYSTEM = "fixed-end"
     STARTS = _deformation_starts()
     INPUTS = (
         Var("phi0", "input", "rad", "Angle",
@@ -536,10 +611,61 @@ class FixedEndModel(_Model):
         return np.array([v["theta1_start"], v["theta2_start"], v["theta3_start"],
                          v["dtheta1_start"], v["dtheta2_start"], v["dtheta3_start"]])
 
-    def _input_vector(self):
-        return np.array([self.values["eps0"], self.values["Mc"] / self._chain.ratio[3]])
+    def _input_vector(self, chain=None):
+        return np.array([self.values["eps0"], self.values["Mc"] / (chain or self._chain).ratio[3]])
 
     OUTPUT_INPUTS = ("phi0", "w0", "eps0")
+
+    EXTRA_STATE_LISTS = ("h_cache", "mode", "rotor")
+
+    def __init__(self):
+        super().__init__()
+        self._rotor = ()              # with links: (phi0, w0) integrated from eps0
+
+    def _link_state(self, x):
+        """``(phi0, theta, w0, dtheta)``.  With links the rotor's angle and speed are integrated
+        from the held ``eps0`` (exact), from the inputs ``phi0``, ``w0`` at initialization: the
+        friction sees the actuating element's absolute speed ``w0 + dtheta3``, which must be the
+        same speed the deformations were driven with.  Before initialization: the inputs."""
+        x = np.asarray(x, float)
+        phi0, w0 = self._rotor if len(self._rotor) else (self.values["phi0"], self.values["w0"])
+        return np.concatenate([[phi0], x[:3], [w0], x[3:]])
+
+    def _from_link_state(self, x):
+        self._pending = self._pending + ((float(x[0]), float(x[4])),)
+        return np.concatenate([x[1:4], x[5:8]])
+
+    def _commit(self) -> list:
+        if self._pending is not None:
+            self._rotor = self._pending[2]
+            self._pending = self._pending[:2]
+        return super()._commit()
+
+    def exit_initialization(self) -> list:
+        self._rotor = ()
+        msgs = super().exit_initialization()
+        if self._linked is not None and self.phase == "step":
+            self._rotor = (float(self.values["phi0"]), float(self.values["w0"]))
+        return msgs
+
+    def _attach(self, built, s=None):
+        super()._attach(built, s)
+        self._rotor = tuple(s["rotor"]) if (s is not None and built is not None) else ()
+
+    def _snapshot_extra(self) -> dict:
+        return dict(super()._snapshot_extra(), rotor=[float(v) for v in self._rotor])
+
+    @classmethod
+    def _check_extra_fields(cls, s) -> None:
+        super()._check_extra_fields(s)
+        if not isinstance(s["rotor"], list) or len(s["rotor"]) != (2 if s["mode"] else 0):
+            raise StateError("bad rotor state")
+
+    @classmethod
+    def _check_state_values(cls, s) -> None:
+        if not all(math.isfinite(v) for v in s["rotor"]):
+            raise StateError(f"rotor state holds non-finite values {s['rotor']}")
+        super()._check_state_values(s)
 
     def _outputs(self, chain, x, u) -> dict:
         th, dth = x[:3], x[3:]
@@ -576,4 +702,11 @@ def dependencies(model_cls, seed: int = 20200117):
             base[v.name] = float(rng.uniform(0.1, 1.0)) * (1 if rng.random() < 0.5 else -1)
     for k in FOUR_MASS_DAMPING_KEYS:    # damping enters the link loads; make it nonzero
         base[k] = float(rng.uniform(0.5, 2.0)) * {"b01": 10.0, "b12": 1e4, "b23": 50.0}[k]
-    return probe_dependencies(model_cls, base, rng_state)
+    if model_cls.LINK_PARAMETERS:       # valid links (gaps >= 0, Mst > Mf), all present
+        for k, scale in zip(LINK_NAMES, (1e-5, 1e-3, 1e-3, 1.0, 0.1, 10.0)):
+            base[k] = float(rng.uniform(0.5, 2.0)) * scale
+    step, initial = probe_dependencies(model_cls, base, rng_state)
+    knowns = [v.name for v in model_cls.INPUTS + model_cls.parameters()]
+    for v in model_cls.LATE_OUTPUTS:    # a mode flips only at thresholds: perturbation cannot see it,
+        initial[v.name] = knowns        # its initial value may depend on every known
+    return step, initial

@@ -35,7 +35,8 @@ with the bodies named ``0, 1, 2, 3``, the links ``01, 12, 23`` and the separator
 ``J0..J3``, ``c01 c12 c23``, ``b01 b12 b23``, ``rb_in_12 -> rb1``, ``rb_out_12 -> rb2``,
 ``q0..q3``, ``w0..w3``, ``phi0..phi3``, ``theta1..3``, ``dtheta1..3``, ``T01 F12 T23``,
 ``err3``, ``err3_motor``, ``q0_start``, ``theta1_start`` ..., in the same order (so with the same
-value references as ``GearTrainTorque`` and ``GearTrainFixedEnd``).  Names are checked: each body and link
+value references as ``GearTrainTorque`` and ``GearTrainFixedEnd``, whose backlash and friction
+parameters and mode outputs of issue #14 come after all of these; a train FMU has no links yet).  Names are checked: each body and link
 name an FMI identifier (``[A-Za-z][A-Za-z0-9_]*``, at most 40 characters), unique, and every
 generated variable name unique; a bad one raises :class:`~torsionchain.params.ParameterError`
 naming the field.

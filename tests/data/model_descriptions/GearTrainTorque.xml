@@ -182,6 +182,36 @@
 		<ScalarVariable name="dtheta3_start" valueReference="44" description="Initial deformation rate d(theta3)/dt on the motor axis" causality="parameter" variability="fixed" initial="exact">
 			<Real quantity="AngularVelocity" unit="rad/s" start="0.0"/>
 		</ScalarVariable>
+		<ScalarVariable name="backlash" valueReference="45" description="Total backlash (gap) of the mesh 1-2 along the line of action: no mesh force while |rb2 q2 - rb1 q1| &lt; backlash/2 (MSL ElastoBacklash); 0: no gap (the linear mesh); must be &gt;= 0" causality="parameter" variability="fixed" initial="exact">
+			<Real quantity="Length" unit="m" min="0.0" start="0.0"/>
+		</ScalarVariable>
+		<ScalarVariable name="backlash01" valueReference="46" description="Angular play of the shaft coupling rotor - gear 1 (link 0-1), total; must be &gt;= 0" causality="parameter" variability="fixed" initial="exact">
+			<Real quantity="Angle" unit="rad" min="0.0" start="0.0"/>
+		</ScalarVariable>
+		<ScalarVariable name="backlash23" valueReference="47" description="Angular play of the shaft coupling gear 2 - actuating element (link 2-3), total; must be &gt;= 0" causality="parameter" variability="fixed" initial="exact">
+			<Real quantity="Angle" unit="rad" min="0.0" start="0.0"/>
+		</ScalarVariable>
+		<ScalarVariable name="Mf" valueReference="48" description="Coulomb friction torque on the actuating element (body 3) in its own axis, -Mf sign(w3) while it slides (MSL BearingFriction); must be &gt;= 0 and &lt;= Mst" causality="parameter" variability="fixed" initial="exact">
+			<Real quantity="Torque" unit="N.m" min="0.0" start="0.0"/>
+		</ScalarVariable>
+		<ScalarVariable name="bv" valueReference="49" description="Viscous bearing friction on the actuating element, -bv w3; must be &gt;= 0" causality="parameter" variability="fixed" initial="exact">
+			<Real quantity="RotationalDampingConstant" unit="N.m.s/rad" min="0.0" start="0.0"/>
+		</ScalarVariable>
+		<ScalarVariable name="Mst" valueReference="50" description="Stiction (break-away) torque of the actuating element: while w3 = 0 it holds any torque up to Mst and breaks away beyond; must be &gt;= Mf" causality="parameter" variability="fixed" initial="exact">
+			<Real quantity="Torque" unit="N.m" min="0.0" start="0.0"/>
+		</ScalarVariable>
+		<ScalarVariable name="mesh_contact" valueReference="51" description="Mesh 1-2 with backlash, by the deflection delta = rb2 q2 - rb1 q1: -1 on the drive flank (delta &lt; -backlash/2, gear 1 drives gear 2 forward; F12 &lt; 0), 0 in the gap, +1 on the coast flank (delta &gt; backlash/2, gear 2 pushes back, as in braking; F12 &gt; 0); always +1 without backlash (the linear mesh carries either sign)" causality="output" variability="discrete" initial="calculated">
+			<Integer min="-1" max="1"/>
+		</ScalarVariable>
+		<ScalarVariable name="stuck3" valueReference="52" description="1 while the actuating element sticks (w3 = 0, held by friction up to Mst), else 0" causality="output" variability="discrete" initial="calculated">
+			<Integer min="0" max="1"/>
+		</ScalarVariable>
+		<ScalarVariable name="contact01" valueReference="53" description="Shaft coupling 0-1 with play: -1 the rotor drives forward (T01 &lt; 0), 0 in the play, +1 driven back (T01 &gt; 0); always +1 without backlash01" causality="output" variability="discrete" initial="calculated">
+			<Integer min="-1" max="1"/>
+		</ScalarVariable>
+		<ScalarVariable name="contact23" valueReference="54" description="Shaft coupling 2-3 with play: -1 gear 2 drives forward (T23 &lt; 0), 0 in the play, +1 driven back (T23 &gt; 0); always +1 without backlash23" causality="output" variability="discrete" initial="calculated">
+			<Integer min="-1" max="1"/>
+		</ScalarVariable>
 	</ModelVariables>
 	<ModelStructure>
 		<Outputs>
@@ -208,6 +238,10 @@
 			<Unknown index="23" dependencies=""/>
 			<Unknown index="24" dependencies=""/>
 			<Unknown index="25" dependencies=""/>
+			<Unknown index="52" dependencies=""/>
+			<Unknown index="53" dependencies=""/>
+			<Unknown index="54" dependencies=""/>
+			<Unknown index="55" dependencies=""/>
 		</Outputs>
 		<InitialUnknowns>
 			<Unknown index="3" dependencies="38"/>
@@ -228,11 +262,15 @@
 			<Unknown index="18" dependencies="43"/>
 			<Unknown index="19" dependencies="44"/>
 			<Unknown index="20" dependencies="45"/>
-			<Unknown index="21" dependencies="30 33 40 43"/>
-			<Unknown index="22" dependencies="31 34 36 40 41 43 44"/>
-			<Unknown index="23" dependencies="32 35 36 37 41 42 44 45"/>
+			<Unknown index="21" dependencies="30 33 40 43 47"/>
+			<Unknown index="22" dependencies="31 34 36 40 41 43 44 46"/>
+			<Unknown index="23" dependencies="32 35 36 37 41 42 44 45 48"/>
 			<Unknown index="24" dependencies="36 37 42"/>
 			<Unknown index="25" dependencies="42"/>
+			<Unknown index="52" dependencies="1 2 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51"/>
+			<Unknown index="53" dependencies="1 2 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51"/>
+			<Unknown index="54" dependencies="1 2 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51"/>
+			<Unknown index="55" dependencies="1 2 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46 47 48 49 50 51"/>
 		</InitialUnknowns>
 	</ModelStructure>
 </fmiModelDescription>

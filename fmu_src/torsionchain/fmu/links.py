@@ -1,0 +1,167 @@
+"""Backlash and friction in the four-mass gear-train FMUs (issue #14; numpy and the core only, bundled).
+
+The FMUs ``GearTrainTorque`` and ``GearTrainFixedEnd`` take the links of
+:mod:`torsionchain.nonlinear` as six parameters, all 0 by default (:data:`LINK_PARAMETERS`), and
+report the mode as four Integer outputs (:data:`MODE_OUTPUTS`).  Both lists come after every
+variable the FMUs had before, so the old value references are unchanged.  With every link
+parameter 0 the FMU takes the linear path of :mod:`torsionchain.fmu.model` unchanged (its results
+are bit-identical to the FMU without links); otherwise a :class:`LinkedChain` steps it:
+
+* the state on the chain's coordinates ``x = (phi0, theta1..3, w0, dtheta1..3)``
+  (:mod:`torsionchain.nonlinear.model`) and the mode (``contact01, mesh, contact23, friction``);
+  the fixed-end FMU's rotor angle and speed at the start of each step are its inputs ``phi0``,
+  ``w0`` (the prescribed motion: ``w0`` enters the actuating element's absolute speed, so the
+  friction), carried over the step with the held ``eps0``;
+* each communication step is cut into pieces of at most :data:`MAX_SUBGRID` bracketing intervals
+  of :class:`~torsionchain.nonlinear.stepper.PiecewiseStepper` (the memory of one step stays
+  bounded for any ``h``), and each piece is stepped exactly with its events located inside;
+* every event is reported as one ``logInfo`` line, chattering (the stepper froze a mode) as a
+  warning.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..nonlinear.links import Backlash, Friction
+from ..nonlinear.model import NonlinearChain
+from ..nonlinear.stepper import PiecewiseStepper
+from ..params import ParameterError, check_nonnegative
+from .variables import Var
+
+__all__ = ["LINK_PARAMETERS", "MODE_OUTPUTS", "LINK_NAMES", "LinkedChain", "links_from_values", "MAX_SUBGRID"]
+
+#: bracketing intervals of the event search per stepper call: a step longer than this many
+#: intervals (``0.5 / w_max`` each) is taken in equal pieces
+MAX_SUBGRID = 256
+
+LINK_PARAMETERS = (
+    Var("backlash", "parameter", "m", "Length",
+        "Total backlash (gap) of the mesh 1-2 along the line of action: no mesh force while "
+        "|rb2 q2 - rb1 q1| < backlash/2 (MSL ElastoBacklash); 0: no gap (the linear mesh); must be >= 0",
+        0.0, 0.0),
+    Var("backlash01", "parameter", "rad", "Angle",
+        "Angular play of the shaft coupling rotor - gear 1 (link 0-1), total; must be >= 0", 0.0, 0.0),
+    Var("backlash23", "parameter", "rad", "Angle",
+        "Angular play of the shaft coupling gear 2 - actuating element (link 2-3), total; must be >= 0",
+        0.0, 0.0),
+    Var("Mf", "parameter", "N.m", "Torque",
+        "Coulomb friction torque on the actuating element (body 3) in its own axis, -Mf sign(w3) "
+        "while it slides (MSL BearingFriction); must be >= 0 and <= Mst", 0.0, 0.0),
+    Var("bv", "parameter", "N.m.s/rad", "RotationalDampingConstant",
+        "Viscous bearing friction on the actuating element, -bv w3; must be >= 0", 0.0, 0.0),
+    Var("Mst", "parameter", "N.m", "Torque",
+        "Stiction (break-away) torque of the actuating element: while w3 = 0 it holds any torque up "
+        "to Mst and breaks away beyond; must be >= Mf", 0.0, 0.0),
+)
+LINK_NAMES = tuple(v.name for v in LINK_PARAMETERS)
+
+MODE_OUTPUTS = (
+    Var("mesh_contact", "output", None, None,
+        "Mesh 1-2 with backlash, by the deflection delta = rb2 q2 - rb1 q1: -1 on the drive flank "
+        "(delta < -backlash/2, gear 1 drives gear 2 forward; F12 < 0), 0 in the gap, +1 on the coast "
+        "flank (delta > backlash/2, gear 2 pushes back, as in braking; F12 > 0); always +1 without "
+        "backlash (the linear mesh carries either sign)",
+        min=-1.0, max=1.0, type="Integer"),
+    Var("stuck3", "output", None, None,
+        "1 while the actuating element sticks (w3 = 0, held by friction up to Mst), else 0",
+        min=0.0, max=1.0, type="Integer"),
+    Var("contact01", "output", None, None,
+        "Shaft coupling 0-1 with play: -1 the rotor drives forward (T01 < 0), 0 in the play, +1 "
+        "driven back (T01 > 0); always +1 without backlash01",
+        min=-1.0, max=1.0, type="Integer"),
+    Var("contact23", "output", None, None,
+        "Shaft coupling 2-3 with play: -1 gear 2 drives forward (T23 < 0), 0 in the play, +1 "
+        "driven back (T23 > 0); always +1 without backlash23",
+        min=-1.0, max=1.0, type="Integer"),
+)
+#: the mode entries (contact01, mesh, contact23, friction) of the linear chain
+LINEAR_MODE = (1, 1, 1, 1)
+_ELEMENT = {"shaft01": "shaft coupling 0-1", "mesh": "mesh 1-2", "shaft23": "shaft coupling 2-3",
+            "friction": "actuating element"}
+
+
+def links_from_values(values: dict):
+    """``(Backlash, Friction)`` from the FMU parameters; raises ParameterError naming the variable."""
+    v = {k: check_nonnegative(k, values[k]) for k in LINK_NAMES}
+    if v["Mst"] < v["Mf"]:
+        raise ParameterError("Mst", v["Mst"], f"must be >= Mf = {v['Mf']!r} (the stiction torque is at "
+                             "least the Coulomb torque)")
+    return (Backlash(mesh=v["backlash"], shaft01=v["backlash01"], shaft23=v["backlash23"]),
+            Friction(Mf=v["Mf"], bv=v["bv"], Mst=v["Mst"], on="actuator"))
+
+
+class LinkedChain:
+    """The four-mass chain with its links, as one FMU steps it.
+
+    Parameters
+    ----------
+    chain : Chain
+    values : dict
+        The FMU's parameter values (:data:`LINK_NAMES` among them).
+    system : {"free", "fixed-end"}
+    """
+
+    def __init__(self, chain, values: dict, system: str):
+        backlash, friction = links_from_values(values)
+        self.model = NonlinearChain(chain, backlash, friction, system=system)
+        self.stepper = PiecewiseStepper(self.model)
+        self.piece = MAX_SUBGRID * self.stepper.dt_sub
+
+    @classmethod
+    def from_values(cls, chain, values: dict, system: str):
+        """A LinkedChain, or ``None`` when every link parameter is 0 (the linear FMU).  Raises
+        ParameterError for a bad value."""
+        links_from_values(values)
+        if all(values[k] == 0.0 for k in LINK_NAMES):
+            return None
+        return cls(chain, values, system)
+
+    def initial_mode(self, x, u) -> tuple:
+        return self.model.initial_mode(x, u)
+
+    def step(self, x, mode, u, h: float, t0: float):
+        """``(x, mode, events)`` after ``h`` with ``u`` held (zero-order hold), in equal pieces of at
+        most :attr:`piece` seconds; the stuck body's speed is set to 0 first."""
+        x = self.model.project(np.asarray(x, float), mode)
+        k = max(1, math.ceil(h / self.piece - 1e-9))
+        d = h / k
+        events = []
+        for j in range(k):
+            x, mode, ev = self.stepper.step(x, mode, u, u, d, t0=t0 + j * d)
+            events += ev
+        return x, mode, events
+
+    def link_torques(self, x, mode, u) -> np.ndarray:
+        """Reduced link torques ``(T*01, T*12, T*23)`` on the motor axis (0 in a gap)."""
+        m = self.model
+        z = m.augment(np.asarray(x, float), np.asarray(u, float), np.zeros(2))
+        out = np.zeros(m.n_links)
+        for s in range(m.n_links):
+            if s in m.gap_links:
+                out[s] = 0.0 if mode[s] == 0 else float(m.link_torque_form(s, mode[s]) @ z)
+            else:
+                out[s] = float(m.link_torque_form(s, 0) @ z)
+        return out
+
+    def mode_outputs(self, mode) -> dict:
+        m = self.model
+        return {"contact01": int(mode[0]), "mesh_contact": int(mode[1]), "contact23": int(mode[2]),
+                "stuck3": int(m.friction.has_events and mode[-1] == 0)}
+
+    @staticmethod
+    def event_message(ev) -> tuple:
+        """``(level, message)`` of one stepper event: logInfo, a chatter a warning."""
+        if ev["element"] == "chatter":
+            return ("warning", f"t = {ev['time']!r} s: more than {ev['before']} events in one step "
+                               "(chattering); the mode is held for the rest of the step")
+        what = _ELEMENT.get(ev["element"], ev["element"])
+        if ev["element"] == "friction":
+            change = {0: "sticks", 1: "slides forward", -1: "slides backward"}[ev["after"]]
+            extra = f" (held torque {ev['held_torque']:.6g} N.m)" if "held_torque" in ev else ""
+        else:
+            change = {0: "opens", 1: "closes on the coast flank (+1)", -1: "closes on the drive flank (-1)"}[ev["after"]]
+            extra = f" (deflection rate {ev['rate']:.6g} {'m/s' if ev['element'] == 'mesh' else 'rad/s'})"
+        return ("info", f"t = {ev['time']:.15g} s: {what} {change} (mode {ev['before']:+d} -> "
+                        f"{ev['after']:+d}){extra}")
