@@ -328,3 +328,13 @@ def test_library_never_imports_the_cli():
             if any(m == "torsionchain.cli" or m.startswith("torsionchain.cli.") for m in mods):
                 bad.append(f"{rel}:{node.lineno}")
     assert not bad, bad
+
+
+def test_cosim_compare_is_refused_for_a_system_with_links(capsys, tmp_path):
+    """The monolithic reference is the linear chain's: --compare with [backlash] exits 2, naming the links."""
+    f = tmp_path / "bl.toml"
+    f.write_text('[motor]\ntype = "DCServoMotor"\n[gear_train]\npreset = "paper-physical"\n'
+                 '[run]\nstop_time = 0.1\nstep = 1e-3\n[backlash]\nmesh = 1e-4\n')
+    rc, out, err = run(capsys, "cosim", str(f), "--compare", "--fmu-dir", str(tmp_path / "fmus"))
+    assert rc == 2 and err.startswith("error: --compare = 'backlash = 0.0001'") and "linear chain only" in err
+    assert "Traceback" not in err and not (tmp_path / "fmus").exists()

@@ -41,7 +41,7 @@ import scipy.linalg as sla
 from conftest import free_matrices
 from torsionchain import cosim
 from torsionchain.chain import Chain
-from torsionchain.cosim import CoupledSystem, paper_gear
+from torsionchain.cosim import CosimError, CoupledSystem, paper_gear
 from torsionchain.cosim.monolithic import relative_coordinates
 from torsionchain.params import GearTrain, ParameterError
 from torsionchain.timeresp import TimeResponse
@@ -202,6 +202,36 @@ def test_dynamic_error_of_a_motor_driven_run_up(fmu_dir, tmp_path):
     assert 0 < lag < 0.5                                                    # the PI tracks the ramp
     cosim.plot_run(r, tmp_path / "runup.png")
     assert (tmp_path / "runup.png").stat().st_size > 10_000
+
+
+def test_run_up_with_backlash_and_friction_settles_at_the_shifted_closed_form(fmu_dir):
+    """Issue #14 in a co-simulation: the same run-up with a mesh gap b and Coulomb friction Mf on the
+    actuating element.  The run starts at rest in the gap (F12 = 0 exactly until the teeth meet);
+    once the transients have died out the mesh sits on its drive flank, so err3 is the linear
+    closed form with the drag Mc - Mf, shifted by the half gap: -(b/2)/rb1 on the motor axis."""
+    gap, Mf = 1e-4, 2.0
+    motor = dict(DC_MOTOR, eps0=10.0, tp=3.0, tT=6.0, U_max=200.0)
+    s = dc_system(motor=motor, stop_time=3.0, step=2e-3, links=dict(backlash=gap, Mf=Mf, Mst=2 * Mf))
+    assert s.gear_fmu_values()["backlash"] == gap and not s.is_linear
+    r = cosim.run(s, "fmpy-gauss-seidel", fmu_dir)
+    g = s.gear
+    i12 = g["rb2"] / g["rb1"]
+    J = np.array([g["J0"], g["J1"], g["J2"] / i12**2, g["J3"] / i12**2])
+    c = np.array([g["c01"], g["c12"] * g["rb1"] ** 2, g["c23"] / i12**2])
+    link_force = [-(J[k:].sum()) * 10.0 + (s.Mc - Mf) / i12 for k in (1, 2, 3)]
+    err3 = (sum(f / ck for f, ck in zip(link_force, c)) - 0.5 * gap / g["rb1"]) / i12
+    k = np.searchsorted(r.time, 2.5)
+    assert r["gear.err3"][k] == pytest.approx(err3, rel=2e-3)
+    first_contact = int(np.flatnonzero(r["gear.F12"] != 0.0)[0])
+    assert first_contact > 1 and np.all(r["gear.F12"][:first_contact] == 0.0)
+    with pytest.raises(ParameterError, match="friction.on"):
+        cosim.system_from_mapping({"motor": {"type": "DCServoMotor"}, "gear_train": {"preset": "paper-physical"},
+                                   "run": {"stop_time": 0.1, "step": 1e-3}, "friction": {"Mf": 1.0, "Mst": 1.0,
+                                                                                         "on": "rotor"}})
+    with pytest.raises(ParameterError, match="Mst"):
+        dc_system(links=dict(Mf=2.0, Mst=1.0))
+    with pytest.raises(CosimError, match="linear chain only"):
+        cosim.monolithic(s)
 
 
 # ============================================================================ SSP and engines

@@ -22,7 +22,7 @@ def register(subparsers) -> None:
                                            "GearTrainTorque from a scenario file; writes a CSV and a plot.")
     sp.add_argument("scenario", metavar="SCENARIO.toml",
                     help="[motor] type and parameters, [gear_train] preset or parameters, "
-                         "[run] stop_time, step, Mc")
+                         "[run] stop_time, step, Mc; optional [backlash], [friction] (the links of the gear-train FMU)")
     sp.add_argument("--engine", choices=ENGINES, default=None,
                     help="master/engine (default: the scenario's run.engine, else fmpy-jacobi)")
     sp.add_argument("--out", default="cosim.csv", metavar="CSV", help="result table")
@@ -60,6 +60,8 @@ def run(args) -> int:
     from ..cosim import run as cosim_run  # noqa: PLC0415
 
     system, engine = load_system(args.scenario)
+    if args.compare:
+        _linear_only(system, "--compare")
     if args.write_ssp:
         from ..cosim import ensure_fmus, write_ssp_archive  # noqa: PLC0415
 
@@ -116,6 +118,16 @@ def _study_progress(n_runs: int):
     return report
 
 
+def _linear_only(system, what: str) -> None:
+    """The monolithic reference is the linear chain's: refuse it for a system with links."""
+    from ..params import ParameterError  # noqa: PLC0415
+
+    if not system.is_linear:
+        links = ", ".join(f"{k} = {v!r}" for k, v in system.links.items() if v)
+        raise ParameterError(what, links, "the monolithic reference covers the linear chain only "
+                                          "(no [backlash], no [friction])")
+
+
 def run_study(args) -> int:
     from ..cosim import ENGINES, convergence_study, load_system, plot_convergence  # noqa: PLC0415
     from ..params import ParameterError  # noqa: PLC0415
@@ -129,6 +141,7 @@ def run_study(args) -> int:
         raise ParameterError("--workers", args.workers, "must be >= 1")
     check_output("--plot", args.plot)
     system, _ = load_system(args.scenario)
+    _linear_only(system, "cosim-study")
     n_runs = len(engines) * len(steps)
     progress(f"cosim-study: {len(engines)} engine(s) x {len(steps)} step(s) = {n_runs} runs, {args.workers} at "
              "a time, after the monolithic reference ...")

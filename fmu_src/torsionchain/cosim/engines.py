@@ -68,7 +68,7 @@ def _spec(system: CoupledSystem, engine: str, fmus: dict, native: bool = False) 
     reals, ints = system.motor_fmu_values()
     spec = dict(engine=engine, motor_type=system.motor_type,
                 fmus={k: path.name for k, (path, _) in fmus.items()},
-                motor_reals=reals, motor_ints=ints, gear=system.gear, Mc=system.Mc,
+                motor_reals=reals, motor_ints=ints, gear=system.gear_fmu_values(), Mc=system.Mc,
                 stop_time=system.stop_time, step=system.step, n_steps=system.n_steps,
                 tol=system.tol, max_iter=system.max_iter, coupling=system.coupling,
                 motor_signals=list(MOTOR_SIGNALS[system.motor_type]), gear_signals=list(GEAR_SIGNALS))

@@ -92,6 +92,10 @@ def monolithic(system: CoupledSystem, t=None, rtol: float = 1e-10, method: str =
     """
     from scipy.integrate import solve_ivp  # noqa: PLC0415
 
+    if not system.is_linear:
+        raise CosimError("the monolithic reference covers the linear chain only: this system has "
+                         f"backlash or friction ({', '.join(k for k, v in system.links.items() if v)}); "
+                         "run without --compare, or compare two step sizes")
     t = system.grid if t is None else np.asarray(t, float)
     rhs, y0, chain, motor = _coupled_ode(system)
     atol = _atol(system, chain, y0.size - 2 * chain.n_bodies, rtol, atol_scale)

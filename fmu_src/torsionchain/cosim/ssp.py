@@ -92,9 +92,10 @@ def ssd_text(system: CoupledSystem, motor_source: str, gear_source: str) -> str:
     gunits = {v.name: v.unit for v in TorqueModel.variables()}
     reals, ints = system.motor_fmu_values()
     mu = {k: munits.get(k) for k in reals}
-    gu = {k: gunits.get(k) for k in system.gear} | {"Mc": "N.m"}
+    gear = system.gear_fmu_values()
+    gu = {k: gunits.get(k) for k in gear} | {"Mc": "N.m"}
     motor_params = [_ssv(k, v, mu[k]) for k, v in reals.items()] + [_ssv(k, v) for k, v in ints.items()]
-    gear_params = [_ssv(k, v, gu[k]) for k, v in system.gear.items()] + [_ssv("Mc", system.Mc, "N.m")]
+    gear_params = [_ssv(k, v, gu[k]) for k, v in gear.items()] + [_ssv("Mc", system.Mc, "N.m")]
     mconn = [("w0", "input", "rad/s"), ("M0", "output", "N.m")]
     gconn = [("M0", "input", "N.m"), ("Mc", "input", "N.m"), ("w0", "output", "rad/s")]
     motor = _component("motor", motor_source, mconn, motor_params, {u for u in mu.values() if u})

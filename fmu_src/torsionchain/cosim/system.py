@@ -108,6 +108,40 @@ def _gear_values(given: dict) -> dict:
     return {k: float(gear[k]) for k in FOUR_MASS_KEYS}
 
 
+def _link_values(given: dict) -> dict:
+    """The six link parameters of the gear-train FMU (missing: 0), validated as the FMU does."""
+    from ..fmu.links import LINK_NAMES, links_from_values  # noqa: PLC0415 (numpy only)
+
+    if not isinstance(given, dict):
+        raise ParameterError("links", given, "must be a table")
+    for k in given:
+        if k not in LINK_NAMES:
+            raise ParameterError(f"links.{k}", given[k], f"unknown; allowed: {', '.join(LINK_NAMES)}")
+    values = {k: given.get(k, 0.0) for k in LINK_NAMES}
+    for k, v in values.items():
+        if not _is_number(v):
+            raise ParameterError(f"links.{k}", v, "must be a number")
+    links_from_values({k: float(v) for k, v in values.items()})
+    return {k: float(v) for k, v in values.items()}
+
+
+def _links_section(d: dict) -> dict:
+    """The FMU link parameters from a scenario's ``[backlash]`` and ``[friction]`` tables (the
+    schema of :func:`torsionchain.config.links_from_mapping`; the FMU has friction on the actuator)."""
+    from ..config import links_from_mapping  # noqa: PLC0415
+
+    bl, fr = links_from_mapping(d)
+    out = {}
+    if bl is not None:
+        out.update(backlash=bl.mesh, backlash01=bl.shaft01, backlash23=bl.shaft23)
+    if fr is not None:
+        if fr.on != "actuator" and not fr.is_zero:
+            raise ParameterError("friction.on", fr.on, "the gear-train FMU has friction on the actuating "
+                                                        "element only (on = \"actuator\")")
+        out.update(Mf=fr.Mf, bv=fr.bv, Mst=fr.Mst)
+    return out
+
+
 #: the most communication steps a run may have (1e8 steps of a few microseconds each are hours)
 MAX_STEPS = 100_000_000
 
@@ -144,6 +178,9 @@ class CoupledSystem:
         (:data:`~torsionchain.params.FOUR_MASS_KEYS`; dampings default to 0).
     Mc : float
         Drag torque on the actuating element [N.m] (own axis; negative brakes a forward motion).
+    links : dict
+        Backlash and friction of the gear train (issue #14): the FMU parameters ``backlash`` [m],
+        ``backlash01``, ``backlash23`` [rad], ``Mf``, ``Mst`` [N.m], ``bv`` [N.m.s/rad] (missing: 0).
     stop_time, step : float
         [s]; the step divides the stop time.
     tol, max_iter, coupling :
@@ -154,6 +191,7 @@ class CoupledSystem:
     motor: dict = field(default_factory=dict)
     gear: dict = field(default_factory=dict)
     Mc: float = 0.0
+    links: dict = field(default_factory=dict)
     stop_time: float = 1.0
     step: float = 1e-3
     tol: float = 1e-10
@@ -164,6 +202,7 @@ class CoupledSystem:
         object.__setattr__(self, "motor", _motor_values(self.motor_type, self.motor))
         object.__setattr__(self, "gear", _gear_values(self.gear))
         object.__setattr__(self, "Mc", check_finite("run.Mc", self.Mc))
+        object.__setattr__(self, "links", _link_values(self.links))
         T, h = _check_grid(self.stop_time, self.step)
         object.__setattr__(self, "stop_time", T)
         object.__setattr__(self, "step", h)
@@ -199,6 +238,15 @@ class CoupledSystem:
         from ..chain import Chain  # noqa: PLC0415
 
         return Chain.from_train(GearTrain.four_mass(**self.gear))
+
+    @property
+    def is_linear(self) -> bool:
+        """No backlash and no friction: the paper's linear chain (the monolithic reference applies)."""
+        return not any(self.links.values())
+
+    def gear_fmu_values(self) -> dict:
+        """The parameters to set on ``GearTrainTorque``: the 12 of the train and the nonzero links."""
+        return dict(self.gear, **{k: v for k, v in self.links.items() if v != 0.0})
 
     def motor_fmu_values(self) -> tuple:
         """``(reals, integers)`` to set on the motor FMU."""
@@ -298,17 +346,21 @@ def system_from_mapping(d: dict) -> tuple:
         step = 1e-4
         Mc = -20.0                   # drag torque on the actuating element [N.m]
         engine = "fmpy-jacobi"       # optional; --engine overrides
+        [backlash]                   # optional (issue #14): mesh [m], shaft01, shaft23 [rad]
+        mesh = 1e-5
+        [friction]                   # optional: on the actuating element, Mf, bv, Mst (>= Mf)
+        Mst = 30.0
 
     Every problem raises :class:`~torsionchain.params.ParameterError` naming the field.
     """
     if not isinstance(d, dict):
         raise ParameterError("scenario", d, "must be a table")
-    reject_unknown("", d, {"motor", "gear_train", "run"})
+    reject_unknown("", d, {"motor", "gear_train", "run", "backlash", "friction"})
     sections = {name: _section(d, name) for name in ("motor", "gear_train", "run")}
     mtype, motor = _motor_section(sections["motor"])
     gear = _gear_section(sections["gear_train"])
     kw, engine = _run_section(sections["run"])
-    return CoupledSystem(motor_type=mtype, motor=motor, gear=gear, **kw), engine
+    return CoupledSystem(motor_type=mtype, motor=motor, gear=gear, links=_links_section(d), **kw), engine
 
 
 def load_system(path) -> tuple:
