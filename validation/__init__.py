@@ -79,7 +79,7 @@ def run_campaign(quick: bool = False, out_dir=None, progress: bool = True, fmu_d
 
         if progress:
             print("backlash and friction checks (Exudyn) ...", file=sys.stderr, flush=True)
-        res.checks.extend(nonlinear_checks(quick=False))
+        res.checks.extend(nonlinear_checks(quick=False, fmus=res.fmus))
     from .report import write_report  # noqa: PLC0415
 
     return res, write_report(res, out)

@@ -81,6 +81,8 @@ class CampaignResult:
     exudyn_sweep: list = field(default_factory=list)
     series: dict = field(default_factory=dict)
     quick: bool = False
+    #: the FMUs the campaign ran ({name: path}; None when the build failed)
+    fmus: dict | None = None
 
     @property
     def passed(self) -> bool:
@@ -282,6 +284,7 @@ def run(quick: bool = False, fmu_dir=None, progress: bool = True) -> CampaignRes
     except Exception as exc:  # noqa: BLE001 - a failed build is a failed check, never a skip
         fmus = None
         res.checks.append(Check("FMUs build", "fmu", math.inf, math.inf, 0.0, False, f"build failed: {exc}"))
+    res.fmus = fmus
     prog("FMUs built")
     for first, (tag, base) in zip((True, False), TRAINS.items()):
         ctx = _Context(res, fmus, ExudynGearTrain, quick, base, tag, primary=first)

@@ -114,10 +114,40 @@ def run_case(name, h=2e-5, dt_out=1e-3):
     return out
 
 
-def nonlinear_checks(quick: bool = False) -> list:
-    """The named checks (``quick``: the step ``h = 2e-5 s``, else ``1e-5 s``)."""
+def fmu_reversal(fmus, h: float = 2e-5, dt: float = 1e-3):
+    """The reversal case through the built ``GearTrainFixedEnd`` FMU (fmpy, a fresh process,
+    ``dt`` steps, eps0 held: exact for the trapezoid, whose switches lie on the grid) against
+    Exudyn at ``h`` and ``h/2``: ``(err, tol, ref, n_events)`` [rad on the motor axis]."""
+    p, ch, bl, _, prof, T = _case("reversal")
+    g = 0.5 * bl.mesh / ch.link_factor[1]
+    from .fmu_runner import run_fmu  # noqa: PLC0415
+
+    n = int(round(T / dt))
+    t = np.arange(n + 1) * dt
+    sv = dict({k: float(v) for k, v in p.items()}, backlash=bl.mesh, theta2_start=-g, theta3_start=-g)
+    r = run_fmu(fmus["GearTrainFixedEnd"], T, dt, ["theta1", "theta2", "theta3", "mesh_contact"], sv,
+                {"time": t, "phi0": prof.phi(t), "w0": prof.w(t), "eps0": prof.eps(t), "Mc": 0.0 * t})
+    fmu = np.column_stack([r[f"theta{s}"] for s in (1, 2, 3)])
+    runs = []
+    for hh in (h, h / 2):
+        _, te, th = _exudyn("reversal", hh)
+        runs.append(th[np.searchsorted(te, r.time - 1e-9 * T)])
+    tol = 3.0 * float(np.max(np.abs(runs[0] - runs[1])))
+    err = float(np.max(np.abs(fmu - runs[1])))
+    return err, tol, float(np.max(np.abs(fmu))), int(np.count_nonzero(np.diff(r["mesh_contact"])))
+
+
+def nonlinear_checks(quick: bool = False, fmus=None) -> list:
+    """The named checks (``quick``: the step ``h = 2e-5 s``, else ``1e-5 s``); with ``fmus``
+    ({name: path}, the campaign's) also the reversal through the ``GearTrainFixedEnd`` FMU."""
     h = 2e-5 if quick else 1e-5
     checks = []
+    if fmus is not None:
+        err, tol, ref, n_sw = fmu_reversal(fmus, 2 * h)
+        checks.append(Check("nonlinear: the fixed-end FMU through the gap (fmpy)", "fmu", err, err / ref,
+                            tol / ref, bool(err <= tol),
+                            f"GearTrainFixedEnd with backlash = {GAP:g} m, 1 ms steps ({n_sw} mode changes at "
+                            f"the step ends) vs Exudyn RK44 at {h:g} s; tolerance 3x |Exudyn(2h) - Exudyn(h)|"))
     for name, label in CASES.items():
         r = run_case(name, h)
         tol = 3.0 * r["diff"] + r.get("give", 0.0)

@@ -45,14 +45,16 @@ def model_description(fmu_path: str | os.PathLike):
     return read_model_description(str(fmu_path))
 
 
-def resolve(md, names: Sequence[str], what: str) -> list[int]:
-    """Value references of the Real variables ``names``; ``KeyError`` naming ``what`` and the missing ones."""
-    reals = {v.name: v for v in md.modelVariables if v.type == "Real"}
-    missing = [n for n in names if n not in reals]
+def resolve(md, names: Sequence[str], what: str, types: tuple = ("Real",)) -> list[int]:
+    """Value references of the variables ``names`` of the ``types`` (default: Reals); ``KeyError``
+    naming ``what`` and the missing ones."""
+    known = {v.name: v for v in md.modelVariables if v.type in types}
+    missing = [n for n in names if n not in known]
     if missing:
-        raise KeyError(f"{what}: no Real variable {missing} in {md.modelName} "
-                       f"(Real variables: {sorted(reals)})")
-    return [reals[n].valueReference for n in names]
+        kind = "/".join(types)
+        raise KeyError(f"{what}: no {kind} variable {missing} in {md.modelName} "
+                       f"({kind} variables: {sorted(known)})")
+    return [known[n].valueReference for n in names]
 
 
 def default_outputs(md) -> list[str]:
@@ -87,7 +89,7 @@ def run_spec(fmu_path, inputs: Mapping[str, float] | None, outputs: Sequence[str
     if input_table is not None:
         names, rows = input_table_rows(input_table)
         spec["input_table"] = dict(names=names, rows=rows.tolist())
-    resolve(md, outputs, "outputs")
+    resolve(md, outputs, "outputs", ("Real", "Integer"))     # fmpy records both
     resolve(md, list(spec["inputs"]), "inputs")
     resolve(md, list(spec["parameters"]), "parameters")
     return spec
