@@ -100,11 +100,14 @@ def test_default_names_and_the_four_mass_special_case():
     for variant, old in (("Torque", TorqueModel), ("FixedEnd", FixedEndModel)):
         mapped = [v.name.replace("_b", "").replace("_l", "").replace("rb_in12", "rb1").replace("rb_out12", "rb2")
                   for v in M[variant].variables()]
-        # same order: the same value references; the four-mass FMUs add their links (issue #14) last
-        links = old.LINK_PARAMETERS + old.LATE_OUTPUTS
-        assert mapped + [v.name for v in links] == [v.name for v in old.variables()]
-        units = [(v.unit, v.causality) for v in M[variant].variables() + links]
-        assert units == [(v.unit, v.causality) for v in old.variables()]
+        # same order: the same value references, up to the links of issue #14, last in both, whose
+        # names (and order) differ: backlash_l01/l12/l23, Mf_b3 .., contact_l01 .., stuck_b3 there
+        n = len(old.LINK_PARAMETERS + old.LATE_OUTPUTS)
+        assert mapped[:-n] == [v.name for v in old.variables()][:-n]
+        units = [(v.unit, v.causality) for v in M[variant].variables()]
+        assert units[:-n] == [(v.unit, v.causality) for v in old.variables()][:-n]
+        assert mapped[-n:] == ["backlash01", "backlash12", "backlash23", "Mf3", "bv3", "Mst3",
+                               "contact01", "contact12", "contact23", "stuck3"]
 
 
 @pytest.mark.parametrize("bodies, links, field", [
@@ -416,3 +419,91 @@ def test_fmu_state_get_set_serialize(train_fmus):
     for k in ("B", "C"):
         assert all(np.array_equal(res["A"][n], res[k][n]) for n in outs)
     assert res["bytes"] == res["bytes_again"]
+
+
+# ----------------------------------------------------------------------------- links (issue #14)
+GAP = 2e-5                                          # [m] in every mesh
+
+
+def _reducer():
+    from torsionchain.fmu.train_build import spec_from_file
+
+    return spec_from_file(Path(__file__).resolve().parents[1] / "examples" / "two_stage_reducer.toml")
+
+
+def test_four_mass_train_with_links_equals_the_four_mass_fmu():
+    """The links of a train FMU are the four-mass FMU's under other names (backlash_l12 = backlash, ...)."""
+    p = dict(PAPER_PHYSICAL, b01=10.0, b12=1e4, b23=50.0)
+    M = make_models(TrainSpec.from_train(GearTrain.four_mass(**p), name="Paper"))
+    t = np.arange(301) * 1e-3
+    prof = trapezoid(10.0, 0.1, 0.2)
+    ins = {"eps0": prof.eps(t), "Mc": -5.0 + 0 * t, "phi0": prof.phi(t), "w0": prof.w(t)}
+    links = dict(backlash=1e-4, backlash23=1e-3, Mf=5.0, Mst=8.0)
+    new = dict(backlash_l12=1e-4, backlash_l23=1e-3, Mf_b3=5.0, Mst_b3=8.0)
+    a = _step_model(M["FixedEnd"], new, ins, t, ["theta_b3", "F_l12", "M0", "contact_l12", "stuck_b3"])
+    b = _step_model(FixedEndModel, dict({k: p[k] for k in ("b01", "b12", "b23")}, **links), ins, t,
+                    ["theta3", "F12", "M0", "mesh_contact", "stuck3"])
+    assert np.array_equal(a, b) and set(a[:, 3]) == {-1.0, 0.0, 1.0}
+
+
+@pytest.mark.parametrize("variant", ["FixedEnd", "Torque"])
+def test_train_drive_that_never_reverses_is_the_linear_train_shifted_by_its_half_gaps(variant):
+    """The two-stage reducer with a gap in both meshes, started at rest on the drive flanks: a run-up
+    that never reverses keeps both meshes closed, and theta_s is the linear train's shifted by the half
+    gaps (b/2)/d of the meshes between the rotor and body s (closed form)."""
+    spec = _reducer()
+    M = make_models(spec)[variant]
+    ch = Chain.from_train(spec.train())
+    g = np.where(np.array(spec.kinds) == "mesh", 0.5 * GAP / ch.link_factor, 0.0)
+    shift = -np.cumsum(g)                             # theta of bodies 1..N
+    bodies = spec.bodies[1:]
+    starts = {f"theta_{b}_start": float(shift[s]) for s, b in enumerate(bodies)}
+    gaps = {f"backlash_{l}": GAP for l, k in zip(spec.links, spec.kinds) if k == "mesh"}
+    t = np.arange(201) * 1e-3
+    if variant == "FixedEnd":
+        prof = trapezoid(20.0, 1.0, 2.0)
+        ins = {"eps0": prof.eps(t), "Mc": -2.0 + 0 * t, "phi0": prof.phi(t), "w0": prof.w(t)}
+    else:
+        ins = {"M0": 2.0 + 0 * t, "Mc": -2.0 + 0 * t}
+    names = [f"theta_{b}" for b in bodies] + [f"contact_{l}" for l in spec.links]
+    lin = _step_model(M, {}, ins, t, names)
+    nl = _step_model(M, dict(starts, **gaps), ins, t, names)
+    n = len(bodies)
+    th_lin, th_nl = lin[:, :n], nl[:, :n]
+    assert np.all(nl[1:, n:][:, np.array(spec.kinds) == "mesh"] == -1)
+    assert np.max(np.abs(th_nl - (th_lin + shift))) <= 1e-9 * np.max(np.abs(th_lin))
+
+
+def test_train_links_refuse_bad_values_naming_the_variable():
+    M = make_models(_reducer())["Torque"]
+    for values, field in ((dict(backlash_stage1=-1e-6), "backlash_stage1"),
+                          (dict(Mf_load=2.0, Mst_load=1.0), "Mst_load"),
+                          (dict(bv_load=float("nan")), "bv_load")):
+        m = M()
+        for k, v in values.items():
+            m.set(k, v)
+        m.enter_initialization()
+        with pytest.raises(ParameterError, match=rf"^{field} = "):
+            m.exit_initialization()
+
+
+def test_built_train_fmu_runs_its_links_through_fmpy(train_fmus):
+    """A built random train (7 bodies) with a gap in each link and stiction on the last body, run by
+    fmpy: every step accepted, the Integer mode outputs read, events logged, the state continues
+    bit for bit after a serialized round trip."""
+    from fmu_helpers import run_job
+
+    spec, fmus = train_fmus[1]
+    last = spec.bodies[-1]
+    params = {f"backlash_{l}": (GAP if k == "mesh" else 1e-3) for l, k in zip(spec.links, spec.kinds)}
+    params.update({f"Mf_{last}": 0.05, f"Mst_{last}": 0.1})
+    t = np.arange(101) * 1e-3
+    prof = trapezoid(50.0, 0.05, 0.1)
+    job = {"kind": "state", "fmu": str(fmus["FixedEnd"]), "t": t, "split": 50, "params": params,
+           "inputs": {"eps0": prof.eps(t), "phi0": prof.phi(t), "w0": prof.w(t), "Mc": 0 * t},
+           "outputs": [f"theta_{last}", f"contact_{spec.links[-1]}", f"stuck_{last}"]}
+    res = run_job(job)
+    for n in job["outputs"]:
+        np.testing.assert_array_equal(res["B"][n], res["A"][n], err_msg=n)
+        np.testing.assert_array_equal(res["C"][n], res["A"][n], err_msg=n)
+    assert any("opens" in m or "closes" in m for (_, _, cat, m) in res["logs"] if cat == "logInfo")

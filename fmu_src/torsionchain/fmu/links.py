@@ -24,13 +24,16 @@ import math
 
 import numpy as np
 
-from ..nonlinear.links import Backlash, Friction
+from dataclasses import dataclass
+
+from ..nonlinear.links import Friction, LinkGaps
 from ..nonlinear.model import NonlinearChain
 from ..nonlinear.stepper import PiecewiseStepper
 from ..params import ParameterError, check_nonnegative
 from .variables import Var
 
-__all__ = ["LINK_PARAMETERS", "MODE_OUTPUTS", "LINK_NAMES", "LinkedChain", "links_from_values", "MAX_SUBGRID"]
+__all__ = ["LINK_PARAMETERS", "MODE_OUTPUTS", "LINK_NAMES", "LinkNames", "FOUR_MASS_LINKS", "LinkedChain",
+           "links_from_values", "MAX_SUBGRID"]
 
 #: bracketing intervals of the event search per stepper call: a step longer than this many
 #: intervals (``0.5 / w_max`` each) is taken in equal pieces
@@ -76,20 +79,47 @@ MODE_OUTPUTS = (
         "driven back (T23 > 0); always +1 without backlash23",
         min=-1.0, max=1.0, type="Integer"),
 )
-#: the mode entries (contact01, mesh, contact23, friction) of the linear chain
-LINEAR_MODE = (1, 1, 1, 1)
-_ELEMENT = {"shaft01": "shaft coupling 0-1", "mesh": "mesh 1-2", "shaft23": "shaft coupling 2-3",
-            "friction": "actuating element"}
 
 
-def links_from_values(values: dict):
-    """``(Backlash, Friction)`` from the FMU parameters; raises ParameterError naming the variable."""
-    v = {k: check_nonnegative(k, values[k]) for k in LINK_NAMES}
-    if v["Mst"] < v["Mf"]:
-        raise ParameterError("Mst", v["Mst"], f"must be >= Mf = {v['Mf']!r} (the stiction torque is at "
+@dataclass(frozen=True)
+class LinkNames:
+    """The FMU variable names of a chain's links: one gap parameter, one mode output, one load output
+    and a readable name (for the log) per link, in link order; the friction parameters
+    ``(Mf, bv, Mst)`` and the stuck output of the last body."""
+
+    gaps: tuple
+    contacts: tuple
+    loads: tuple
+    elements: tuple
+    friction: tuple
+    stuck: str
+    body: str = "the last body"
+
+    @property
+    def parameters(self) -> tuple:
+        return self.gaps + self.friction
+
+    def linear_outputs(self) -> dict:
+        """The mode outputs of the linear chain: every link in contact (+1), nothing stuck."""
+        return dict({c: 1 for c in self.contacts}, **{self.stuck: 0})
+
+
+#: the four-mass FMUs' names (the variables above)
+FOUR_MASS_LINKS = LinkNames(gaps=("backlash01", "backlash", "backlash23"),
+                            contacts=("contact01", "mesh_contact", "contact23"), loads=("T01", "F12", "T23"),
+                            elements=("shaft coupling 0-1", "mesh 1-2", "shaft coupling 2-3"),
+                            friction=("Mf", "bv", "Mst"), stuck="stuck3", body="actuating element")
+
+
+def links_from_values(values: dict, names: LinkNames = FOUR_MASS_LINKS):
+    """``(LinkGaps, Friction)`` from the FMU parameters; raises ParameterError naming the variable."""
+    v = {k: check_nonnegative(k, values[k]) for k in names.parameters}
+    mf, bv, mst = names.friction
+    if v[mst] < v[mf]:
+        raise ParameterError(mst, v[mst], f"must be >= {mf} = {v[mf]!r} (the stiction torque is at "
                              "least the Coulomb torque)")
-    return (Backlash(mesh=v["backlash"], shaft01=v["backlash01"], shaft23=v["backlash23"]),
-            Friction(Mf=v["Mf"], bv=v["bv"], Mst=v["Mst"], on="actuator"))
+    return (LinkGaps(tuple(v[g] for g in names.gaps), names.gaps),
+            Friction(Mf=v[mf], bv=v[bv], Mst=v[mst], on="actuator"))
 
 
 class LinkedChain:
@@ -101,22 +131,24 @@ class LinkedChain:
     values : dict
         The FMU's parameter values (:data:`LINK_NAMES` among them).
     system : {"free", "fixed-end"}
+    names : LinkNames
     """
 
-    def __init__(self, chain, values: dict, system: str):
-        backlash, friction = links_from_values(values)
-        self.model = NonlinearChain(chain, backlash, friction, system=system)
+    def __init__(self, chain, values: dict, system: str, names: LinkNames = FOUR_MASS_LINKS):
+        gaps, friction = links_from_values(values, names)
+        self.names = names
+        self.model = NonlinearChain(chain, gaps, friction, system=system)
         self.stepper = PiecewiseStepper(self.model)
         self.piece = MAX_SUBGRID * self.stepper.dt_sub
 
     @classmethod
-    def from_values(cls, chain, values: dict, system: str):
+    def from_values(cls, chain, values: dict, system: str, names: LinkNames = FOUR_MASS_LINKS):
         """A LinkedChain, or ``None`` when every link parameter is 0 (the linear FMU).  Raises
         ParameterError for a bad value."""
-        links_from_values(values)
-        if all(values[k] == 0.0 for k in LINK_NAMES):
+        links_from_values(values, names)
+        if all(values[k] == 0.0 for k in names.parameters):
             return None
-        return cls(chain, values, system)
+        return cls(chain, values, system, names)
 
     def initial_mode(self, x, u) -> tuple:
         return self.model.initial_mode(x, u)
@@ -134,7 +166,7 @@ class LinkedChain:
         return x, mode, events
 
     def link_torques(self, x, mode, u) -> np.ndarray:
-        """Reduced link torques ``(T*01, T*12, T*23)`` on the motor axis (0 in a gap)."""
+        """Reduced link torques on the motor axis, link by link (0 in a gap)."""
         m = self.model
         z = m.augment(np.asarray(x, float), np.asarray(u, float), np.zeros(2))
         out = np.zeros(m.n_links)
@@ -146,22 +178,23 @@ class LinkedChain:
         return out
 
     def mode_outputs(self, mode) -> dict:
-        m = self.model
-        return {"contact01": int(mode[0]), "mesh_contact": int(mode[1]), "contact23": int(mode[2]),
-                "stuck3": int(m.friction.has_events and mode[-1] == 0)}
+        out = {c: int(mode[s]) for s, c in enumerate(self.names.contacts)}
+        out[self.names.stuck] = int(self.model.friction.has_events and mode[-1] == 0)
+        return out
 
-    @staticmethod
-    def event_message(ev) -> tuple:
+    def event_message(self, ev) -> tuple:
         """``(level, message)`` of one stepper event: logInfo, a chatter a warning."""
         if ev["element"] == "chatter":
             return ("warning", f"t = {ev['time']!r} s: more than {ev['before']} events in one step "
                                "(chattering); the mode is held for the rest of the step")
-        what = _ELEMENT.get(ev["element"], ev["element"])
+        k = self.stepper.element_names.index(ev["element"])
+        what = self.names.elements[k] if k < len(self.names.elements) else self.names.body
         if ev["element"] == "friction":
             change = {0: "sticks", 1: "slides forward", -1: "slides backward"}[ev["after"]]
             extra = f" (held torque {ev['held_torque']:.6g} N.m)" if "held_torque" in ev else ""
         else:
             change = {0: "opens", 1: "closes on the coast flank (+1)", -1: "closes on the drive flank (-1)"}[ev["after"]]
-            extra = f" (deflection rate {ev['rate']:.6g} {'m/s' if ev['element'] == 'mesh' else 'rad/s'})"
+            mesh = self.model.chain.kinds[k] == "mesh"
+            extra = f" (deflection rate {ev['rate']:.6g} {'m/s' if mesh else 'rad/s'})"
         return ("info", f"t = {ev['time']:.15g} s: {what} {change} (mode {ev['before']:+d} -> "
                         f"{ev['after']:+d}){extra}")

@@ -46,7 +46,7 @@ from ..params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, Paramete
 from ..presets import PAPER_PHYSICAL
 from ..stepper import ExactStepper
 from .lifecycle import RUNTIME_ID, ModelBase, StateError, probe_dependencies
-from .links import LINEAR_MODE, LINK_NAMES, LINK_PARAMETERS, MODE_OUTPUTS, LinkedChain
+from .links import FOUR_MASS_LINKS, LINK_PARAMETERS, MODE_OUTPUTS, LinkedChain
 from .variables import TINY, UNITS, Var
 
 __all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel", "MODELS",
@@ -219,8 +219,10 @@ class _Model(ModelBase):
     MAGIC = b"TCFMUST1"
     SET_CALL = "fmi2SetReal"
     EXTRA_STATE_LISTS = ("h_cache", "mode")
-    #: the link parameters (backlash, friction: :mod:`.links`) of the four-mass FMUs, after the rest
+    #: the link parameters (backlash, friction: :mod:`.links`), after the rest, and their names
+    #: (:class:`~torsionchain.fmu.links.LinkNames`; ``None``: a model without links)
     LINK_PARAMETERS: tuple = ()
+    LINKS = None
     #: the nonlinear chain's system (:class:`~torsionchain.nonlinear.NonlinearChain`)
     LINK_SYSTEM = ""
 
@@ -262,7 +264,7 @@ class _Model(ModelBase):
     @classmethod
     def _assemble(cls, values):
         chain, system, x0 = cls._build(values)
-        linked = LinkedChain.from_values(chain, values, cls.LINK_SYSTEM) if cls.LINK_PARAMETERS else None
+        linked = LinkedChain.from_values(chain, values, cls.LINK_SYSTEM, cls.LINKS) if cls.LINKS else None
         return (chain, system, linked), x0
 
     @staticmethod
@@ -407,10 +409,10 @@ class _Model(ModelBase):
         else:
             with np.errstate(all="ignore"):
                 out = {k: float(v) for k, v in self._outputs(chain, x, u).items()}
-        if not self.LINK_PARAMETERS:
+        if self.LINKS is None:
             return out
         if linked is None:
-            out.update(zip((v.name for v in MODE_OUTPUTS), (1, 0, 1, 1)))
+            out.update(self.LINKS.linear_outputs())
             return out
         return self._linked_outputs(chain, linked, x, out)
 
@@ -425,10 +427,10 @@ class _Model(ModelBase):
             with np.errstate(all="ignore"):
                 red = linked.link_torques(xl, mode, u)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-            mode, red = LINEAR_MODE, np.full(3, math.nan)
-        for s, name in enumerate(("T01", "F12", "T23")):
+            mode, red = linked.model.default_mode(), np.full(chain.n_links, math.nan)
+        for s, name in enumerate(self.LINKS.loads):
             out[name] = float(red[s] / chain.link_factor[s])
-        if "M0" in out and self.kind == "GearTrainFixedEnd":
+        if "M0" in out and self.LINK_SYSTEM == "fixed-end":
             out["M0"] = float(chain.J[0] * self.values["eps0"] - red[0])
         out.update(linked.mode_outputs(mode))
         return out
@@ -469,8 +471,9 @@ class _Model(ModelBase):
     def _check_state_values(cls, s) -> None:
         if not all(math.isfinite(v) and v > 0 for v in s["h_cache"]):
             raise StateError("bad step-size cache")
-        nonlinear = any(s["values"].get(k, 0.0) != 0.0 for k in LINK_NAMES) and s["phase"] in ("step", "terminated")
-        if len(s["mode"]) != (4 if nonlinear and cls.LINK_PARAMETERS else 0) or \
+        names = cls.LINKS.parameters if cls.LINKS else ()
+        nonlinear = any(s["values"].get(k, 0.0) != 0.0 for k in names) and s["phase"] in ("step", "terminated")
+        if len(s["mode"]) != (len(cls.LINKS.gaps) + 1 if nonlinear else 0) or \
                 not all(m in (-1.0, 0.0, 1.0) for m in s["mode"]):
             raise StateError(f"bad link mode {s['mode']} for these parameters")
         super()._check_state_values(s)
@@ -514,6 +517,7 @@ class TorqueModel(_Model):
     kind = "GearTrainTorque"
     N_STATE = 8
     LINK_PARAMETERS = LINK_PARAMETERS
+    LINKS = FOUR_MASS_LINKS
     LATE_OUTPUTS = MODE_OUTPUTS
     LINK_SYSTEM = "free"
     RIGID = (0, 4)                      # phi0, w0
@@ -562,7 +566,65 @@ class TorqueModel(_Model):
         return out
 
 
-class FixedEndModel(_Model):
+class _PrescribedRotor(_Model):
+    """Base of the fixed-end models (four-mass and trains): the rotor angle and speed the links see,
+    integrated from ``eps0`` and kept in the FMU state (empty, and unused, without links)."""
+
+    EXTRA_STATE_LISTS = ("h_cache", "mode", "rotor")
+
+    def __init__(self):
+        super().__init__()
+        self._rotor = ()              # with links: (phi0, w0) integrated from eps0
+
+    def _link_state(self, x):
+        """``(phi0, theta, w0, dtheta)``.  With links the rotor's angle and speed are integrated
+        from the held ``eps0`` (exact), from the inputs ``phi0``, ``w0`` at initialization: the
+        friction sees the last body's absolute speed ``w0 + dtheta_N``, which must be the
+        same speed the deformations were driven with.  Before initialization: the inputs."""
+        x = np.asarray(x, float)
+        m = x.size // 2
+        phi0, w0 = self._rotor if len(self._rotor) else (self.values["phi0"], self.values["w0"])
+        return np.concatenate([[phi0], x[:m], [w0], x[m:]])
+
+    def _from_link_state(self, x):
+        m = x.size // 2
+        self._pending = self._pending + ((float(x[0]), float(x[m])),)
+        return np.concatenate([x[1:m], x[m + 1:]])
+
+    def _commit(self) -> list:
+        if self._pending is not None:
+            self._rotor = self._pending[2]
+            self._pending = self._pending[:2]
+        return super()._commit()
+
+    def exit_initialization(self) -> list:
+        self._rotor = ()
+        msgs = super().exit_initialization()
+        if self._linked is not None and self.phase == "step":
+            self._rotor = (float(self.values["phi0"]), float(self.values["w0"]))
+        return msgs
+
+    def _attach(self, built, s=None):
+        super()._attach(built, s)
+        self._rotor = tuple(s["rotor"]) if (s is not None and built is not None) else ()
+
+    def _snapshot_extra(self) -> dict:
+        return dict(super()._snapshot_extra(), rotor=[float(v) for v in self._rotor])
+
+    @classmethod
+    def _check_extra_fields(cls, s) -> None:
+        super()._check_extra_fields(s)
+        if not isinstance(s["rotor"], list) or len(s["rotor"]) != (2 if s["mode"] else 0):
+            raise StateError("bad rotor state")
+
+    @classmethod
+    def _check_state_values(cls, s) -> None:
+        if not all(math.isfinite(v) for v in s["rotor"]):
+            raise StateError(f"rotor state holds non-finite values {s['rotor']}")
+        super()._check_state_values(s)
+
+
+class FixedEndModel(_PrescribedRotor):
     """Chain with prescribed rotor motion (eq 13).  Inputs ``phi0, w0, eps0, Mc``.
 
     The deformations are driven by ``eps0`` and ``Mc`` only; ``phi0`` and ``w0`` enter the absolute
@@ -572,6 +634,7 @@ class FixedEndModel(_Model):
     kind = "GearTrainFixedEnd"
     N_STATE = 6
     LINK_PARAMETERS = LINK_PARAMETERS
+    LINKS = FOUR_MASS_LINKS
     LATE_OUTPUTS = MODE_OUTPUTS
     LINK_SYSTEM = "fixed-end"
     STARTS = _deformation_starts()
@@ -616,57 +679,6 @@ class FixedEndModel(_Model):
 
     OUTPUT_INPUTS = ("phi0", "w0", "eps0")
 
-    EXTRA_STATE_LISTS = ("h_cache", "mode", "rotor")
-
-    def __init__(self):
-        super().__init__()
-        self._rotor = ()              # with links: (phi0, w0) integrated from eps0
-
-    def _link_state(self, x):
-        """``(phi0, theta, w0, dtheta)``.  With links the rotor's angle and speed are integrated
-        from the held ``eps0`` (exact), from the inputs ``phi0``, ``w0`` at initialization: the
-        friction sees the actuating element's absolute speed ``w0 + dtheta3``, which must be the
-        same speed the deformations were driven with.  Before initialization: the inputs."""
-        x = np.asarray(x, float)
-        phi0, w0 = self._rotor if len(self._rotor) else (self.values["phi0"], self.values["w0"])
-        return np.concatenate([[phi0], x[:3], [w0], x[3:]])
-
-    def _from_link_state(self, x):
-        self._pending = self._pending + ((float(x[0]), float(x[4])),)
-        return np.concatenate([x[1:4], x[5:8]])
-
-    def _commit(self) -> list:
-        if self._pending is not None:
-            self._rotor = self._pending[2]
-            self._pending = self._pending[:2]
-        return super()._commit()
-
-    def exit_initialization(self) -> list:
-        self._rotor = ()
-        msgs = super().exit_initialization()
-        if self._linked is not None and self.phase == "step":
-            self._rotor = (float(self.values["phi0"]), float(self.values["w0"]))
-        return msgs
-
-    def _attach(self, built, s=None):
-        super()._attach(built, s)
-        self._rotor = tuple(s["rotor"]) if (s is not None and built is not None) else ()
-
-    def _snapshot_extra(self) -> dict:
-        return dict(super()._snapshot_extra(), rotor=[float(v) for v in self._rotor])
-
-    @classmethod
-    def _check_extra_fields(cls, s) -> None:
-        super()._check_extra_fields(s)
-        if not isinstance(s["rotor"], list) or len(s["rotor"]) != (2 if s["mode"] else 0):
-            raise StateError("bad rotor state")
-
-    @classmethod
-    def _check_state_values(cls, s) -> None:
-        if not all(math.isfinite(v) for v in s["rotor"]):
-            raise StateError(f"rotor state holds non-finite values {s['rotor']}")
-        super()._check_state_values(s)
-
     def _outputs(self, chain, x, u) -> dict:
         th, dth = x[:3], x[3:]
         phi0, w0, eps0 = u
@@ -702,11 +714,24 @@ def dependencies(model_cls, seed: int = 20200117):
             base[v.name] = float(rng.uniform(0.1, 1.0)) * (1 if rng.random() < 0.5 else -1)
     for k in FOUR_MASS_DAMPING_KEYS:    # damping enters the link loads; make it nonzero
         base[k] = float(rng.uniform(0.5, 2.0)) * {"b01": 10.0, "b12": 1e4, "b23": 50.0}[k]
-    if model_cls.LINK_PARAMETERS:       # valid links (gaps >= 0, Mst > Mf), all present
-        for k, scale in zip(LINK_NAMES, (1e-5, 1e-3, 1e-3, 1.0, 0.1, 10.0)):
-            base[k] = float(rng.uniform(0.5, 2.0)) * scale
-    step, initial = probe_dependencies(model_cls, base, rng_state)
+    link_base_values(model_cls, base, rng)
+    return link_dependencies(model_cls, *probe_dependencies(model_cls, base, rng_state))
+
+
+def link_base_values(model_cls, base: dict, rng) -> None:
+    """Valid, nonzero link parameters at the dependency probe's base point (gaps, Mst > Mf)."""
+    if model_cls.LINKS is None:
+        return
+    for k in model_cls.LINKS.gaps:
+        base[k] = float(rng.uniform(0.5, 2.0)) * 1e-5
+    for k, scale in zip(model_cls.LINKS.friction, (1.0, 0.1, 10.0)):
+        base[k] = float(rng.uniform(0.5, 2.0)) * scale
+
+
+def link_dependencies(model_cls, step: dict, initial: dict) -> tuple:
+    """A mode flips only at thresholds, which a perturbation cannot see: its initial value may depend
+    on every known (input and parameter)."""
     knowns = [v.name for v in model_cls.INPUTS + model_cls.parameters()]
-    for v in model_cls.LATE_OUTPUTS:    # a mode flips only at thresholds: perturbation cannot see it,
-        initial[v.name] = knowns        # its initial value may depend on every known
+    for v in model_cls.LATE_OUTPUTS:
+        initial[v.name] = knowns
     return step, initial

@@ -52,7 +52,8 @@ import numpy as np
 from ..chain import Chain
 from ..params import (GearTrain, Link, ParameterError, check_finite, check_nonnegative, check_positive,
                       check_range)
-from .model import _FreeDeformationSystem, _Model
+from .links import LinkNames
+from .model import _FreeDeformationSystem, _Model, _PrescribedRotor
 from .variables import TINY, Var
 
 __all__ = ["TrainNames", "TrainSpec", "train_variable_names", "default_names", "make_models", "VARIANTS",
@@ -145,9 +146,11 @@ def _variable_fields(train: GearTrain, nm: TrainNames):
     first, last = ("body[0].name", b[0]), (f"body[{len(b) - 1}].name", b[-1])
     out += [(f"q_{b[0]}_start", first), (f"w_{b[0]}_start", first), (f"err_{b[-1]}", last),
             (f"err_{b[-1]}_motor", last)]
+    out += [(f"{k}_{b[-1]}", last) for k in ("Mf", "bv", "Mst", "stuck")]
     for i, (name, lk) in enumerate(zip(l, train.links)):
         f = (f"link[{i}].name", name)
-        out += [(f"c_{name}", f), (f"b_{name}", f), (("T_" if lk.kind == "shaft" else "F_") + name, f)]
+        out += [(f"c_{name}", f), (f"b_{name}", f), (("T_" if lk.kind == "shaft" else "F_") + name, f),
+                (f"backlash_{name}", f), (f"contact_{name}", f)]
         if lk.kind == "mesh":
             out += [(f"rb_in_{name}", f), (f"rb_out_{name}", f)]
     return out
@@ -244,6 +247,47 @@ def _parameters(spec: TrainSpec) -> tuple:
     return tuple(out)
 
 
+def _links(spec) -> tuple:
+    """``(parameters, outputs, LinkNames)`` of the links (issue #14): a gap ``backlash_<l>`` per link
+    ([m] along a mesh's line of action, [rad] in a shaft coupling), friction ``Mf_<bN>``, ``bv_<bN>``,
+    ``Mst_<bN>`` on the last body (all 0 by default: the linear chain); Integer outputs
+    ``contact_<l>`` and ``stuck_<bN>``."""
+    b, last = spec.bodies, spec.bodies[-1]
+    params, outs = [], []
+    for s, (l, k) in enumerate(zip(spec.links, spec.kinds)):
+        ends = f"{b[s]} - {b[s + 1]}"
+        if k == "mesh":
+            params.append(Var(f"backlash_{l}", "parameter", "m", "Length",
+                              f"Total backlash of gear pair {l} ({ends}) along the line of action: no force while "
+                              f"|delta| < backlash/2 (MSL ElastoBacklash); must be >= 0", 0.0, 0.0))
+        else:
+            params.append(Var(f"backlash_{l}", "parameter", "rad", "Angle",
+                              f"Angular play of shaft {l} ({ends}), total; must be >= 0", 0.0, 0.0))
+        outs.append(Var(f"contact_{l}", "output", None, None,
+                        f"Link {l} with backlash: -1 the input side drives forward (load < 0), 0 in the gap, "
+                        "+1 driven back (load > 0); always +1 without backlash", min=-1.0, max=1.0,
+                        type="Integer"))
+    params += [
+        Var(f"Mf_{last}", "parameter", "N.m", "Torque", f"Coulomb friction torque on the last body ({last}) in "
+            f"its own axis, -Mf sign(w) while it slides (MSL BearingFriction); must be >= 0 and <= Mst_{last}",
+            0.0, 0.0),
+        Var(f"bv_{last}", "parameter", "N.m.s/rad", "RotationalDampingConstant",
+            f"Viscous bearing friction on the last body ({last}), -bv w; must be >= 0", 0.0, 0.0),
+        Var(f"Mst_{last}", "parameter", "N.m", "Torque", f"Stiction (break-away) torque of the last body "
+            f"({last}): while w = 0 it holds any torque up to Mst and breaks away beyond; must be >= Mf_{last}",
+            0.0, 0.0)]
+    outs.append(Var(f"stuck_{last}", "output", None, None, f"1 while the last body ({last}) sticks, else 0",
+                    min=0.0, max=1.0, type="Integer"))
+    names = LinkNames(gaps=tuple(f"backlash_{l}" for l in spec.links),
+                      contacts=tuple(f"contact_{l}" for l in spec.links),
+                      loads=tuple(("T_" if k == "shaft" else "F_") + l for l, k in zip(spec.links, spec.kinds)),
+                      elements=tuple(f"{'shaft' if k == 'shaft' else 'gear pair'} {l}"
+                                     for l, k in zip(spec.links, spec.kinds)),
+                      friction=(f"Mf_{last}", f"bv_{last}", f"Mst_{last}"), stuck=f"stuck_{last}",
+                      body=f"body {last}")
+    return tuple(params), tuple(outs), names
+
+
 def _deformation_starts(spec):
     B = spec.bodies[1:]
     return (tuple(Var(f"theta_{b}_start", "parameter", "rad", "Angle",
@@ -331,7 +375,7 @@ class _TrainModel(_Model):
 
     @classmethod
     def parameters(cls) -> tuple:
-        return cls.PARAMS + cls.STARTS
+        return cls.PARAMS + cls.STARTS + cls.LINK_PARAMETERS
 
     @classmethod
     def _build(cls, values):
@@ -389,8 +433,8 @@ class _TrainTorque(_TrainModel):
         return np.array([v[f"q_{b[0]}_start"]] + [v[f"theta_{x}_start"] for x in b[1:]]
                         + [v[f"w_{b[0]}_start"]] + [v[f"dtheta_{x}_start"] for x in b[1:]], dtype=float)
 
-    def _input_vector(self):
-        return np.array([self.values["M0"], self.values["Mc"] / self._chain.ratio[-1]])
+    def _input_vector(self, chain=None):
+        return np.array([self.values["M0"], self.values["Mc"] / (chain or self._chain).ratio[-1]])
 
     def _outputs(self, chain, y, u) -> dict:
         n = chain.n_bodies
@@ -406,7 +450,7 @@ class _TrainTorque(_TrainModel):
         return out
 
 
-class _TrainFixedEnd(_TrainModel):
+class _TrainFixedEnd(_TrainModel, _PrescribedRotor):
     """Chain with prescribed rotor motion (eq 13): ``x = (theta_1..N, dtheta_1..N)``."""
 
     OUTPUT_INPUTS = ("phi0", "w0", "eps0")
@@ -420,8 +464,8 @@ class _TrainFixedEnd(_TrainModel):
         b = cls.SPEC.bodies[1:]
         return np.array([v[f"theta_{x}_start"] for x in b] + [v[f"dtheta_{x}_start"] for x in b], dtype=float)
 
-    def _input_vector(self):
-        return np.array([self.values["eps0"], self.values["Mc"] / self._chain.ratio[-1]])
+    def _input_vector(self, chain=None):
+        return np.array([self.values["eps0"], self.values["Mc"] / (chain or self._chain).ratio[-1]])
 
     def _outputs(self, chain, x, u) -> dict:
         m = chain.n_bodies - 1
@@ -444,13 +488,16 @@ def make_models(spec: TrainSpec) -> dict:
     ``<spec.name>_Torque``, ``<spec.name>_FixedEnd``)."""
     n = spec.n_bodies
     params = _parameters(spec)
+    link_params, link_outputs, link_names = _links(spec)
     out = {}
-    for variant, base, io, n_state, rigid in (("Torque", _TrainTorque, _torque_io, 2 * n, (0, n)),
-                                              ("FixedEnd", _TrainFixedEnd, _fixed_io, 2 * (n - 1), ())):
+    for variant, base, io, n_state, rigid, system in (
+            ("Torque", _TrainTorque, _torque_io, 2 * n, (0, n), "free"),
+            ("FixedEnd", _TrainFixedEnd, _fixed_io, 2 * (n - 1), (), "fixed-end")):
         inputs, outputs, starts = io(spec)
         name = f"{spec.name}_{variant}"
         out[variant] = type(name, (base,), {
             "__doc__": f"{base.__doc__}  Train {spec.name!r}: {n} bodies {', '.join(spec.bodies)}.",
             "kind": name, "SPEC": spec, "PARAMS": params, "STARTS": starts, "INPUTS": inputs,
-            "OUTPUTS": outputs, "N_STATE": n_state, "RIGID": rigid, "__module__": __name__})
+            "OUTPUTS": outputs, "N_STATE": n_state, "RIGID": rigid, "LINK_PARAMETERS": link_params,
+            "LATE_OUTPUTS": link_outputs, "LINKS": link_names, "LINK_SYSTEM": system, "__module__": __name__})
     return out

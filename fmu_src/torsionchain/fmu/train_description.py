@@ -13,6 +13,7 @@ import numpy as np
 
 from . import description as D
 from .lifecycle import RUNTIME_ID, probe_dependencies
+from .model import link_base_values, link_dependencies
 
 __all__ = ["train_dependencies", "train_description", "train_description_xml", "train_guid",
            "train_log_categories", "fmu_description"]
@@ -33,7 +34,8 @@ def train_dependencies(model_cls, seed: int = 20200117):
     spec = model_cls.SPEC
     for s, l in enumerate(spec.links):
         base[f"b_{l}"] = spec.c[s] * 1e-5 * float(rng.uniform(0.5, 2.0))
-    return probe_dependencies(model_cls, base, state)
+    link_base_values(model_cls, base, rng)
+    return link_dependencies(model_cls, *probe_dependencies(model_cls, base, state))
 
 
 _TRAIN_NS = uuid.UUID("3d0b7a2e-9c41-4f6a-8e1d-5a7c2b9f0e13")
@@ -70,7 +72,7 @@ def train_description(model_cls, runtime_id: str = RUNTIME_ID):
     SubElement(root, "DefaultExperiment", D.DEFAULT_EXPERIMENT)
     index = D.model_variables(root, variables)
     step, initial = train_dependencies(model_cls)
-    D.model_structure(root, model_cls.OUTPUTS, index, step, initial)
+    D.model_structure(root, model_cls.output_variables(), index, step, initial)
     return root
 
 

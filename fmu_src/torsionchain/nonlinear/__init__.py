@@ -10,11 +10,11 @@
 
 Only numpy is imported (matplotlib inside the figure function).
 """
-from .links import Backlash, Friction
+from .links import Backlash, Friction, LinkGaps
 from .model import NonlinearChain
 from .simulate import PiecewiseLinearInput, nonlinear_errors, simulate, state_labels
 from .stepper import PiecewiseStepper
 from .figure import plot_reversal, reversal_runs
 
-__all__ = ["Backlash", "Friction", "NonlinearChain", "PiecewiseStepper", "PiecewiseLinearInput",
+__all__ = ["Backlash", "Friction", "LinkGaps", "NonlinearChain", "PiecewiseStepper", "PiecewiseLinearInput",
            "simulate", "nonlinear_errors", "state_labels", "plot_reversal", "reversal_runs"]

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from ..params import ParameterError, check_nonnegative
 
-__all__ = ["Backlash", "Friction"]
+__all__ = ["Backlash", "LinkGaps", "Friction"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,31 @@ class Backlash:
     def gaps(self) -> tuple:
         """``(shaft01, mesh, shaft23)``: the gaps in the four-mass link order [rad, m, rad]."""
         return (self.shaft01, self.mesh, self.shaft23)
+
+    @property
+    def is_zero(self) -> bool:
+        return not any(self.gaps)
+
+
+@dataclass(frozen=True)
+class LinkGaps:
+    """Total gaps of every link of a chain of any length, in link order (a mesh's along its line of
+    action [m], a shaft coupling's [rad]); the four-mass :class:`Backlash` names its three.
+
+    Parameters
+    ----------
+    gaps : sequence of float
+    names : sequence of str, optional
+        The field name of each gap in messages (default ``backlash[s]``).
+    """
+
+    gaps: tuple
+    names: tuple = ()
+
+    def __post_init__(self):
+        names = tuple(self.names) or tuple(f"backlash[{s}]" for s in range(len(self.gaps)))
+        object.__setattr__(self, "names", names)
+        object.__setattr__(self, "gaps", tuple(check_nonnegative(n, g) for n, g in zip(names, self.gaps)))
 
     @property
     def is_zero(self) -> bool:

@@ -68,7 +68,8 @@ class NonlinearChain:
     ----------
     chain : Chain
         The linear chain (eqs 1-8); a four-mass chain (3 links) if any gap is set.
-    backlash : Backlash, optional
+    backlash : Backlash or LinkGaps, optional
+        :class:`Backlash` for a four-mass chain, :class:`LinkGaps` (one gap per link) for any chain.
     friction : Friction, optional
     system : {"fixed-end", "free"}
     """
@@ -81,9 +82,13 @@ class NonlinearChain:
         self.backlash = backlash or Backlash()
         self.friction = friction or Friction()
         n, N = chain.n_bodies, chain.n_links
-        if not self.backlash.is_zero and N != 3:
-            raise ParameterError("backlash", self.backlash, f"needs a four-mass chain (3 links), got {N}")
-        gaps = np.array(self.backlash.gaps if N == 3 else (0.0,) * N, float)
+        gaps = tuple(self.backlash.gaps)
+        if len(gaps) != N:
+            if not self.backlash.is_zero:
+                raise ParameterError("backlash", self.backlash, f"gives {len(gaps)} gaps for a chain of {N} "
+                                                                "links (Backlash: four-mass; LinkGaps: one per link)")
+            gaps = (0.0,) * N
+        gaps = np.array(gaps, float)
         #: reduced half gaps g_s [rad on the motor axis]
         self.half_gap = 0.5 * gaps / chain.link_factor
         self.gap_links = tuple(int(s) for s in np.flatnonzero(self.half_gap > 0))
