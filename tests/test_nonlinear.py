@@ -302,3 +302,19 @@ def test_stepper_step_reports_events_inside_the_step():
     x0[4], x0[6], x0[7] = 2.0, -2.0, -2.0
     x, mode, ev = st.step(x0, model.initial_mode(x0, np.zeros(2)), np.zeros(2), np.zeros(2), 1e-3, t0=5.0)
     assert mode[1] == -1 and len(ev) == 1 and 5.0 < ev[0]["time"] < 5.001
+
+
+def test_a_gap_below_the_msl_minimum_is_the_linear_link():
+    """MSL ElastoBacklash: a total gap below 1e-10 rad (reduced to the motor axis) is ignored, so a
+    damped mesh with a vanishing gap is the linear chain exactly (transient_error, eq 26)."""
+    ch = chain()
+    d = ch.link_factor[1]
+    prof = trapezoid(10.0, 0.1, 0.2)
+    t = np.linspace(0.0, 0.3, 301)
+    ref = transient_error(ch.fixed_end(), prof, t).theta
+    tiny = NonlinearChain(ch, Backlash(mesh=0.5e-10 * d))
+    assert tiny.gap_links == () and tiny.is_linear
+    r = simulate(tiny, t, prof)
+    assert np.max(np.abs(r.states[:, 1:4] - ref)) <= 1e-12 * np.max(np.abs(ref))
+    small = NonlinearChain(ch, Backlash(mesh=2e-10 * d))    # above the minimum: a real gap
+    assert small.gap_links == (1,) and small.half_gap[1] == pytest.approx(1e-10, rel=1e-12)

@@ -32,6 +32,11 @@ from .links import Backlash, Friction
 __all__ = ["NonlinearChain", "Guard", "ModeSystem"]
 
 SYSTEMS = ("fixed-end", "free")
+#: a total gap below this, reduced to the motor axis [rad], is no gap: the link is the linear
+#: spring-damper (MSL ``ElastoBacklash``: "if b < 1e-10 rad the backlash is ignored"), so the
+#: linear chain is the limit of a vanishing gap also for a damped link (whose one-sided contact
+#: force would otherwise separate the flanks at any gap)
+MIN_GAP = 1e-10
 
 
 @dataclass(frozen=True)
@@ -90,7 +95,8 @@ class NonlinearChain:
             gaps = (0.0,) * N
         gaps = np.array(gaps, float)
         #: reduced half gaps g_s [rad on the motor axis]
-        self.half_gap = 0.5 * gaps / chain.link_factor
+        red = gaps / chain.link_factor
+        self.half_gap = np.where(red < MIN_GAP, 0.0, 0.5 * red)
         self.gap_links = tuple(int(s) for s in np.flatnonzero(self.half_gap > 0))
         f = self.friction
         self.fbody = 0 if f.on == "rotor" else N
