@@ -90,9 +90,12 @@ def _rel(a, b) -> float:
 def test_description_equals_pythonfmu(native_dir, fmu_dir, model):
     py = fromstring(_xml(fmu_dir / f"{model}.fmu").encode())
     nat = fromstring(_xml(native_dir / f"{model}.fmu").encode())
-    skip = {"guid", "generationTool", "generationDateAndTime"}
+    skip = {"guid", "generationTool", "generationDateAndTime", "numberOfEventIndicators"}
     assert {k: v for k, v in py.attrib.items() if k not in skip} == \
            {k: v for k, v in nat.attrib.items() if k not in skip}
+    # Model Exchange: the chains' backlash and friction guards (issue #14), two per link and two for the friction
+    assert (py.get("numberOfEventIndicators"), nat.get("numberOfEventIndicators")) == \
+           ("0", "8" if model in MODELS else "0")
     cs_py, cs_nat = py.find("CoSimulation").attrib, dict(nat.find("CoSimulation").attrib)
     assert cs_nat.pop("canInterpolateInputs") == ("true" if model in MODELS else "false")
     assert {k: v for k, v in cs_py.items() if k != "canInterpolateInputs"} == cs_nat

@@ -109,9 +109,12 @@ def _pair(built, train, variant):
 def test_description_equals_pythonfmu(built, train, variant):
     model, py_fmu, nat_fmu = _pair(built, train, variant)
     py, nat = fromstring(_xml(py_fmu).encode()), fromstring(_xml(nat_fmu).encode())
-    skip = {"guid", "generationTool", "generationDateAndTime"}
+    skip = {"guid", "generationTool", "generationDateAndTime", "numberOfEventIndicators"}
     assert {k: v for k, v in py.attrib.items() if k not in skip} == \
            {k: v for k, v in nat.attrib.items() if k not in skip}
+    # Model Exchange: the backlash and friction guards (issue #14), two per link and two for the friction
+    n_bodies = built[0][train][0].n_bodies
+    assert (py.get("numberOfEventIndicators"), nat.get("numberOfEventIndicators")) == ("0", str(2 * n_bodies))
     cs_py, cs_nat = py.find("CoSimulation").attrib, dict(nat.find("CoSimulation").attrib)
     assert cs_nat.pop("canInterpolateInputs") == "true"          # first-order hold
     assert {k: v for k, v in cs_py.items() if k != "canInterpolateInputs"} == cs_nat
@@ -189,12 +192,15 @@ def test_reference_experiment_matches_pythonfmu_and_closed_form(built, train, va
     spec = dict(stop=stop, step=1e-3, input=inputs)
     nat = run_isolated("torsionchain.native.runners:simulate", dict(spec, fmu=str(nat_fmu)))
     py = run_isolated("torsionchain.native.runners:simulate", dict(spec, fmu=str(py_fmu)))
-    outputs = [sv.get("name") for sv in fromstring(_xml(py_fmu).encode()).find("ModelVariables")
-               if sv.get("causality") == "output"]
+    variables = [sv for sv in fromstring(_xml(py_fmu).encode()).find("ModelVariables")
+                 if sv.get("causality") == "output"]
+    outputs = [sv.get("name") for sv in variables if sv.find("Real") is not None]
+    modes = [sv.get("name") for sv in variables if sv.find("Integer") is not None]   # issue #14: linear here
     assert list(closed.dtype.names[1:]) == outputs and len(nat["time"]) == 8001
     for name in outputs:
         assert _rel(nat[name], py[name]) <= AGREE_RTOL, name
         assert _rel(nat[name], closed[name]) <= CLOSED_FORM_RTOL, name
+    assert modes and all(nat[n] == py[n] for n in modes)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)

@@ -33,7 +33,7 @@ from ..params import ParameterError, check_nonnegative
 from .variables import Var
 
 __all__ = ["LINK_PARAMETERS", "MODE_OUTPUTS", "LINK_NAMES", "LinkNames", "FOUR_MASS_LINKS", "LinkedChain",
-           "links_from_values", "MAX_SUBGRID"]
+           "links_from_values", "train_links", "MAX_SUBGRID"]
 
 #: bracketing intervals of the event search per stepper call: a step longer than this many
 #: intervals (``0.5 / w_max`` each) is taken in equal pieces
@@ -185,7 +185,7 @@ class LinkedChain:
     def event_message(self, ev) -> tuple:
         """``(level, message)`` of one stepper event: logInfo, a chatter a warning."""
         if ev["element"] == "chatter":
-            return ("warning", f"t = {ev['time']!r} s: more than {ev['before']} events in one step "
+            return ("warning", f"t = {float(ev['time'])!r} s: more than {ev['before']} events in one step "
                                "(chattering); the mode is held for the rest of the step")
         k = self.stepper.element_names.index(ev["element"])
         what = self.names.elements[k] if k < len(self.names.elements) else self.names.body
@@ -198,3 +198,45 @@ class LinkedChain:
             extra = f" (deflection rate {ev['rate']:.6g} {'m/s' if mesh else 'rad/s'})"
         return ("info", f"t = {ev['time']:.15g} s: {what} {change} (mode {ev['before']:+d} -> "
                         f"{ev['after']:+d}){extra}")
+
+
+def train_links(spec) -> tuple:
+    """``(parameters, outputs, LinkNames)`` of the links of a train FMU (:mod:`.train`, ``spec`` a
+    :class:`~torsionchain.fmu.train.TrainSpec`): a gap ``backlash_<l>`` per link
+    ([m] along a mesh's line of action, [rad] in a shaft coupling), friction ``Mf_<bN>``, ``bv_<bN>``,
+    ``Mst_<bN>`` on the last body (all 0 by default: the linear chain); Integer outputs
+    ``contact_<l>`` and ``stuck_<bN>``."""
+    b, last = spec.bodies, spec.bodies[-1]
+    params, outs = [], []
+    for s, (l, k) in enumerate(zip(spec.links, spec.kinds)):
+        ends = f"{b[s]} - {b[s + 1]}"
+        if k == "mesh":
+            params.append(Var(f"backlash_{l}", "parameter", "m", "Length",
+                              f"Total backlash of gear pair {l} ({ends}) along the line of action: no force while "
+                              f"|delta| < backlash/2 (MSL ElastoBacklash); must be >= 0", 0.0, 0.0))
+        else:
+            params.append(Var(f"backlash_{l}", "parameter", "rad", "Angle",
+                              f"Angular play of shaft {l} ({ends}), total; must be >= 0", 0.0, 0.0))
+        outs.append(Var(f"contact_{l}", "output", None, None,
+                        f"Link {l} with backlash: -1 the input side drives forward (load < 0), 0 in the gap, "
+                        "+1 driven back (load > 0); always +1 without backlash", min=-1.0, max=1.0,
+                        type="Integer"))
+    params += [
+        Var(f"Mf_{last}", "parameter", "N.m", "Torque", f"Coulomb friction torque on the last body ({last}) in "
+            f"its own axis, -Mf sign(w) while it slides (MSL BearingFriction); must be >= 0 and <= Mst_{last}",
+            0.0, 0.0),
+        Var(f"bv_{last}", "parameter", "N.m.s/rad", "RotationalDampingConstant",
+            f"Viscous bearing friction on the last body ({last}), -bv w; must be >= 0", 0.0, 0.0),
+        Var(f"Mst_{last}", "parameter", "N.m", "Torque", f"Stiction (break-away) torque of the last body "
+            f"({last}): while w = 0 it holds any torque up to Mst and breaks away beyond; must be >= Mf_{last}",
+            0.0, 0.0)]
+    outs.append(Var(f"stuck_{last}", "output", None, None, f"1 while the last body ({last}) sticks, else 0",
+                    min=0.0, max=1.0, type="Integer"))
+    names = LinkNames(gaps=tuple(f"backlash_{l}" for l in spec.links),
+                      contacts=tuple(f"contact_{l}" for l in spec.links),
+                      loads=tuple(("T_" if k == "shaft" else "F_") + l for l, k in zip(spec.links, spec.kinds)),
+                      elements=tuple(f"{'shaft' if k == 'shaft' else 'gear pair'} {l}"
+                                     for l, k in zip(spec.links, spec.kinds)),
+                      friction=(f"Mf_{last}", f"bv_{last}", f"Mst_{last}"), stuck=f"stuck_{last}",
+                      body=f"body {last}")
+    return tuple(params), tuple(outs), names

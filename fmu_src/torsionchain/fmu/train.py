@@ -52,7 +52,7 @@ import numpy as np
 from ..chain import Chain
 from ..params import (GearTrain, Link, ParameterError, check_finite, check_nonnegative, check_positive,
                       check_range)
-from .links import LinkNames
+from .links import train_links
 from .model import _FreeDeformationSystem, _Model, _PrescribedRotor
 from .variables import TINY, Var
 
@@ -245,47 +245,6 @@ def _parameters(spec: TrainSpec) -> tuple:
                            f"Base-circle radius of the driven gear ({spec.bodies[s + 1]}) of mesh {l}; "
                            "must be > 0", spec.rb_out[s], TINY))
     return tuple(out)
-
-
-def _links(spec) -> tuple:
-    """``(parameters, outputs, LinkNames)`` of the links (issue #14): a gap ``backlash_<l>`` per link
-    ([m] along a mesh's line of action, [rad] in a shaft coupling), friction ``Mf_<bN>``, ``bv_<bN>``,
-    ``Mst_<bN>`` on the last body (all 0 by default: the linear chain); Integer outputs
-    ``contact_<l>`` and ``stuck_<bN>``."""
-    b, last = spec.bodies, spec.bodies[-1]
-    params, outs = [], []
-    for s, (l, k) in enumerate(zip(spec.links, spec.kinds)):
-        ends = f"{b[s]} - {b[s + 1]}"
-        if k == "mesh":
-            params.append(Var(f"backlash_{l}", "parameter", "m", "Length",
-                              f"Total backlash of gear pair {l} ({ends}) along the line of action: no force while "
-                              f"|delta| < backlash/2 (MSL ElastoBacklash); must be >= 0", 0.0, 0.0))
-        else:
-            params.append(Var(f"backlash_{l}", "parameter", "rad", "Angle",
-                              f"Angular play of shaft {l} ({ends}), total; must be >= 0", 0.0, 0.0))
-        outs.append(Var(f"contact_{l}", "output", None, None,
-                        f"Link {l} with backlash: -1 the input side drives forward (load < 0), 0 in the gap, "
-                        "+1 driven back (load > 0); always +1 without backlash", min=-1.0, max=1.0,
-                        type="Integer"))
-    params += [
-        Var(f"Mf_{last}", "parameter", "N.m", "Torque", f"Coulomb friction torque on the last body ({last}) in "
-            f"its own axis, -Mf sign(w) while it slides (MSL BearingFriction); must be >= 0 and <= Mst_{last}",
-            0.0, 0.0),
-        Var(f"bv_{last}", "parameter", "N.m.s/rad", "RotationalDampingConstant",
-            f"Viscous bearing friction on the last body ({last}), -bv w; must be >= 0", 0.0, 0.0),
-        Var(f"Mst_{last}", "parameter", "N.m", "Torque", f"Stiction (break-away) torque of the last body "
-            f"({last}): while w = 0 it holds any torque up to Mst and breaks away beyond; must be >= Mf_{last}",
-            0.0, 0.0)]
-    outs.append(Var(f"stuck_{last}", "output", None, None, f"1 while the last body ({last}) sticks, else 0",
-                    min=0.0, max=1.0, type="Integer"))
-    names = LinkNames(gaps=tuple(f"backlash_{l}" for l in spec.links),
-                      contacts=tuple(f"contact_{l}" for l in spec.links),
-                      loads=tuple(("T_" if k == "shaft" else "F_") + l for l, k in zip(spec.links, spec.kinds)),
-                      elements=tuple(f"{'shaft' if k == 'shaft' else 'gear pair'} {l}"
-                                     for l, k in zip(spec.links, spec.kinds)),
-                      friction=(f"Mf_{last}", f"bv_{last}", f"Mst_{last}"), stuck=f"stuck_{last}",
-                      body=f"body {last}")
-    return tuple(params), tuple(outs), names
 
 
 def _deformation_starts(spec):
@@ -488,7 +447,7 @@ def make_models(spec: TrainSpec) -> dict:
     ``<spec.name>_Torque``, ``<spec.name>_FixedEnd``)."""
     n = spec.n_bodies
     params = _parameters(spec)
-    link_params, link_outputs, link_names = _links(spec)
+    link_params, link_outputs, link_names = train_links(spec)
     out = {}
     for variant, base, io, n_state, rigid, system in (
             ("Torque", _TrainTorque, _torque_io, 2 * n, (0, n), "free"),

@@ -5,6 +5,10 @@ Exchange in one binary, carries its C sources under ``sources/`` and a
 ``binaries/linux64/<model>.so`` compiled at build time, and has exactly the pythonfmu FMU's
 interface (names, value references, units, start values, ModelStructure, DefaultExperiment).
 
+The chain FMUs (four-mass and trains) have the backlash and friction links of issue #14
+(``c/tc_links.c``: the exact piecewise stepping of :mod:`torsionchain.nonlinear` in C; in Model
+Exchange as event indicators); with every link parameter 0 they are the linear FMUs bit for bit.
+
 * :func:`build_native` -- build the FMUs into a folder (``build/native`` for the CLI);
 * :func:`find_compiler` -- the C compiler used (``$CC``, gcc, cc, clang), or None;
 * :func:`native_description` -- the native FMU's modelDescription.xml text and its sources;

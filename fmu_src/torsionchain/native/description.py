@@ -4,7 +4,8 @@
 (:func:`torsionchain.fmu.description.model_description_xml`) and adds what the native build
 offers: the ModelExchange element, the Model Exchange states and derivatives as locals after the
 pythonfmu variables (value references go on from there), ``<SourceFiles>`` in both interfaces
-and, for the chain models, ``canInterpolateInputs="true"``.  :func:`model_table` gives every
+and, for the chain models, ``canInterpolateInputs="true"``; the four-mass chains with the link
+parameters of issue #14 declare their guards as ``numberOfEventIndicators`` (Model Exchange).  :func:`model_table` gives every
 variable a role for the C code (tc_chain.h, motor_fmu.h); the C code knows no names and no number
 of bodies, so a chain of any length is a different table (issue #16: :mod:`.train` builds a user's
 train's table with :func:`table_rows`/:func:`add_derivatives` and describes it with :func:`describe`).
@@ -23,13 +24,13 @@ from .. import __version__
 from .toolchain import FMI_HEADERS, NativeBuildError, c_source_dir, fmi_headers_dir
 
 __all__ = ["NATIVE_MODELS", "CHAIN_SOURCES", "MOTOR_SOURCES", "MOTORS", "model_table", "native_description",
-           "describe", "table_rows", "add_derivatives"]
+           "describe", "table_rows", "add_derivatives", "link_names"]
 
 #: the native FMUs this module can build
 NATIVE_MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
 _COMMON = ("fmi2_common.h", "fmi2_common.c", "tc_expm.h", "tc_expm.c")
 #: the C files of each family (besides the generated tc_model_def.c)
-CHAIN_SOURCES = _COMMON + ("tc_chain.h", "chain_fmu.c")
+CHAIN_SOURCES = _COMMON + ("tc_chain.h", "chain_fmu.c", "tc_links.h", "tc_links.c")
 MOTOR_SOURCES = _COMMON + ("motors.h", "motors.c", "motor_fmu.h", "motor_fmu.c")
 _NAMESPACE = uuid.UUID("3d0c6f38-2b71-4c55-a1f4-8e0f5b9d2c61")
 _KIND = {"GearTrainTorque": "TC_KIND_TORQUE", "GearTrainFixedEnd": "TC_KIND_FIXED_END",
@@ -45,8 +46,12 @@ def _chain_role(name: str, causality: str, kind: str, n_bodies: int) -> tuple:
 
     Inputs ``M0``, ``Mc``, ``phi0``, ``w0``, ``eps0``; parameters ``J<s>``, ``c<ab>``, ``b<ab>``
     (link index a), ``rb1``/``rb2`` (the mesh 1-2), ``theta<s>_start``, ``dtheta<s>_start``,
-    ``q0_start``, ``w0_start`` (index: the state entry); outputs ``q/w/phi/theta/dtheta<s>``,
-    ``T01``/``F12``/``T23`` (link index a), ``err3``, ``err3_motor``, ``M0``.
+    ``q0_start``, ``w0_start`` (index: the state entry); the links of issue #14 (four-mass only:
+    :data:`torsionchain.fmu.links.LINK_PARAMETERS`) ``backlash`` (the mesh, link 1),
+    ``backlash01``/``backlash23`` (links 0, 2), ``Mf``, ``bv``, ``Mst`` (the last body); outputs
+    ``q/w/phi/theta/dtheta<s>``, ``T01``/``F12``/``T23`` (link index a), ``err3``, ``err3_motor``,
+    ``M0``, and the Integer mode outputs ``contact01``/``mesh_contact``/``contact23`` (link index),
+    ``stuck3`` (the last body).
     """
     fixed = kind == "TC_KIND_FIXED_END"
     N = n_bodies
@@ -55,6 +60,12 @@ def _chain_role(name: str, causality: str, kind: str, n_bodies: int) -> tuple:
                  "w0": "TC_R_IN_W0", "eps0": "TC_R_IN_EPS0"}
         return roles[name], 0
     if causality == "parameter":
+        links = {"backlash01": ("TC_R_P_GAP", 0), "backlash": ("TC_R_P_GAP", 1), "backlash23": ("TC_R_P_GAP", 2),
+                 "Mf": ("TC_R_P_MF", N - 1), "bv": ("TC_R_P_BV", N - 1), "Mst": ("TC_R_P_MST", N - 1)}
+        if name in links:
+            if N != 4:
+                raise NativeBuildError(f"the link parameter {name!r} needs the four-mass chain")
+            return links[name]
         m = re.fullmatch(r"(d?)theta(\d+)_start", name)
         if m:
             s = int(m.group(2))
@@ -75,6 +86,10 @@ def _chain_role(name: str, causality: str, kind: str, n_bodies: int) -> tuple:
         if name == "rb2":
             return "TC_R_P_RBOUT", 1
         raise NativeBuildError(f"no role for parameter {name!r}")
+    modes = {"contact01": ("TC_R_O_CONTACT", 0), "mesh_contact": ("TC_R_O_CONTACT", 1),
+             "contact23": ("TC_R_O_CONTACT", 2), "stuck3": ("TC_R_O_STUCK", N - 1)}
+    if name in modes:
+        return modes[name]
     m = re.fullmatch(r"(q|w|phi|theta|dtheta)(\d+)", name)
     if m:
         return {"q": "TC_R_O_Q", "w": "TC_R_O_W", "phi": "TC_R_O_PHI", "theta": "TC_R_O_TH",
@@ -159,7 +174,22 @@ def model_table(model: str, base_xml: str) -> dict:
     table = {"rows": rows, "me": me, "kind": kind, "links": links, "motor": motor}
     if not motor:
         table.update(_four_mass_ranges())
+        table.update(link_names(_four_mass_link_names()))
     return table
+
+
+def _four_mass_link_names():
+    from ..fmu.links import FOUR_MASS_LINKS  # noqa: PLC0415
+
+    return FOUR_MASS_LINKS
+
+
+def link_names(names) -> dict:
+    """``{"elements": (...), "body": ...}``: the links' and the friction body's names in the event log
+    (:class:`torsionchain.fmu.links.LinkNames`, as the pythonfmu FMU's messages); ``{}`` for None."""
+    if names is None:
+        return {}
+    return {"elements": tuple(names.elements), "body": names.body}
 
 
 def _four_mass_ranges() -> dict:
@@ -195,11 +225,15 @@ def _table_c(model: str, guid: str, table: dict) -> str:
                      f"{int(bool(integer and integer[0]))}, {tail}}},")
     lines += ["};", f"static const int LINKS[] = {{{', '.join(table['links']) or '0'}}};",
               f"static const int ME_STATES[] = {{{', '.join(str(v) for v in table['me'])}}};", "",
+              *(["static const char *const LINK_NAMES[] = {" + ", ".join(_c_string(e) for e in table["elements"])
+                 + "};"] if table.get("elements") else []),
               "const tc_model_def TC_MODEL_DEF = {",
               f"    {_c_string(model)}, {_c_string(guid)}, (int)(sizeof VARS / sizeof VARS[0]), VARS,",
               f"    {table['kind']}, {len(table['links']) + 1 if table['links'] else 0}, LINKS,",
               "    (int)(sizeof ME_STATES / sizeof ME_STATES[0]), ME_STATES,",
-              f"    {table.get('ratio', (0.0, 0.0))[0]!r}, {table.get('ratio', (0.0, 0.0))[1]!r},", "};", ""]
+              f"    {table.get('ratio', (0.0, 0.0))[0]!r}, {table.get('ratio', (0.0, 0.0))[1]!r},",
+              f"    {'LINK_NAMES' if table.get('elements') else 'NULL'}, "
+              f"{_c_string(table['body']) if table.get('body') else 'NULL'},", "};", ""]
     return "\n".join(lines)
 
 
@@ -250,6 +284,8 @@ def describe(model: str, base_xml: str, table: dict) -> tuple:
     cs = root.find("CoSimulation")
     if not table["motor"]:                          # the chain's steps take a first-order hold
         cs.set("canInterpolateInputs", "true")
+    if any(r[2] == "TC_R_P_GAP" for r in table["rows"]):  # the links' guards (Model Exchange, tc_links.h)
+        root.set("numberOfEventIndicators", str(2 * (len(table["links"]) + 1)))
     files = [n for n in sorted(sources) if n.endswith(".c")]
     me = Element("ModelExchange", dict(
         modelIdentifier=cs.get("modelIdentifier"), needsExecutionTool="false",

@@ -6,6 +6,10 @@ process (``run_isolated("torsionchain.native.runners:drive", spec)``), never in 
 * :func:`simulate` -- ``fmpy.simulate_fmu`` (Co-Simulation or Model Exchange), all outputs;
 * :func:`drive` -- a Co-Simulation run call by call: per step its size, the inputs and (optionally)
   their first derivatives; the outputs after initialization and after each step;
+* :func:`me_initialize` -- a Model Exchange instance initialized with given parameters: the
+  statuses, the event indicators, the log;
+* :func:`tampered_state` -- a serialized FMU state with one state entry rewritten (and a valid
+  checksum), deserialized;
 * :func:`sequences` -- wrong calling sequences and hostile calls, each one's FMI status;
 * :func:`fmpy_step_cost` -- seconds per step through fmpy's FMU2Slave (inputs set, step, outputs read).
 """
@@ -13,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["simulate", "drive", "sequences", "fmpy_step_cost"]
+__all__ = ["simulate", "drive", "sequences", "fmpy_step_cost", "me_initialize", "tampered_state"]
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 
@@ -54,24 +58,35 @@ def _slave(fmu, instance="drive"):
     return md, s, vr
 
 
-def drive(spec, workdir):
-    """``spec``: fmu, parameters {name: value}, outputs [names], steps [[h, {input: value},
-    {input: derivative}], ...], start (0).  Returns ``{"status": [...], "outputs": [[...], ...]}``
-    (outputs after initialization, then after each step)."""
+def _callbacks(log):
+    """fmpy callbacks whose logger appends ``[status, category, message]`` to ``log``."""
+    from ctypes import c_void_p  # noqa: PLC0415
+
+    from fmpy import calloc, free  # noqa: PLC0415
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: PLC0415
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    def logger(env, inst, status, category, message):
+        log.append([int(status), category.decode(errors="replace") if category else "",
+                    message.decode(errors="replace") if message else ""])
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.componentEnvironment = c_void_p(None)
+    return cb
+
+
+def _read(s, out_vrs, int_vrs):
+    return s.getReal(out_vrs) + ([int(v) for v in s.getInteger(int_vrs)] if int_vrs else [])
+
+
+def _run_steps(s, vr, steps, t, out_vrs, int_vrs):
     from fmpy.fmi1 import FMICallException  # noqa: PLC0415
 
-    md, s, vr = _slave(spec["fmu"])
-    s.instantiate(loggingOn=False)
-    for k, v in spec.get("parameters", {}).items():
-        s.setReal([vr[k]], [float(v)])
-    t = float(spec.get("start", 0.0))
-    s.setupExperiment(startTime=t)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    out_vrs = [vr[n] for n in spec["outputs"]]
-    outs = [s.getReal(out_vrs)]
-    status = []
-    for h, inputs, derivs in spec["steps"]:
+    status, outs = [], []
+    for h, inputs, derivs in steps:
         for k, v in inputs.items():
             s.setReal([vr[k]], [float(v)])
         if derivs:
@@ -83,10 +98,148 @@ def drive(spec, workdir):
             t += h
         except FMICallException as e:
             status.append(int(e.status))
-        outs.append(s.getReal(out_vrs))
+        outs.append(_read(s, out_vrs, int_vrs))
+    return status, outs, t
+
+
+def drive(spec, workdir):
+    """``spec``: fmu, parameters {name: value}, outputs [names], steps [[h, {input: value},
+    {input: derivative}], ...], start (0); optional: int_outputs [Integer names, appended to each
+    row], logging (capture the log: ``"log"`` [[status, category, message], ...]), rewind_at ``k``
+    (after step ``k``: fmi2GetFMUstate, serialize; at the end deserialize, fmi2SetFMUstate and run
+    steps ``k+1..`` again: ``"replay"``).  Returns ``{"status": [...], "outputs": [[...], ...]}``
+    (outputs after initialization, then after each step); ``"init_status"`` when the
+    initialization fails (then nothing is stepped)."""
+    from fmpy.fmi1 import FMICallException  # noqa: PLC0415
+
+    md, s, vr = _slave(spec["fmu"])
+    log = []
+    cb = _callbacks(log) if spec.get("logging") else None
+    s.instantiate(loggingOn=bool(spec.get("logging")), callbacks=cb)
+    for k, v in spec.get("parameters", {}).items():
+        s.setReal([vr[k]], [float(v)])
+    t = float(spec.get("start", 0.0))
+    out_vrs = [vr[n] for n in spec["outputs"]]
+    int_vrs = [vr[n] for n in spec.get("int_outputs", [])]
+    s.setupExperiment(startTime=t)
+    s.enterInitializationMode()
+    try:
+        s.exitInitializationMode()
+    except FMICallException as e:
+        res = {"init_status": int(e.status), "log": log, "outputs_after": _read(s, out_vrs, int_vrs)}
+        s.freeInstance()
+        return res
+    outs = [_read(s, out_vrs, int_vrs)]
+    steps = spec["steps"]
+    k = spec.get("rewind_at")
+    res = {}
+    if k is None:
+        status, more, t = _run_steps(s, vr, steps, t, out_vrs, int_vrs)
+    else:
+        status, more, t1 = _run_steps(s, vr, steps[:k], t, out_vrs, int_vrs)
+        state = s.getFMUstate()
+        data = s.serializeFMUstate(state)
+        st2, more2, t = _run_steps(s, vr, steps[k:], t1, out_vrs, int_vrs)
+        status, more = status + st2, more + more2
+        s.setFMUstate(state)
+        res["replay_direct"] = _run_steps(s, vr, steps[k:], t1, out_vrs, int_vrs)[1]
+        restored = s.deSerializeFMUstate(data)
+        s.setFMUstate(restored)
+        res["replay"] = _run_steps(s, vr, steps[k:], t1, out_vrs, int_vrs)[1]
+        s.freeFMUstate(restored)
+        s.freeFMUstate(state)
+    outs += more
     s.terminate()
     s.freeInstance()
-    return {"status": status, "outputs": outs}
+    res.update(status=status, outputs=outs)
+    if spec.get("logging"):
+        res["log"] = log
+    del cb
+    return res
+
+
+def me_initialize(spec, workdir):
+    """``spec``: fmu, parameters.  A Model Exchange instance (logging on) set up and initialized:
+    ``{"status": <fmi2ExitInitializationMode>, "indicators": [...] (numberOfEventIndicators of
+    them), "wrong_count": <status of fmi2GetEventIndicators with one too few>, "after": <status of
+    fmi2EnterContinuousTimeMode>, "log": [[status, category, message], ...]}``."""
+    from ctypes import c_double, c_size_t  # noqa: PLC0415
+
+    from fmpy import extract, read_model_description  # noqa: PLC0415
+    from fmpy.fmi2 import FMU2Model  # noqa: PLC0415
+
+    md = read_model_description(spec["fmu"])
+    d = extract(spec["fmu"])
+    m = FMU2Model(guid=md.guid, unzipDirectory=d, modelIdentifier=md.modelExchange.modelIdentifier,
+                  instanceName="me")
+    log = []
+    cb = _callbacks(log)
+    m.instantiate(loggingOn=True, callbacks=cb)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    for k, v in spec.get("parameters", {}).items():
+        m.setReal([vr[k]], [float(v)])
+    m.setupExperiment(startTime=0.0)
+    m.enterInitializationMode()
+    res = {"status": _call(m.exitInitializationMode)}
+    n = md.numberOfEventIndicators
+    z = (c_double * max(n, 1))()
+    res["indicators_status"] = int(m.dll.fmi2GetEventIndicators(m.component, z, c_size_t(n)))
+    res["indicators"] = list(z)[:n]
+    res["wrong_count"] = int(m.dll.fmi2GetEventIndicators(m.component, z, c_size_t(max(n - 1, 0))))
+    res["after"] = _call(m.enterContinuousTimeMode)
+    m.freeInstance()
+    res["log"] = log
+    del cb
+    return res
+
+
+def _fnv1a(data: bytes) -> int:
+    h = 1469598103934665603
+    for b in data:
+        h = ((h ^ b) * 1099511628211) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def tampered_state(spec, workdir):
+    """``spec``: fmu, parameters, steps (as :func:`drive`), entry (index into the state vector),
+    value.  Serializes the FMU state after the steps, writes ``value`` into state entry ``entry``
+    with a valid checksum and deserializes it: ``{"intact": status, "tampered": status, "log": [...]}``
+    (the serialized layout of fmi2_common.c: header 24 bytes, 7 ints, 2 times, values, derivatives,
+    state, ...)."""
+    import struct  # noqa: PLC0415
+
+    from fmpy.fmi1 import FMICallException  # noqa: PLC0415
+
+    md, s, vr = _slave(spec["fmu"])
+    log = []
+    cb = _callbacks(log)
+    s.instantiate(loggingOn=True, callbacks=cb)
+    for k, v in spec.get("parameters", {}).items():
+        s.setReal([vr[k]], [float(v)])
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    _run_steps(s, vr, spec["steps"], 0.0, [], [])
+    data = bytearray(s.serializeFMUstate(s.getFMUstate()))
+    nv = struct.unpack_from("<i", data, 24 + 8)[0]
+    off = 24 + 7 * 4 + 16 + 16 * nv + 8 * int(spec["entry"])
+    res = {}
+    for key, value in (("intact", None), ("tampered", float(spec["value"]))):
+        b = bytearray(data)
+        if value is not None:
+            struct.pack_into("<d", b, off, value)
+            struct.pack_into("<Q", b, len(b) - 8, _fnv1a(bytes(b[:-8])))
+        try:
+            st = s.deSerializeFMUstate(bytes(b))
+            res[key] = OK
+            s.freeFMUstate(st)
+        except FMICallException as e:
+            res[key] = int(e.status)
+    s.terminate()
+    s.freeInstance()
+    res["log"] = log
+    del cb
+    return res
 
 
 def _call(fn, *args):

@@ -22,7 +22,7 @@ pythonfmu train FMU's closed-form reference results
 from __future__ import annotations
 
 from .build import toolchain_note, write_native_fmu
-from .description import add_derivatives, describe, table_rows
+from .description import add_derivatives, describe, link_names, table_rows
 from .toolchain import NativeBuildError, find_compiler, fmi_headers_dir
 
 __all__ = ["MAX_NATIVE_BODIES", "train_roles", "train_table", "native_train_description", "build_native_spec",
@@ -37,8 +37,10 @@ def train_roles(spec, variant: str) -> dict:
     """``{(name, causality): (role, index)}`` of every variable of ``spec``'s ``variant`` FMU
     (tc_chain.h roles; naming scheme of :mod:`torsionchain.fmu.train`).
 
-    Index: the body ``s`` (``J_``, ``q_``, ``w_``, ``phi_``, ``theta_``, ``dtheta_``), the link ``s``
-    joining bodies ``s`` and ``s+1`` (``c_``, ``b_``, ``rb_in_``, ``rb_out_``, ``T_``/``F_``), or the
+    Index: the body ``s`` (``J_``, ``q_``, ``w_``, ``phi_``, ``theta_``, ``dtheta_``; the friction
+    ``Mf_``/``bv_``/``Mst_`` and ``stuck_`` of the last body), the link ``s`` joining bodies ``s`` and
+    ``s+1`` (``c_``, ``b_``, ``rb_in_``, ``rb_out_``, ``T_``/``F_``; the links of issue #14,
+    ``backlash_``, ``contact_``: :class:`torsionchain.fmu.links.LinkNames`), or the
     entry of the state vector a start value initializes (tc_chain.h: torque ``(phi_0, theta_1..,
     phi_0', theta_1'..)``, fixed end ``(theta_1.., theta_1'..)``).
     """
@@ -73,6 +75,14 @@ def train_roles(spec, variant: str) -> dict:
             r[(f"rb_out_{l}", P)] = ("TC_R_P_RBOUT", s)
     r[(f"err_{b[-1]}", O)] = ("TC_R_O_ERR", 0)
     r[(f"err_{b[-1]}_motor", O)] = ("TC_R_O_ERRM", 0)
+    names = getattr(_model_class(spec, variant), "LINKS", None)    # the links of issue #14, if any
+    if names is not None:
+        for s, (g, c) in enumerate(zip(names.gaps, names.contacts)):
+            r[(g, P)] = ("TC_R_P_GAP", s)
+            r[(c, O)] = ("TC_R_O_CONTACT", s)
+        for name, role in zip(names.friction, ("TC_R_P_MF", "TC_R_P_BV", "TC_R_P_MST")):
+            r[(name, P)] = (role, N - 1)
+        r[(names.stuck, O)] = ("TC_R_O_STUCK", N - 1)
     return r
 
 
@@ -130,6 +140,7 @@ def train_table(spec, variant: str, base_xml: str) -> dict:
     table = {"rows": rows, "me": me, "kind": _KIND[variant], "motor": False,
              "links": tuple("TC_MESH" if k == "mesh" else "TC_SHAFT" for k in spec.kinds)}
     table.update(_ranges(spec))
+    table.update(link_names(getattr(_model_class(spec, variant), "LINKS", None)))
     return table
 
 

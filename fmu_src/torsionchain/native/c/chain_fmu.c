@@ -13,6 +13,17 @@
  * 0"); a step whose exponential needs more than TC_MAX_SQUARINGS squarings (steps far beyond
  * the chain's slowest time constant, where rounding in the squarings would dominate) is
  * refused with a message instead of returning an inaccurate state.
+ *
+ * Backlash and friction (issue #14; tables with the link roles TC_R_P_GAP, TC_R_P_MF, ...: the
+ * four-mass FMUs and the train FMUs): with every link parameter 0 the code above runs unchanged
+ * (bit-identical results); otherwise a Co-Simulation step is tc_links.c's exact piecewise step
+ * (the mode and the fixed-end rotor are N + 2 more state entries, so FMU states and their
+ * serialization carry them), the link loads and
+ * M0 take the mode's gaps into account, each event is logged at logInfo (chattering as a
+ * warning).  Model Exchange: the mode's right-hand side, its guards as 2 N event indicators
+ * (two per link, two for the friction; -1 where the mode has none) and the mode switching (with
+ * the stuck body's speed projected) in fmi2NewDiscreteStates.  This file is past 500 lines
+ * because the link glue needs the chain's internals; tc_links.c holds the method.
  */
 #include <math.h>
 #include <stdio.h>
@@ -22,6 +33,7 @@
 #include "fmi2_common.h"
 #include "tc_chain.h"
 #include "tc_expm.h"
+#include "tc_links.h"
 
 #ifndef TC_MAX_SQUARINGS
 #define TC_MAX_SQUARINGS 30   /* at 40, one 1e6 s step of the damped torque model was 4e-9 rad/s off (#17.6) */
@@ -45,11 +57,32 @@ typedef struct {
     double last_h;
     double *work;
     int *piv;
+    int nx;                         /* state entries: n2, + 6 (mode, rotor) with link roles */
+    tl_chain *links;                /* backlash, friction (NULL: every link parameter 0) */
+    int first_link;                 /* the first nonzero link parameter's value reference */
 } chain;
+
+#define LMAX 260                    /* bodies of a chain with links (the native FMUs take 256) */
+
+/* a table with the link parameters (the four-mass FMUs of issue #14) */
+static int has_link_roles(const tc_model_def *def)
+{
+    int i;
+    if (def->n_bodies < 2 || def->n_bodies > LMAX) return 0;
+    for (i = 0; i < def->n_vars; i++)
+        if (def->vars[i].causality == TC_PARAMETER && def->vars[i].role >= TC_R_P_GAP &&
+            def->vars[i].role <= TC_R_P_MST) return 1;
+    return 0;
+}
+
+static int base_n_state(const tc_model_def *def)
+{
+    return def->kind == TC_KIND_FIXED_END ? 2 * (def->n_bodies - 1) : 2 * def->n_bodies;
+}
 
 static int chain_n_state(const tc_model_def *def)
 {
-    return def->kind == TC_KIND_FIXED_END ? 2 * (def->n_bodies - 1) : 2 * def->n_bodies;
+    return base_n_state(def) + (has_link_roles(def) ? def->n_bodies + 2 : 0);  /* mode, rotor */
 }
 
 static void free_chain(void *p)
@@ -58,6 +91,7 @@ static void free_chain(void *p)
     int k;
     if (!m) return;
     for (k = 0; k < m->n_cache; k++) free(m->cache[k].Phi);
+    tl_free(m->links);
     free(m->work);
     free(m->piv);
     free(m);
@@ -78,6 +112,23 @@ static int out_of_range(char *msg, size_t n, const char *name, double v, const c
     return bad(msg, n, name, v, why);
 }
 
+/* fmu.links.links_from_values: the stiction torque is at least the Coulomb torque */
+static int check_stiction(const tc_model_def *def, const double *v, char *msg, size_t n)
+{
+    int i, imf = -1, imst = -1;
+    char why[256], buf[32];
+    for (i = 0; i < def->n_vars; i++) {
+        if (def->vars[i].causality != TC_PARAMETER) continue;
+        if (def->vars[i].role == TC_R_P_MF) imf = i;
+        if (def->vars[i].role == TC_R_P_MST) imst = i;
+    }
+    if (imf < 0 || imst < 0 || v[imst] >= v[imf]) return 0;
+    tc_format_double(buf, sizeof buf, v[imf]);
+    snprintf(why, sizeof why, "must be >= %.60s = %s (the stiction torque is at least the Coulomb torque)",
+             def->vars[imf].name, buf);
+    return bad(msg, n, def->vars[imst].name, v[imst], why);
+}
+
 /* the core's checks, in the table's order (params.check_positive / check_nonnegative /
    check_finite / check_range, then the gear ratio of each mesh) */
 static int validate(const tc_model_def *def, const double *v, char *msg, size_t n)
@@ -91,7 +142,7 @@ static int validate(const tc_model_def *def, const double *v, char *msg, size_t 
         case TC_R_P_J: case TC_R_P_C: case TC_R_P_RBIN: case TC_R_P_RBOUT:
             if (v[i] <= 0.0) return bad(msg, n, var->name, v[i], "must be > 0");
             break;
-        case TC_R_P_B:
+        case TC_R_P_B: case TC_R_P_GAP: case TC_R_P_MF: case TC_R_P_BV: case TC_R_P_MST:
             if (v[i] < 0.0) return bad(msg, n, var->name, v[i], "must be >= 0");
             break;
         default:
@@ -100,7 +151,7 @@ static int validate(const tc_model_def *def, const double *v, char *msg, size_t 
         if (var->range && !(var->lo <= v[i] && v[i] <= var->hi))
             return out_of_range(msg, n, var->name, v[i], var->range, var->lo, var->hi);
     }
-    if (def->ratio_hi <= 0.0) return 0;
+    if (def->ratio_hi <= 0.0) return check_stiction(def, v, msg, n);
     for (l = 0; l < def->n_bodies - 1; l++) {
         int vin = -1, vout = -1;
         char name[160];
@@ -115,7 +166,7 @@ static int validate(const tc_model_def *def, const double *v, char *msg, size_t 
         if (!(def->ratio_lo <= v[vout] / v[vin] && v[vout] / v[vin] <= def->ratio_hi))
             return out_of_range(msg, n, name, v[vout] / v[vin], "gear ratio", def->ratio_lo, def->ratio_hi);
     }
-    return 0;
+    return check_stiction(def, v, msg, n);
 }
 
 static void assemble_fixed_end(chain *m)
@@ -165,9 +216,11 @@ static void assemble_torque(chain *m)
     B[(size_t)N * NIN + 0] = 1.0 / J0;
 }
 
+static int links_setup(const tc_model_def *def, chain *m, const double *v, double *x0, char *msg, size_t n);
+
 static int chain_build(const tc_model_def *def, const double *v, void **out, double *x0, char *msg, size_t n)
 {
-    int N = def->n_bodies, L = N - 1, n2 = chain_n_state(def), i, ok = 1;
+    int N = def->n_bodies, L = N - 1, n2 = base_n_state(def), i, ok = 1;
     size_t nd = (size_t)(5 * N + n2 * n2 + n2 * NIN);
     double *rb_in, *rb_out, *stiff, *damp, *Jp;
     chain *m;
@@ -175,7 +228,7 @@ static int chain_build(const tc_model_def *def, const double *v, void **out, dou
     if (validate(def, v, msg, n)) return 1;
     m = (chain *)calloc(1, sizeof(chain) + sizeof(double) * (nd + 5 * (size_t)N));
     if (!m) { snprintf(msg, n, "out of memory"); return 1; }
-    m->kind = def->kind; m->N = N; m->n2 = n2; m->last = -1;
+    m->kind = def->kind; m->N = N; m->n2 = n2; m->last = -1; m->nx = chain_n_state(def);
     m->J = (double *)(m + 1); m->c = m->J + N; m->b = m->c + N; m->ratio = m->b + N; m->d = m->ratio + N;
     m->A = m->d + N; m->B = m->A + (size_t)n2 * n2;
     Jp = m->B + (size_t)n2 * NIN; stiff = Jp + N; damp = stiff + N; rb_in = damp + N; rb_out = rb_in + N;
@@ -225,6 +278,7 @@ static int chain_build(const tc_model_def *def, const double *v, void **out, dou
     m->work = (double *)malloc(sizeof(double) * (size_t)tc_discretize_work(n2, NIN));
     m->piv = (int *)malloc(sizeof(int) * (size_t)(n2 + 2 * NIN));
     if (!m->work || !m->piv) { free_chain(m); snprintf(msg, n, "out of memory"); return 1; }
+    if (m->nx > n2 && links_setup(def, m, v, x0, msg, n) != 0) { free_chain(m); return 1; }
     *out = m;
     return 0;
 }
@@ -335,6 +389,207 @@ static void input_vector(const chain *m, const double *values, double *u)
     u[1] = in_value(m, values, TC_R_IN_MLAST) / m->ratio[m->N - 1];
 }
 
+/* ------------------------------------------------------------------ links (issue #14) */
+/* the extra state entries with links: the mode (N: one per link, the friction), then the fixed
+   end's rotor phi0, w0 */
+#define MODE(m) ((m)->n2)
+#define ROTOR(m) ((m)->n2 + (m)->N)
+
+/* the nonlinear chain's state (phi0, theta_1.., w0, dtheta_1..) from the model's and back */
+static void link_state(const chain *m, const double *x, double *xl)
+{
+    int N = m->N, n = N - 1;
+    if (m->kind == TC_KIND_FIXED_END) {
+        xl[0] = x[ROTOR(m)]; memcpy(xl + 1, x, (size_t)n * sizeof(double));
+        xl[N] = x[ROTOR(m) + 1]; memcpy(xl + N + 1, x + n, (size_t)n * sizeof(double));
+    } else {
+        memcpy(xl, x, (size_t)(2 * N) * sizeof(double));
+    }
+}
+
+/* the deformations back (and, stepped, the fixed end's rotor; rotor = 0: kept) and the mode */
+static void from_link_state(const chain *m, const double *xl, const int *mode, double *x, int rotor)
+{
+    int N = m->N, n = N - 1, s;
+    if (m->kind == TC_KIND_FIXED_END) {
+        memcpy(x, xl + 1, (size_t)n * sizeof(double)); memcpy(x + n, xl + N + 1, (size_t)n * sizeof(double));
+        if (rotor) { x[ROTOR(m)] = xl[0]; x[ROTOR(m) + 1] = xl[N]; }
+    } else {
+        memcpy(x, xl, (size_t)(2 * N) * sizeof(double));
+    }
+    for (s = 0; s < N; s++) x[MODE(m) + s] = (double)mode[s];
+}
+
+static void mode_of(const chain *m, const double *x, int *mode)
+{
+    int s;
+    for (s = 0; s < m->N; s++) mode[s] = (int)x[MODE(m) + s];
+}
+
+/* the link parameters; the mode (NonlinearChain.initial_mode) and the fixed-end rotor (the
+   inputs phi0, w0) into x0's extra entries */
+static int links_setup(const tc_model_def *def, chain *m, const double *v, double *x0, char *msg, size_t n)
+{
+    int N = m->N, i, mode[LMAX], any = 0;
+    double gaps[LMAX], Mf = 0.0, bv = 0.0, Mst = 0.0, *ex = x0 + MODE(m), xl[2 * LMAX], u[NIN];
+    m->first_link = -1;
+    for (i = 0; i < N; i++) gaps[i] = 0.0;
+    for (i = 0; i < def->n_vars; i++) {
+        const tc_var *var = &def->vars[i];
+        if (var->causality != TC_PARAMETER || var->role < TC_R_P_GAP || var->role > TC_R_P_MST) continue;
+        if (v[i] != 0.0 && m->first_link < 0) m->first_link = i;
+        any |= v[i] != 0.0;
+        if (var->role == TC_R_P_GAP && var->index >= 0 && var->index < N - 1) gaps[var->index] = v[i];
+        if (var->role == TC_R_P_MF) Mf = v[i];
+        if (var->role == TC_R_P_BV) bv = v[i];
+        if (var->role == TC_R_P_MST) Mst = v[i];
+    }
+    for (i = 0; i < N; i++) ex[i] = 1.0;
+    ex[N] = ex[N + 1] = 0.0;
+    if (!any) return 0;
+    m->links = tl_new(m->kind == TC_KIND_FIXED_END, N, m->J, m->c, m->b, m->ratio, m->d, gaps, Mf, bv, Mst);
+    if (!m->links) { snprintf(msg, n, "out of memory"); return 1; }
+    if (m->kind == TC_KIND_FIXED_END) {
+        ex[N] = in_value(m, v, TC_R_IN_PHI0);
+        ex[N + 1] = in_value(m, v, TC_R_IN_W0);
+    }
+    link_state(m, x0, xl);
+    input_vector(m, v, u);
+    tl_initial_mode(m->links, xl, u, mode);
+    for (i = 0; i < N; i++) ex[i] = (double)mode[i];
+    return 0;
+}
+
+static int links_step(chain *m, const double *values, const double *dvalues, const double *x, double t,
+                      double h, double *xnew, char *msg, size_t n)
+{
+    double xl[2 * LMAX], u[NIN], du[NIN];
+    int mode[LMAX];
+    tl_clear_events(m->links);
+    link_state(m, x, xl);
+    mode_of(m, x, mode);
+    input_vector(m, values, u);
+    input_vector(m, dvalues, du);
+    if (tl_advance(m->links, xl, mode, u, du, h, t, msg, n) != 0) return 1;
+    memcpy(xnew, x, sizeof(double) * (size_t)m->nx);
+    from_link_state(m, xl, mode, xnew, 1);
+    return 0;
+}
+
+/* Model Exchange: the fixed-end rotor is the inputs phi0, w0 (continuous, set by the master) */
+static void me_link_state(const chain *m, const double *values, const double *x, double *xl)
+{
+    link_state(m, x, xl);
+    if (m->kind == TC_KIND_FIXED_END) {
+        xl[0] = in_value(m, values, TC_R_IN_PHI0);
+        xl[m->N] = in_value(m, values, TC_R_IN_W0);
+    }
+}
+
+static int chain_n_indicators(const tc_model_def *def)
+{
+    return has_link_roles(def) ? 2 * def->n_bodies : 0;    /* tl_indicators: two per link, two friction */
+}
+
+static int chain_indicators(const tc_model_def *def, const void *p, const double *values, const double *x,
+                            double t, double *ind)
+{
+    const chain *m = (const chain *)p;
+    double xl[2 * LMAX], u[NIN];
+    int mode[LMAX], i;
+    (void)t;
+    if (!m->links) {
+        for (i = 0; i < chain_n_indicators(def); i++) ind[i] = -1.0;
+        return 0;
+    }
+    me_link_state(m, values, x, xl);
+    mode_of(m, x, mode);
+    input_vector(m, values, u);
+    return tl_indicators(m->links, xl, mode, u, ind);
+}
+
+/* fmi2NewDiscreteStates: the mode changes at a state event (logged by chain_report) */
+static int chain_me_event(const tc_model_def *def, void *p, const double *values, double *x, double t,
+                          int *changed)
+{
+    chain *m = (chain *)p;
+    double xl[2 * LMAX], u[NIN];
+    int mode[LMAX];
+    (void)def;
+    *changed = 0;
+    if (!m->links) return 0;
+    tl_clear_events(m->links);
+    me_link_state(m, values, x, xl);
+    mode_of(m, x, mode);
+    input_vector(m, values, u);
+    if (tl_event_update(m->links, xl, mode, u, t, changed) != 0) return 1;
+    from_link_state(m, xl, mode, x, 0);
+    return 0;
+}
+
+static double link_load(const chain *m, const double *x, int s)
+{
+    double xl[2 * LMAX];
+    int mode[LMAX];
+    link_state(m, x, xl);
+    mode_of(m, x, mode);
+    return tl_link_torque(m->links, xl, mode, s);
+}
+
+/* fmu.links.LinkedChain.event_message: each event of the step at logInfo, chattering a warning */
+static void chain_report(const tc_model_def *def, void *p, tc_instance *inst)
+{
+    chain *m = (chain *)p;
+    int k, nl;
+    if (!m || !m->links) return;
+    nl = m->N - 1;
+    for (k = 0; inst->logging_on && k < tl_n_events(m->links); k++) {
+        const tl_event *e = tl_event_at(m->links, k);
+        char extra[96] = "", tb[32], name[64];
+        const char *change, *what;
+        if (e->element == TL_CHATTER) {
+            tc_format_double(tb, sizeof tb, e->time);
+            tc_log(inst, fmi2Warning, TC_CAT_WARNING, "t = %s s: more than %d events in one step (chattering); "
+                   "the mode is held for the rest of the step", tb, e->before);
+            continue;
+        }
+        if (e->element == nl) {
+            what = def->friction_body ? def->friction_body : "the last body";
+            change = e->after == 0 ? "sticks" : (e->after > 0 ? "slides forward" : "slides backward");
+            if (e->has_value) snprintf(extra, sizeof extra, " (held torque %.6g N.m)", e->value);
+        } else {
+            if (def->link_names) what = def->link_names[e->element];
+            else { snprintf(name, sizeof name, "link %d", e->element); what = name; }
+            change = e->after == 0 ? "opens" : (e->after > 0 ? "closes on the coast flank (+1)"
+                                                            : "closes on the drive flank (-1)");
+            snprintf(extra, sizeof extra, " (deflection rate %.6g %s)", e->value,
+                     def->link_kinds[e->element] == TC_MESH ? "m/s" : "rad/s");
+        }
+        tc_log(inst, fmi2OK, TC_CAT_INFO, "t = %.15g s: %s %s (mode %+d -> %+d)%s", e->time, what, change,
+               e->before, e->after, extra);
+    }
+    tl_clear_events(m->links);
+}
+
+/* a restored state's mode: entries this chain can be in */
+static int chain_check_state(const tc_model_def *def, const void *p, const double *x, char *msg, size_t n)
+{
+    const chain *m = (const chain *)p;
+    int s, mode[LMAX], ok = 1;
+    (void)def;
+    if (m->nx == m->n2) return 0;
+    for (s = 0; s < m->N; s++) {
+        double v = x[MODE(m) + s];
+        ok &= v == -1.0 || v == 0.0 || v == 1.0;
+    }
+    mode_of(m, x, mode);
+    for (s = 0; ok && !m->links && s < m->N; s++) ok = mode[s] == 1;
+    if (ok && m->links) ok = tl_mode_valid(m->links, mode);
+    if (!ok) snprintf(msg, n, "bad link mode (entries %d..%d of the state) for these parameters", MODE(m),
+                      MODE(m) + m->N - 1);
+    return !ok;
+}
+
 static int chain_step(const tc_model_def *def, void *p, const double *values, const double *dvalues,
                       const double *x, double t, double h, double *xnew, char *msg, size_t n)
 {
@@ -348,9 +603,10 @@ static int chain_step(const tc_model_def *def, void *p, const double *values, co
     /* a step that does nothing (the bench's baseline for the cost of the FMI calls themselves) */
     (void)values; (void)dvalues; (void)h; (void)msg; (void)n; (void)d; (void)u; (void)du; (void)i; (void)j;
     (void)foh;
-    memcpy(xnew, x, sizeof(double) * (size_t)n2);
+    memcpy(xnew, x, sizeof(double) * (size_t)m->nx);
     return 0;
 #endif
+    if (m->links) return links_step(m, values, dvalues, x, t, h, xnew, msg, n);
     input_vector(m, values, u);
     input_vector(m, dvalues, du);
     foh = du[0] != 0.0 || du[1] != 0.0;
@@ -366,6 +622,7 @@ static int chain_step(const tc_model_def *def, void *p, const double *values, co
         }
         xnew[i] = s;
     }
+    for (i = n2; i < m->nx; i++) xnew[i] = x[i];     /* the link mode (all +1) */
     return 0;
 }
 
@@ -413,10 +670,16 @@ static double chain_output(const tc_model_def *def, const void *p, const double 
     case TC_R_O_W: return (s == 0 ? k.w0 : k.w0 + DTH(s)) / m->ratio[s];
     case TC_R_O_TH: return TH(s);
     case TC_R_O_DTH: return DTH(s);
-    case TC_R_O_LOAD: return (m->c[s] * (TH(s + 1) - TH(s)) + m->b[s] * (DTH(s + 1) - DTH(s))) / m->d[s];
+    case TC_R_O_LOAD:
+        if (m->links) return link_load(m, x, s) / m->d[s];
+        return (m->c[s] * (TH(s + 1) - TH(s)) + m->b[s] * (DTH(s + 1) - DTH(s))) / m->d[s];
     case TC_R_O_ERR: return TH(last) / m->ratio[last];
     case TC_R_O_ERRM: return TH(last);
-    case TC_R_O_M0: return m->J[0] * k.eps0 - m->b[0] * DTH(1) - m->c[0] * TH(1);   /* eq 13 */
+    case TC_R_O_CONTACT: return m->nx > m->n2 && s >= 0 && s < m->N - 1 ? x[MODE(m) + s] : 1.0;
+    case TC_R_O_STUCK: return m->links && tl_has_stiction(m->links) && x[MODE(m) + m->N - 1] == 0.0 ? 1.0 : 0.0;
+    case TC_R_O_M0:
+        if (m->links) return m->J[0] * k.eps0 - link_load(m, x, 0);
+        return m->J[0] * k.eps0 - m->b[0] * DTH(1) - m->c[0] * TH(1);   /* eq 13 */
     case TC_R_O_DER: {
         double dx[512];
         if (def->n_me_states > 512 || s < 0 || s >= def->n_me_states) return NAN;
@@ -463,7 +726,23 @@ static void chain_me_derivatives(const tc_model_def *def, const void *p, const d
     (void)def;
     (void)t;
     input_vector(m, values, u);
-    for (i = 0; i < n2 && i < 512; i++) {
+    if (m->links) {                     /* the mode's system */
+        double xl[2 * LMAX], dxl[2 * LMAX];
+        int mode[LMAX], n = N - 1;
+        me_link_state(m, values, x, xl);
+        mode_of(m, x, mode);
+        if (tl_derivatives(m->links, xl, mode, u, dxl) != 0) {
+            for (i = 0; i < def->n_me_states; i++) dxme[i] = NAN;
+            return;
+        }
+        if (m->kind == TC_KIND_FIXED_END) {
+            memcpy(dy, dxl + 1, (size_t)n * sizeof(double));
+            memcpy(dy + n, dxl + N + 1, (size_t)n * sizeof(double));
+        } else {
+            memcpy(dy, dxl, (size_t)(2 * N) * sizeof(double));
+        }
+    }
+    for (i = 0; i < n2 && i < 512 && !m->links; i++) {
         const double *a = m->A + (size_t)i * n2, *b = m->B + (size_t)i * NIN;
         double s = b[0] * u[0] + b[1] * u[1];
         for (j = 0; j < n2; j++) s += a[j] * x[j];
@@ -496,4 +775,6 @@ const tc_model_ops TC_MODEL_OPS = {
     chain_n_state, chain_build, free_chain, chain_step, chain_output,
     chain_get_me, chain_set_me, chain_me_derivatives, NULL,
     chain_save_extra, TC_MAX_CACHE, chain_restore_extra, chain_summary,
+    chain_report, chain_check_state,
+    chain_n_indicators, chain_indicators, chain_me_event,
 };

@@ -16,6 +16,10 @@
  *   or not finite, a currentCommunicationPoint that is not the FMU's time, a non-finite input, a
  *   non-finite result) returns fmi2Discard with the state unchanged; the instance stays usable
  *   and fmi2GetBooleanStatus(fmi2Terminated) says fmi2False.
+ * - Model Exchange state events: the model's event indicators (TC_MODEL_OPS.indicators; their
+ *   number is the description's numberOfEventIndicators) and its discrete update in
+ *   fmi2NewDiscreteStates (TC_MODEL_OPS.me_event); what happened in a step or an event is logged
+ *   by the model's report hook.
  * - Messages of status Discard, Error and Fatal are always passed to the logger; the others only
  *   with logging on and their category enabled.  '%' is doubled (loggers take a format).
  * - Serialized states: "TCNFMUS1", format version, total length, a hash of the GUID, the counts,
@@ -418,23 +422,22 @@ static fmi2Status check_vrs(tc_instance *inst, const fmi2ValueReference vr[], si
     return check_vrs_typed(inst, vr, nvr, values, fname, -1);
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+/* the values of vr (parameters, inputs; outputs and locals from the state), checked before */
+static fmi2Status read_values(tc_instance *inst, const fmi2ValueReference vr[], size_t nvr, double value[],
+                              const char *fname)
 {
     size_t i;
     void *provisional = NULL;
     const void *model;
     const double *x;
     double *x0 = NULL;
-    fmi2Status st;
-    ENTER("fmi2GetReal", ANY);
-    if ((st = check_vrs_typed(inst, vr, nvr, value, "fmi2GetReal", 0)) != fmi2OK) return st;
     model = inst->model;
     x = inst->x;
     if (inst->phase == TC_INSTANTIATED || inst->phase == TC_INITIALIZATION || inst->phase == TC_FAILED) {
         /* before initialization: the outputs of the start values (NaN where they are invalid) */
         char msg[TC_MSG];
         x0 = (double *)calloc((size_t)inst->n_state + 1, sizeof(double));
-        if (!x0) return FAIL(inst, fmi2Error, "fmi2GetReal: out of memory");
+        if (!x0) return FAIL(inst, fmi2Error, "%s: out of memory", fname);
         if (TC_MODEL_OPS.build(&TC_MODEL_DEF, inst->values, &provisional, x0, msg, sizeof msg) != 0)
             provisional = NULL;
         model = provisional;
@@ -448,6 +451,14 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (provisional) TC_MODEL_OPS.free_model(provisional);
     free(x0);
     return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
+    fmi2Status st;
+    ENTER("fmi2GetReal", ANY);
+    if ((st = check_vrs_typed(inst, vr, nvr, value, "fmi2GetReal", 0)) != fmi2OK) return st;
+    return read_values(inst, vr, nvr, value, "fmi2GetReal");
 }
 
 static fmi2Status set_values(tc_instance *inst, const fmi2ValueReference vr[], size_t nvr, const double value[])
@@ -490,9 +501,12 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 {
     size_t i;
     fmi2Status st;
+    double v[64];
     ENTER("fmi2GetInteger", ANY);
     if ((st = check_vrs_typed(inst, vr, nvr, value, "fmi2GetInteger", 1)) != fmi2OK) return st;
-    for (i = 0; i < nvr; i++) value[i] = (fmi2Integer)inst->values[vr[i]];
+    if (nvr > 64) return FAIL(inst, fmi2Error, "fmi2GetInteger: at most 64 values per call");
+    if ((st = read_values(inst, vr, nvr, v, "fmi2GetInteger")) != fmi2OK) return st;
+    for (i = 0; i < nvr; i++) value[i] = isfinite(v[i]) ? (fmi2Integer)v[i] : 0;   /* Integer outputs too */
     return fmi2OK;
 }
 
@@ -622,6 +636,11 @@ static int state_model(const tc_instance *inst, const tc_state *s, void **model,
         char why[TC_MSG];
         snprintf(why, sizeof why, "%s", msg);
         snprintf(msg, n, "state holds invalid parameters: %.400s", why);
+        *model = NULL;
+        return 1;
+    }
+    if (TC_MODEL_OPS.check_state && TC_MODEL_OPS.check_state(&TC_MODEL_DEF, *model, s->x, msg, n)) {
+        TC_MODEL_OPS.free_model(*model);
         *model = NULL;
         return 1;
     }
@@ -901,6 +920,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
             inst->values[i] += h * inst->dvalues[i];
     inst->time = t + h;
     inst->last_step_status = fmi2OK;
+    if (TC_MODEL_OPS.report) TC_MODEL_OPS.report(&TC_MODEL_DEF, inst->model, inst);
     return fmi2OK;
 }
 
@@ -977,6 +997,25 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
             info->nextEventTimeDefined = fmi2True;
             info->nextEventTime = next;
         }
+    }
+    if (TC_MODEL_OPS.me_event && inst->model) {     /* state events: the model's discrete update */
+        int changed = 0, i;
+        double *x = (double *)malloc(sizeof(double) * ((size_t)inst->n_state + 1));
+        if (!x) return FAIL(inst, fmi2Error, "fmi2NewDiscreteStates: out of memory");
+        memcpy(x, inst->x, sizeof(double) * (size_t)inst->n_state);
+        if (TC_MODEL_OPS.me_event(&TC_MODEL_DEF, inst->model, inst->values, x, inst->time, &changed) != 0) {
+            free(x);
+            return FAIL(inst, fmi2Error, "fmi2NewDiscreteStates: the discrete update failed (out of memory)");
+        }
+        for (i = 0; i < inst->n_state; i++)
+            if (!isfinite(x[i])) {
+                free(x);
+                return FAIL(inst, fmi2Error, "fmi2NewDiscreteStates: non-finite state (a non-finite input?)");
+            }
+        memcpy(inst->x, x, sizeof(double) * (size_t)inst->n_state);
+        free(x);
+        info->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
+        if (TC_MODEL_OPS.report) TC_MODEL_OPS.report(&TC_MODEL_DEF, inst->model, inst);
     }
     return fmi2OK;
 }
@@ -1058,11 +1097,27 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
     return fmi2OK;
 }
 
+static int n_indicators(void)
+{
+    return TC_MODEL_OPS.n_indicators ? TC_MODEL_OPS.n_indicators(&TC_MODEL_DEF) : 0;
+}
+
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
+    void *tmp;
+    double *x;
+    int r;
     ME_ENTER("fmi2GetEventIndicators", ANY);
-    (void)eventIndicators;
-    if (ni != 0) return FAIL(inst, fmi2Error, "fmi2GetEventIndicators: this model has no event indicators");
+    if (ni != (size_t)n_indicators() || (!eventIndicators && ni))
+        return FAIL(inst, fmi2Error, "fmi2GetEventIndicators: ni = %lu, this model has %d event indicators",
+                    (unsigned long)ni, n_indicators());
+    if (ni == 0) return fmi2OK;
+    if (inst->phase == TC_INSTANTIATED || inst->phase == TC_FAILED)
+        return FAIL(inst, fmi2Error, "fmi2GetEventIndicators called before initialization; refused");
+    if (me_model(inst, &tmp, &x, "fmi2GetEventIndicators") != 0) return fmi2Error;
+    r = TC_MODEL_OPS.indicators(&TC_MODEL_DEF, tmp ? tmp : inst->model, inst->values, x, inst->time, eventIndicators);
+    if (tmp) { TC_MODEL_OPS.free_model(tmp); free(x); }
+    if (r != 0) return FAIL(inst, fmi2Error, "fmi2GetEventIndicators: out of memory");
     return fmi2OK;
 }
 

@@ -47,6 +47,8 @@ typedef struct {
     int n_me_states;     /* continuous states of the Model Exchange interface */
     const int *me_state_vrs; /* their value references (for the log and GetNominals) */
     double ratio_lo, ratio_hi; /* accurate range of a mesh's rb_out / rb_in (0, 0: none) */
+    const char *const *link_names; /* the links' names in the log (NULL: none; chains with links) */
+    const char *friction_body; /* ... and the friction body's */
 } tc_model_def;
 
 extern const tc_model_def TC_MODEL_DEF;
@@ -113,6 +115,19 @@ typedef struct {
                          char *msg, size_t len);
     /* a one-line summary logged at initialization */
     void (*summary)(const tc_model_def *def, const void *model, char *msg, size_t n);
+    /* optional (NULL: none) -- after a step was taken: log what happened in it (events) */
+    void (*report)(const tc_model_def *def, void *model, tc_instance *inst);
+    /* optional -- a restored or deserialized state vector this model can be in? 0, or nonzero
+       with a message */
+    int (*check_state)(const tc_model_def *def, const void *model, const double *x, char *msg, size_t n);
+    /* optional -- Model Exchange state events: the number of event indicators (the description's
+       numberOfEventIndicators), their values, and the discrete update at an event (x changed in
+       place, *changed = 1 when its continuous part moved); 0, or nonzero on failure */
+    int (*n_indicators)(const tc_model_def *def);
+    int (*indicators)(const tc_model_def *def, const void *model, const double *values, const double *x,
+                      double t, double *ind);
+    int (*me_event)(const tc_model_def *def, void *model, const double *values, double *x, double t,
+                    int *changed);
 } tc_model_ops;
 
 extern const tc_model_ops TC_MODEL_OPS;
