@@ -25,7 +25,7 @@ from ..nonlinear import Backlash, Friction, NonlinearChain, PiecewiseLinearInput
 from ..profiles import trapezoid
 from .campaign import Check, physical_chain, physical_params, reduced_theta
 
-__all__ = ["nonlinear_checks", "CASES", "run_case", "reversal_figure"]
+__all__ = ["nonlinear_checks", "CASES", "run_case", "reversal_figure", "run_fmu_reversal", "fmu_reversal"]
 
 LAM = 1e-4                                   # [s]: RK44 needs lambda w_max^2 h < 2.78 at h = 2e-5 s
 GAP = 1e-4                                   # mesh gap [m]
@@ -114,19 +114,25 @@ def run_case(name, h=2e-5, dt_out=1e-3):
     return out
 
 
-def fmu_reversal(fmus, h: float = 2e-5, dt: float = 1e-3):
-    """The reversal case through the built ``GearTrainFixedEnd`` FMU (fmpy, a fresh process,
-    ``dt`` steps, eps0 held: exact for the trapezoid, whose switches lie on the grid) against
-    Exudyn at ``h`` and ``h/2``: ``(err, tol, ref, n_events)`` [rad on the motor axis]."""
-    p, ch, bl, _, prof, T = _case("reversal")
-    g = 0.5 * bl.mesh / ch.link_factor[1]
+def run_fmu_reversal(fmu, dt: float = 1e-3):
+    """The reversal case through a built fixed-end FMU (``GearTrainFixedEnd``, pythonfmu or native;
+    fmpy in a fresh process, ``dt`` steps, eps0 held: exact for the trapezoid, whose switches lie on
+    the grid), started at rest on the drive flank.  Returns its TimeResponse (theta1..3, mesh_contact)."""
     from .fmu_runner import run_fmu  # noqa: PLC0415
 
-    n = int(round(T / dt))
-    t = np.arange(n + 1) * dt
+    p, ch, bl, _, prof, T = _case("reversal")
+    g = 0.5 * bl.mesh / ch.link_factor[1]
+    t = np.arange(int(round(T / dt)) + 1) * dt
     sv = dict({k: float(v) for k, v in p.items()}, backlash=bl.mesh, theta2_start=-g, theta3_start=-g)
-    r = run_fmu(fmus["GearTrainFixedEnd"], T, dt, ["theta1", "theta2", "theta3", "mesh_contact"], sv,
-                {"time": t, "phi0": prof.phi(t), "w0": prof.w(t), "eps0": prof.eps(t), "Mc": 0.0 * t})
+    return run_fmu(fmu, T, dt, ["theta1", "theta2", "theta3", "mesh_contact"], sv,
+                   {"time": t, "phi0": prof.phi(t), "w0": prof.w(t), "eps0": prof.eps(t), "Mc": 0.0 * t})
+
+
+def fmu_reversal(fmus, h: float = 2e-5, dt: float = 1e-3):
+    """:func:`run_fmu_reversal` of ``fmus["GearTrainFixedEnd"]`` against Exudyn at ``h`` and ``h/2``:
+    ``(err, tol, ref, n_mode_changes)`` [rad on the motor axis]."""
+    T = _case("reversal")[-1]
+    r = run_fmu_reversal(fmus["GearTrainFixedEnd"], dt)
     fmu = np.column_stack([r[f"theta{s}"] for s in (1, 2, 3)])
     runs = []
     for hh in (h, h / 2):
@@ -168,10 +174,15 @@ def nonlinear_checks(quick: bool = False, fmus=None) -> list:
     return checks
 
 
-def reversal_figure(path, h: float = 1e-5):
-    """The README figure: θ3 through the reversal, linear / backlash (core) / Exudyn on one plot."""
+def reversal_figure(path, h: float = 1e-5, fmu=None):
+    """The README figure: θ3 through the reversal, linear / backlash (core) / Exudyn / the fixed-end
+    FMU ``fmu`` (a built ``GearTrainFixedEnd``, if given) on one plot."""
     from ..nonlinear.figure import plot_reversal   # noqa: PLC0415 - matplotlib only when plotting
 
     _, te, th = _exudyn("reversal", h)
     p, ch = _case("reversal")[:2]
-    return plot_reversal(path, ch, GAP, exudyn=dict(t=te, theta=th))
+    fm = None
+    if fmu is not None:
+        r = run_fmu_reversal(fmu)
+        fm = dict(t=r.time, theta=np.column_stack([r[f"theta{s}"] for s in (1, 2, 3)]))
+    return plot_reversal(path, ch, GAP, exudyn=dict(t=te, theta=th), fmu=fm)

@@ -31,7 +31,7 @@ def reversal_runs(chain: Chain, gap: float = 1e-4, eps0: float = 10.0, tp: float
     return lin, nl, model
 
 
-def plot_reversal(path, chain: Chain, gap: float = 1e-4, exudyn=None, **kw):
+def plot_reversal(path, chain: Chain, gap: float = 1e-4, exudyn=None, fmu=None, **kw):
     """Write the figure to ``path``.
 
     Parameters
@@ -40,6 +40,8 @@ def plot_reversal(path, chain: Chain, gap: float = 1e-4, exudyn=None, **kw):
         The reduced chain (the ``paper-physical`` preset with damping, say).
     exudyn : dict, optional
         ``{"t": (n,), "theta": (n, 3)}``: Exudyn's run of the same case (reduced ``theta_1..3``).
+    fmu : dict, optional
+        The same for the fixed-end FMU's run (its communication points).
     """
     import matplotlib  # noqa: PLC0415 - plotting is optional
 
@@ -63,6 +65,11 @@ def plot_reversal(path, chain: Chain, gap: float = 1e-4, exudyn=None, **kw):
         step = max(1, te.size // 120)
         ax.plot(te[::step], 1e3 * th[::step, 2], "o", ms=3.5, mfc="none", color="C3",
                 label="Exudyn, physical axes, RK44")
+    if fmu is not None:
+        tf, thf = np.asarray(fmu["t"]), np.asarray(fmu["theta"])
+        sf = max(1, tf.size // 70)
+        ax.plot(tf[::sf], 1e3 * thf[::sf, 2], "x", ms=4, color="C4",
+                label=f"GearTrainFixedEnd FMU, fmpy, h = {tf[1] - tf[0]:g} s")
     for e in nl.info["events"]:
         if e["element"] == "mesh" and e["after"] != 0:
             ax.axvline(e["time"], color="C1", lw=0.6, alpha=0.6)
@@ -73,13 +80,15 @@ def plot_reversal(path, chain: Chain, gap: float = 1e-4, exudyn=None, **kw):
     axm.plot(t, 1e3 * (nl["theta2"] - nl["theta1"]), color="C0")
     if exudyn is not None:
         axm.plot(te[::step], 1e3 * (th[::step, 1] - th[::step, 0]), "o", ms=3, mfc="none", color="C3")
-    for y, name in ((g, "forward flank"), (-g, "backward flank")):
+    if fmu is not None:
+        axm.plot(tf[::sf], 1e3 * (thf[::sf, 1] - thf[::sf, 0]), "x", ms=3.5, color="C4")
+    for y, name in ((g, "coast flank (+1)"), (-g, "drive flank (-1)")):
         axm.axhline(1e3 * y, color="k", lw=0.7, ls=":")
         axm.text(t[-1], 1e3 * y, name + " ", fontsize=7, ha="right", va="bottom" if y > 0 else "top")
     axm.set_ylabel("mesh φ2 − φ1\n[mrad, motor axis]")
     axm.grid(alpha=0.3)
     ax2.step(t, nl["mesh_contact"], where="post", color="C0")
-    ax2.set_yticks([-1, 0, 1], ["backward", "gap", "forward"])
+    ax2.set_yticks([-1, 0, 1], ["drive −1", "gap 0", "coast +1"])
     ax2.set_xlabel("time [s]")
     ax2.set_ylabel("mesh contact")
     ax2.grid(alpha=0.3)
