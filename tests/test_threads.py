@@ -29,21 +29,59 @@ def _case(n=60001):
     return fx, t, trapezoid(10.0, 0.2).eps(t)
 
 
-def test_batch_runs_with_one_blas_thread_and_restores_the_pool(monkeypatch):
+@pytest.mark.parametrize("kernel", ["lanes", "numpy"])
+def test_batch_runs_with_one_blas_thread_and_restores_the_pool(monkeypatch, kernel):
+    """numpy's block products (the path without numba) run with one BLAS thread; the compiled
+    lanes call no BLAS at all, so they set no limit.  Either way the caller's pool is restored."""
     fx, t, eps = _case(5001)
-    seen = []
+    seen, limits = [], []
+    real_limit = response.single_blas_thread
 
-    def spy(*args, **kw):
-        seen.append(_blas_threads())
-        return propagate(*args, **kw)
+    def counting_limit():
+        limits.append(1)
+        return real_limit()
 
-    monkeypatch.setattr(response, "propagate", spy)
+    monkeypatch.setattr(response, "single_blas_thread", counting_limit)
+    if kernel == "lanes":
+        pytest.importorskip("numba")
+        run = response.kernels.lanes_response
+
+        def spy(*args, **kw):
+            seen.append(_blas_threads())
+            return run(*args, **kw)
+
+        monkeypatch.setattr(response.kernels, "lanes_response", spy)
+    else:
+        monkeypatch.setattr(response.kernels, "AVAILABLE", False)
+
+        def spy(*args, **kw):
+            seen.append(_blas_threads())
+            return propagate(*args, **kw)
+
+        monkeypatch.setattr(response, "propagate", spy)
     with threadpoolctl.threadpool_limits(2, "blas"):     # a pool with threads, as by default on 2+ cores
         before = _blas_threads()
         response.batch_response(fx, t, eps, hold="zoh")
         after = _blas_threads()
-    assert seen and all(n == 1 for n in seen[0]), seen
-    assert after == before
+    assert seen and after == before
+    if kernel == "lanes":
+        assert not limits                                # no BLAS in the compiled path
+    else:
+        assert limits and all(n == 1 for n in seen[0]), seen
+
+
+def test_the_compiled_kernel_starts_no_threads():
+    """The loaded-machine target (#15) needs a kernel without threads of its own: no
+    ``parallel=True`` in :mod:`torsionchain.kernels`, and no thread more after a run."""
+    import threading  # noqa: PLC0415
+
+    src = (PKG / "kernels.py").read_text()
+    assert "parallel=True" not in src and "prange" not in src
+    fx, t, eps = _case(50001)
+    response.batch_response(fx, t, eps, hold="zoh")
+    before = threading.active_count()
+    response.batch_response(fx, t, eps, hold="foh")
+    assert threading.active_count() == before
 
 
 def test_results_bit_identical_with_and_without_the_limit():
@@ -95,7 +133,10 @@ def test_no_op_without_threadpoolctl(monkeypatch):
     fx, t, eps = _case(3001)
     ref = propagate(discretize(*[m[:, :1] if i else m for i, m in enumerate(fx.state_space())], 1e-5, "zoh"),
                     eps[:, None], np.eye(6)[:3], u_offset=None)
-    np.testing.assert_allclose(response.batch_response(fx, t, eps, hold="zoh"), ref, rtol=1e-12, atol=0)
+    # relative to the peak: the compiled kernel fuses multiply-adds, so values crossing zero
+    # differ by rounding (~1e-19 rad) that an element-wise rtol would count
+    np.testing.assert_allclose(response.batch_response(fx, t, eps, hold="zoh"), ref, rtol=0,
+                               atol=1e-12 * np.abs(ref).max())
 
 
 def _imports(path: Path) -> set:

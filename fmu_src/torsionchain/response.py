@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .linalg import phi1 as _phi1, phi2 as _phi2
 from .modal import ModalModel, modal_analysis
 from .params import Load
@@ -47,6 +48,7 @@ __all__ = [
     "transient_error",
     "duhamel",
     "batch_response",
+    "batch_method",
     "PoleForm",
     "pole_form",
 ]
@@ -356,12 +358,16 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
     Inputs are sampled on a uniform grid and interpolated linearly (``hold="foh"``) or held over
     each step (``"zoh"``; exact for piecewise-constant inputs switching on the grid), starting at
     rest.  It is the exact discretization of :mod:`torsionchain.stepper` (one matrix
-    exponential, any damping), run by :func:`torsionchain.stepper.propagate`: blocks of 16
-    steps as one matrix product each, no Python loop over steps, no copy of a 1-D ``eps``.
-    The products run on one BLAS thread (:func:`torsionchain.threads.single_blas_thread`):
-    they are small, and BLAS threads only cost, most of all on a busy machine (#15).  The
-    subnormal guard and the finite check come from the block sums inside ``propagate``
-    (``auto_offset``), not from a pass of their own over the inputs; non-finite inputs raise.
+    exponential, any damping), ``x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}``, run by
+
+    * :func:`torsionchain.kernels.lanes_response` (numba installed, at most
+      :data:`~torsionchain.kernels.MAX_STATES` states): the recursion in 16 SIMD lanes of
+      256-sample blocks, compiled, no BLAS (:func:`batch_method` names the kernel used);
+    * else :func:`torsionchain.stepper.propagate`: blocks of 16 steps as matrix products on one
+      BLAS thread (:func:`torsionchain.threads.single_blas_thread`: threads only cost, #15).
+
+    Both add the subnormal guard (``1e-250`` of the inputs' scale, from the block sums) and
+    refuse non-finite inputs, naming the field; they agree to ~1e-13 relative.
 
     Returns
     -------
@@ -376,20 +382,31 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
     n = system.n_dof
     A, Bu = system.state_space()
     C = np.eye(2 * n)[: (2 * n if rates else n)]
+    u = _batch_samples(t.size, eps, M_N)
+    y = None
+    if kernels.supports(A.shape[0]):               # compiled, no BLAS: no thread limit to set
+        d = _cached_discretization(A, Bu[:, :u.shape[1]], h, hold)
+        y = kernels.lanes_response(_lane_maps(d), u, C.shape[0], _OFFSET_REL)   # None: not finite
+    if y is None:
+        y = _numpy_batch(A, Bu, h, hold, u, C, t.size, eps, M_N)
+    return (y[:, :n], y[:, n:]) if rates else y
+
+
+def _numpy_batch(A, Bu, h, hold, u, C, N, eps, M_N):
+    """The numpy block products (:func:`torsionchain.stepper.propagate`) on one BLAS thread."""
     with single_blas_thread():                     # small blocks: BLAS threads only cost (#15)
-        u = _batch_samples(t.size, eps, M_N)
         d = _cached_discretization(A, Bu[:, :u.shape[1]], h, hold)
         y = None
-        if t.size > 2 * _BLOCK:
+        if N > 2 * _BLOCK:
             try:                                   # offset and finite check from the block sums
                 with np.errstate(over="ignore", invalid="ignore"):     # the retry below warns
                     y = propagate(d, u, C, block=_BLOCK, auto_offset=_OFFSET_REL)
             except NonFiniteInput:
                 y = None                           # look closer below (and raise with the name)
         if y is None:
-            u, offset = _batch_inputs(t.size, eps, M_N)
+            u, offset = _batch_inputs(N, eps, M_N)
             y = propagate(d, u, C, block=_BLOCK, u_offset=offset)
-    return (y[:, :n], y[:, n:]) if rates else y
+    return y
 
 
 _BLOCK = 16                                        # steps per block of propagate
@@ -397,6 +414,20 @@ _OFFSET_REL = 1e-250                               # the subnormal guard, relati
 
 
 _DISCRETIZATIONS: dict = {}
+
+
+def batch_method(system) -> str:
+    """The kernel :func:`batch_response` runs for ``system``: ``"numba-lanes"`` (the compiled
+    kernel, :mod:`torsionchain.kernels`) or ``"numpy-blocks"`` (:func:`torsionchain.stepper.propagate`)."""
+    return kernels.METHOD if kernels.supports(2 * system.n_dof) else "numpy-blocks"
+
+
+def _lane_maps(d):
+    """The kernel's block maps of ``d`` (:func:`torsionchain.kernels.lane_maps`), cached on ``d``."""
+    mp = d.__dict__.get("_lane_maps")
+    if mp is None:
+        mp = d.__dict__["_lane_maps"] = kernels.lane_maps(d.Phi, d.G0, d.G1)
+    return mp
 
 
 def _cached_discretization(A, Bu, h: float, hold: str):

@@ -1,5 +1,7 @@
 """``torsionchain bench``: side-by-side benchmarks, measured in one run (never timed tests).
 
+0. First call (:func:`first_call`): the batch path's compiled kernel, compiled and loaded from
+   numba's cache, in fresh processes (kept out of every ratio below).
 1. Peers (:mod:`.peers`): the core's batch path for the paper's 8 s run-up and braking at
    dt = 1e-5 s against Exudyn and scipy ``solve_ivp``, each at 1e-6 relative error; the floor
    is numpy filling an output array of the same size.
@@ -36,7 +38,7 @@ from .ratios import paired_ratio, targets
 from .scaling import plot_scaling, scaling
 from .sweep import bench_sweep
 
-__all__ = ["run", "format_report", "targets", "missed", "unmeasured", "paired_ratio", "bench_peers", "bench_memory",
+__all__ = ["run", "format_report", "first_call", "targets", "missed", "unmeasured", "paired_ratio", "bench_peers", "bench_memory",
            "bench_sweep", "bench_fmu_step", "bench_loaded", "bench_nonlinear_step", "cpu_burner", "fill_floor",
            "build_null_fmu", "setup_case", "T_END", "DT", "TARGET_ACC"]
 
@@ -87,7 +89,12 @@ def run(quick: bool = False, log=print, plot=None) -> dict:
     (:func:`.ratios.targets`).  ``log`` receives one line per measurement.
     """
     info = _machine()
+    first = _part(first_call, log=log)             # fresh processes: before this one compiles anything
     info["peers"] = bench_peers(quick=quick, log=log)
+    info["peers"]["method"] = method = _batch_method()
+    info["peers"]["first_call"] = first
+    for f in info["peers"].get("fill_floor", []):
+        f["method"] = method
     info["memory"] = bench_memory()
     info["loaded"] = _part(bench_loaded, quick=quick, log=log)
     info["scaling"] = scaling(quick=quick, log=log)
@@ -99,6 +106,57 @@ def run(quick: bool = False, log=print, plot=None) -> dict:
     info["nonlinear_step"] = _part(bench_nonlinear_step, quick=quick, log=log)
     info["targets"] = targets(info)
     return info
+
+
+def _batch_method() -> str:
+    """The kernel the bench case's batch path runs (:func:`torsionchain.response.batch_method`)."""
+    from ..response import batch_method  # noqa: PLC0415
+
+    return batch_method(setup_case()[0].fixed_end())
+
+
+def _first_call_child(spec: dict, workdir) -> dict:
+    """In a fresh process: the import, the first and the second batch call of the bench case."""
+    import time  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    from .. import kernels  # noqa: PLC0415
+    from ..response import batch_method, batch_response  # noqa: PLC0415
+
+    ch, prof, _ = setup_case()
+    fx = ch.fixed_end()
+    t = np.arange(int(spec["samples"])) * DT
+    eps = prof.eps(t)
+    t1 = time.perf_counter()
+    batch_response(fx, t, eps, hold="zoh")
+    t2 = time.perf_counter()
+    batch_response(fx, t, eps, hold="zoh")
+    t3 = time.perf_counter()
+    return {"method": batch_method(fx), "import_s": t1 - t0, "first_call_s": t2 - t1, "second_call_s": t3 - t2,
+            "cache": kernels.cache_info()}
+
+
+def first_call(samples: int = 200_001, log=print) -> dict:
+    """The batch path's first call (:mod:`torsionchain.kernels` compiled, or loaded from numba's
+    disk cache) in fresh processes, kept out of the steady-state ratios: ``compile`` with an
+    empty cache folder, ``cached`` a second process on that folder.  Each holds ``import_s``,
+    ``first_call_s``, ``second_call_s`` [s] and numba's cache ``hits``/``misses``; ``method``
+    is the kernel the bench case runs, ``first_call_s`` / ``first_call_cached_s`` the two
+    first calls' extra time over the steady call."""
+    from ..hosts.isolated import run_isolated, safe_tempdir  # noqa: PLC0415
+
+    with safe_tempdir("tc_bench_jit_") as tmp:
+        env = {"NUMBA_CACHE_DIR": str(Path(tmp) / "numba")}
+        runs = {k: run_isolated("torsionchain.bench:_first_call_child", {"samples": samples}, timeout=300, env=env)
+                for k in ("compile", "cached")}
+    runs = {k: {f: v for f, v in r.items() if f not in ("stdout", "stderr")} for k, r in runs.items()}
+    out = {"method": runs["compile"]["method"], "samples": samples, **runs}
+    for key, k in (("first_call_s", "compile"), ("first_call_cached_s", "cached")):
+        out[key] = runs[k]["first_call_s"] - runs[k]["second_call_s"]
+    log(f"batch path ({out['method']}): first call +{out['first_call_s']:.2f} s (compile), "
+        f"+{out['first_call_cached_s']:.2f} s (numba cache), steady {runs['cached']['second_call_s'] * 1e3:.1f} ms "
+        f"at {samples} samples")
+    return out
 
 
 def _native_step(quick: bool = False, log=print) -> dict:
@@ -148,7 +206,11 @@ def _peer_lines(doc: dict) -> list:
     p = doc["peers"]
     cb = p["core_batch"]
     lines = [f"core batch: {cb['wall_time_s'] * 1e3:.1f} ms for {p['samples']} samples "
-             f"(error {cb['max_rel_error']:.1e} against eq 26)"]
+             f"(error {cb['max_rel_error']:.1e} against eq 26; kernel {p.get('method') or 'n/a'})"]
+    fc = p.get("first_call") or {}
+    if "first_call_s" in fc:
+        lines.append(f"batch path first call (kept out of the ratios): +{fc['first_call_s']:.2f} s compiling, "
+                     f"+{fc['first_call_cached_s']:.2f} s from numba's cache")
     sp = p.get("speedup_vs_fastest_peer")
     lines.append(f"speed-up vs the fastest peer at <= {TARGET_ACC:g} error: "
                  f"{'n/a' if sp is None else f'{sp:.0f}x'} ({_status(doc, 'speedup_vs_fastest_peer')})")

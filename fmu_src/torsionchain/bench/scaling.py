@@ -16,8 +16,10 @@
   step is a fixed wrapper cost (fmpy, pythonfmu, the Python model) plus a part that grows with
   the masses, so ``c`` is the slope over 4..32, not an asymptote.
 
-Each point is the best and the median of a few calls with their spread; the batch path runs
-one BLAS thread (it limits itself, :mod:`torsionchain.threads`).  The exponents are least-squares
+Each point is the best and the median of a few calls with their spread, after a warm-up call
+(the compiled kernel's first call, :mod:`torsionchain.kernels`); each mass point names the
+kernel its chain runs (``method``: the compiled lanes up to 8 states, numpy's block products on
+one BLAS thread beyond, :mod:`torsionchain.threads`), so the masses exponent spans both.  The exponents are least-squares
 slopes on log-log axes: ``time ~ samples**a`` over the samples at or past ``FIT_FROM`` (below,
 the fixed costs dominate) and ``time ~ masses**b`` over all chains.  :func:`plot_scaling`
 draws both curves (PNG).
@@ -98,7 +100,7 @@ def _samples_curve(quick: bool, log) -> dict:
 
 def _masses_curve(quick: bool, log, seed: int = 15) -> dict:
     from ..profiles import trapezoid  # noqa: PLC0415
-    from ..response import batch_response  # noqa: PLC0415
+    from ..response import batch_method, batch_response  # noqa: PLC0415
 
     n = 20_001 if quick else 100_001
     t = np.arange(n) * _DT
@@ -107,8 +109,9 @@ def _masses_curve(quick: bool, log, seed: int = 15) -> dict:
     rows = []
     for masses in MASSES:
         fx = random_chain(masses, rng).fixed_end()
+        batch_response(fx, t[:1000], eps[:1000], hold="zoh")              # its kernel compiled or loaded
         tm = _timings(lambda: batch_response(fx, t, eps, hold="zoh"), 5)
-        rows.append({"masses": masses, "dof": fx.n_dof, **tm})
+        rows.append({"masses": masses, "dof": fx.n_dof, "method": batch_method(fx), **tm})
         log(f"scaling: {masses:>3d} masses: {tm['best_s'] * 1e3:9.3f} ms (median {tm['median_s'] * 1e3:.3f})")
     return {"points": rows, "samples": n, "seed": seed,
             "exponent": fit_exponent([r["masses"] for r in rows], [r["best_s"] for r in rows]),
