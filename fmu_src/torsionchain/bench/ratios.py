@@ -78,7 +78,7 @@ def targets(doc: dict) -> list[dict]:
     out.append(_entry("closed_form_points_per_s_one_worker", "closed-form points/s (one worker)",
                       sw.get("closed_form_points_per_s_one_worker"), sw.get("closed_form_target_per_s", 1e5), ">="))
     out.append(_entry("fmu_speedup_2_workers", "FMU sweep speed-up on 2 workers", sw.get("fmu_speedup_2_workers"),
-                      sw.get("fmu_speedup_target", 1.7), ">="))
+                      sw.get("fmu_speedup_target", 1.7), ">=", sw.get("fmu_speedup_spread")))
     fs = doc.get("fmu_step", {})
     for host in ("fmpy", "libcosim"):
         d = fs.get(host, {})

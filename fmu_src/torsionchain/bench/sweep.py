@@ -44,15 +44,22 @@ def bench_sweep(quick: bool = False, log=print) -> dict:
         f"monte carlo: {mc.info['samples_per_s']:.3g} samples/s on one core")
     with safe_tempdir("tc_sweep_") as tmp:
         fmu = {Path(p).stem: Path(p) for p in build_all(tmp)}["GearTrainFixedEnd"]
-        g = SweepGrid(np.array([0.8, 1.2]), np.array([0.8, 1.2]), np.linspace(0.3, 1.0, 16 if quick else 64),
+        g = SweepGrid(np.array([0.8, 1.2]), np.array([0.8, 1.2]), np.linspace(0.3, 1.0, 32 if quick else 64),
                       np.array([0.4]))
-        walls = {}
-        for w in (1, 2):
-            _, _, info = run_sweep(g, "fmu", n_workers=w, fmu_path=fmu, progress=False)
-            walls[w] = info["wall_time_s"]
-        out.update({"fmu_points": int(g.points().shape[0]), "fmu_wall_1_worker_s": walls[1],
-                    "fmu_wall_2_workers_s": walls[2], "fmu_speedup_2_workers": walls[1] / walls[2],
-                    "fmu_speedup_target": 1.7})
-        log(f"sweep FMU: 1 worker {walls[1]:.2f} s, 2 workers {walls[2]:.2f} s, "
-            f"speed-up {walls[1] / walls[2]:.2f}")
+        # alternating pairs (1 worker, then 2): the speed-up is the median of the pairs' ratios,
+        # with their spread, so one noisy run neither passes nor fails the target alone
+        pairs = 3 if quick else 5
+        walls = {1: [], 2: []}
+        for _ in range(pairs):
+            for w in (1, 2):
+                _, _, info = run_sweep(g, "fmu", n_workers=w, fmu_path=fmu, progress=False)
+                walls[w].append(info["wall_time_s"])
+        ratios = np.array(walls[1]) / np.array(walls[2])
+        speedup = float(np.median(ratios))
+        out.update({"fmu_points": int(g.points().shape[0]), "fmu_wall_1_worker_s": float(np.median(walls[1])),
+                    "fmu_wall_2_workers_s": float(np.median(walls[2])), "fmu_speedup_2_workers": speedup,
+                    "fmu_speedup_spread": [float(ratios.min()), float(ratios.max())],
+                    "fmu_speedup_runs": ratios.tolist(), "fmu_speedup_pairs": pairs, "fmu_speedup_target": 1.7})
+        log(f"sweep FMU: 1 worker {np.median(walls[1]):.2f} s, 2 workers {np.median(walls[2]):.2f} s, "
+            f"speed-up {speedup:.2f} (median of {pairs} pairs, {ratios.min():.2f}..{ratios.max():.2f})")
     return out
