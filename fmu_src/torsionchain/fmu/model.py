@@ -245,6 +245,8 @@ class _Model(ModelBase):
         self._linked = None           # the LinkedChain (backlash, friction), None: the linear chain
         self._mode = ()               # its mode (contact01, mesh, contact23, friction); () linear
         self._pending = None          # (mode, events) of the step being taken
+        #: the mode outputs of the linear chain (every link in contact, nothing stuck)
+        self._linear_modes = self.LINKS.linear_outputs() if self.LINKS is not None else None
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -412,7 +414,7 @@ class _Model(ModelBase):
         if self.LINKS is None:
             return out
         if linked is None:
-            out.update(self.LINKS.linear_outputs())
+            out.update(self._linear_modes)
             return out
         return self._linked_outputs(chain, linked, x, out)
 
