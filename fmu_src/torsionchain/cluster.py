@@ -23,7 +23,7 @@ ONE_BLAS_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM
 def cluster_client(scheduler=None, n_workers: int = 2, timeout: float = 60.0):
     """A ``dask.distributed`` client: on ``scheduler`` (an address), or on a LocalCluster of
     ``n_workers`` one-thread processes with one BLAS thread each.  Waits at most ``timeout`` s for a
-    worker, then raises :class:`ParameterError` (field ``scheduler``); closes what it started."""
+    worker (all ``n_workers`` of a local cluster), then raises :class:`ParameterError` (field ``scheduler``); closes what it started."""
     from dask.distributed import Client, LocalCluster  # noqa: PLC0415
 
     cluster = None
@@ -43,7 +43,8 @@ def cluster_client(scheduler=None, n_workers: int = 2, timeout: float = 60.0):
         client = Client(cluster)
     try:
         try:
-            client.wait_for_workers(1, timeout=timeout)
+            # a local cluster: all its workers (a sweep plans its tasks for the threads it sees)
+            client.wait_for_workers(n_workers if cluster is not None else 1, timeout=timeout)
         except TimeoutError:
             raise ParameterError("scheduler", scheduler, f"no worker joined within {timeout:g} s "
                                                          f"(start one: dask worker {scheduler})") from None
