@@ -20,6 +20,8 @@ convergence h vs h/2 measures the error).
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import math
 
 import numpy as np
@@ -163,10 +165,25 @@ class ExudynNonlinearGearTrain(ExudynGearTrain):
     def run_fixed_end(self, rotor_motion, Mc, t_end, h, q_init=None, qdot_init=None):
         """Fixed-end run (RK44, rotor prescribed); the TimeResponse of ``simulate_fixed_end``."""
         self._prepare(h, q_init, qdot_init)
-        return self.simulate_fixed_end(rotor_motion, Mc, t_end, h, solver="RK44", q_init=q_init,
-                                       qdot_init=qdot_init)
+        with _user_function_runs():
+            return self.simulate_fixed_end(rotor_motion, Mc, t_end, h, solver="RK44", q_init=q_init,
+                                           qdot_init=qdot_init)
 
     def run_free(self, M0, Mc, t_end, h, q_init=None, qdot_init=None):
         """Torque-driven free run (RK44)."""
         self._prepare(h, q_init, qdot_init)
-        return self.simulate_free(M0, Mc, t_end, h, solver="RK44", q_init=q_init, qdot_init=qdot_init)
+        with _user_function_runs():
+            return self.simulate_free(M0, Mc, t_end, h, solver="RK44", q_init=q_init, qdot_init=qdot_init)
+
+
+@contextmanager
+def _user_function_runs():
+    """Exudyn's warnings off for one run: RK44 with Python user functions (the links here, by
+    design) prints on every run that they allocate memory each step, which is known and accepted
+    (it costs speed, not accuracy); a failed solve still raises (``SolveDynamic``'s result)."""
+    old = exu.config.suppressWarnings
+    exu.config.suppressWarnings = True
+    try:
+        yield
+    finally:
+        exu.config.suppressWarnings = old
