@@ -136,7 +136,11 @@ def bench_peers(quick: bool = False, log=print) -> dict:
     eps = prof.eps(t)
     ref = transient_error(fx, prof, t).theta            # exact closed form (eq 26)
     batch_response(fx, t[:1000], eps[:1000], hold="zoh")  # imports, warm-up
-    t_core, th = best_of(lambda: batch_response(fx, t, eps, hold="zoh"), n=5)
+    core_runs = []
+    for _ in range(5):
+        t_run, th = best_of(lambda: batch_response(fx, t, eps, hold="zoh"), n=1)
+        core_runs.append(t_run)
+    t_core = min(core_runs)
     out = {"samples": int(t.size), "t_end_s": t_end, "dt_s": DT,
            "core_batch": {"wall_time_s": t_core, "max_rel_error": _relerr(th, ref)}}
     log(f"core batch: {t_core:.4f} s, error {out['core_batch']['max_rel_error']:.1e}")
@@ -150,6 +154,8 @@ def bench_peers(quick: bool = False, log=print) -> dict:
              if k in ("exudyn", "solve_ivp_Radau", "solve_ivp_LSODA") and isinstance(v, dict)
              and v.get("max_rel_error") is not None and v["max_rel_error"] <= TARGET_ACC]
     out["speedup_vs_fastest_peer"] = (min(peers) / t_core) if peers else None
+    # its spread from the core's 5 runs (each peer, seconds long, runs once)
+    out["speedup_spread"] = [min(peers) / max(core_runs), min(peers) / min(core_runs)] if peers else None
     out["speedup_target"] = 100.0
 
     # the floor at the run's own size (the old keys), then at the two target sizes

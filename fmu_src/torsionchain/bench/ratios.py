@@ -60,7 +60,7 @@ def targets(doc: dict) -> list[dict]:
     out = []
     p = doc.get("peers", {})
     out.append(_entry("speedup_vs_fastest_peer", "speed-up vs the fastest peer", p.get("speedup_vs_fastest_peer"),
-                      p.get("speedup_target", 100.0), ">="))
+                      p.get("speedup_target", 100.0), ">=", p.get("speedup_spread")))
     fills = {f["samples"]: f for f in p.get("fill_floor", [])}
     for n, tgt in ((800_001, 5.0), (200_001, 8.0)):
         f = fills.get(n, {})
@@ -90,7 +90,7 @@ def targets(doc: dict) -> list[dict]:
     c_us = ns["c_host_native_ns"] / 1e3 if ns.get("c_host_native_ns") is not None else None
     out.append(_entry("native_step_c_host_us", "native CS step in the C host [us]", c_us, 1.0, "<="))
     out.append(_entry("native_vs_pythonfmu_c_host", "pythonfmu step over the native step, C host",
-                      ns.get("pythonfmu_over_native"), 50.0, ">="))
+                      ns.get("pythonfmu_over_native"), 50.0, ">=", ns.get("pythonfmu_over_native_spread")))
     out.append(_entry("native_fmpy_over_null", "native FMU step via fmpy over a null native FMU",
-                      ns.get("fmpy_native_over_null"), 1.2, "<="))
+                      ns.get("fmpy_native_over_null"), 1.2, "<=", ns.get("fmpy_native_over_null_spread")))
     return out

@@ -13,6 +13,8 @@ import zipfile
 from pathlib import Path
 from xml.etree.ElementTree import fromstring
 
+import numpy as np
+
 from .build import NativeBuildError, c_source_dir, find_compiler, fmi_headers_dir
 
 __all__ = ["compile_step_bench", "step_cost", "bench_native", "format_native_bench", "BENCH_INPUTS", "BENCH_OUTPUTS"]
@@ -65,7 +67,8 @@ def bench_native(pythonfmu_fmu=None, quick: bool = True) -> dict:
     """Step costs of ``GearTrainFixedEnd`` measured in one run (for ``torsionchain bench``).
 
     Returns ``{"c_host_native_ns", "c_host_null_ns", "c_host_pythonfmu_ns" (or None),
-    "pythonfmu_over_native", "fmpy_native_us", "fmpy_null_us", "fmpy_native_over_null"}``: the
+    "pythonfmu_over_native" (median of 3 alternating rounds) and its ``_spread``, "fmpy_native_us",
+    "fmpy_null_us", "fmpy_native_over_null" (median of 5 rounds) and its ``_spread``}``: the
     C harness (:func:`step_cost`) on the native FMU, on a native FMU whose step does nothing
     (``-DTC_NULL_STEP``) and on the pythonfmu FMU ``pythonfmu_fmu`` (with
     :func:`torsionchain.hosts.env.fmu_host_env`), and fmpy's FMU2Slave on the native and null FMUs,
@@ -85,14 +88,21 @@ def bench_native(pythonfmu_fmu=None, quick: bool = True) -> dict:
         if pythonfmu_fmu is not None:
             from ..hosts.env import fmu_host_env  # noqa: PLC0415
 
-            py = step_cost(pythonfmu_fmu, BENCH_INPUTS, BENCH_OUTPUTS, n_py, env=fmu_host_env(), exe=exe)
-            out["c_host_pythonfmu_ns"] = py
-            out["pythonfmu_over_native"] = py / out["c_host_native_ns"]
+            # alternating rounds (pythonfmu, native): the ratio is their median, with its spread
+            env = fmu_host_env()
+            pairs = [(step_cost(pythonfmu_fmu, BENCH_INPUTS, BENCH_OUTPUTS, n_py, env=env, exe=exe),
+                      step_cost(real, BENCH_INPUTS, BENCH_OUTPUTS, n_c, exe=exe)) for _ in range(3)]
+            ratios = [py / nat for py, nat in pairs]
+            out["c_host_pythonfmu_ns"] = float(np.median([py for py, _ in pairs]))
+            out["pythonfmu_over_native"] = float(np.median(ratios))
+            out["pythonfmu_over_native_spread"] = [min(ratios), max(ratios)]
         r = run_isolated("torsionchain.native.runners:fmpy_step_cost",
                          dict(fmus=[str(real), str(null)], inputs=list(BENCH_INPUTS), outputs=list(BENCH_OUTPUTS),
                               n=n_fmpy, repeats=5))
     a, b = r["s_per_step"]
-    out.update(fmpy_native_us=a * 1e6, fmpy_null_us=b * 1e6, fmpy_native_over_null=a / b)
+    ratios = [x / y for x, y in r["rounds"]]           # each round timed both, in turn
+    out.update(fmpy_native_us=a * 1e6, fmpy_null_us=b * 1e6, fmpy_native_over_null=float(np.median(ratios)),
+               fmpy_native_over_null_spread=[min(ratios), max(ratios)])
     return out
 
 

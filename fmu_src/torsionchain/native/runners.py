@@ -302,7 +302,8 @@ def sequences(spec, workdir):
 
 def fmpy_step_cost(spec, workdir):
     """``spec``: fmus [paths], inputs, outputs [names], n (steps), repeats.  The FMUs are timed
-    in turns (best of ``repeats``), so that they share the machine's state; ``{"s_per_step": [...]}``."""
+    in turns (best of ``repeats``), so that they share the machine's state; ``{"s_per_step": [...],
+    "rounds": [[s per step of each FMU] per round]}``."""
     import time  # noqa: PLC0415
 
     slaves = []
@@ -314,8 +315,10 @@ def fmpy_step_cost(spec, workdir):
         s.exitInitializationMode()
         slaves.append((s, [vr[n] for n in spec["inputs"]], [vr[n] for n in spec["outputs"]], [0.0]))
     best = [math.inf] * len(slaves)
+    rounds = []
     n, h = int(spec.get("n", 20000)), 1e-3
     for _ in range(int(spec.get("repeats", 3))):
+        row = []
         for j, (s, ivr, ovr, t) in enumerate(slaves):
             vals = [1.0] * len(ivr)
             t0 = time.perf_counter()
@@ -325,5 +328,7 @@ def fmpy_step_cost(spec, workdir):
                 s.doStep(t[0], h)
                 t[0] += h
                 s.getReal(ovr)
-            best[j] = min(best[j], (time.perf_counter() - t0) / n)
-    return {"s_per_step": best}
+            row.append((time.perf_counter() - t0) / n)
+            best[j] = min(best[j], row[-1])
+        rounds.append(row)
+    return {"s_per_step": best, "rounds": rounds}
