@@ -367,10 +367,11 @@ if __name__ == "__main__":
     main(sys.argv)
 
 
-def run_runtime_model(model_cls, params: dict, steps, outputs) -> list:
+def run_runtime_model(model_cls, params: dict, steps, outputs, logs: list | None = None) -> list:
     """The pythonfmu FMUs' runtime model ``model_cls`` (a ``fmu.lifecycle.ModelBase``) stepped in this
     process, no FMU: ``params`` set, initialized at t = 0, then ``steps`` = ``[(h, inputs, _), ...]``;
-    the rows of ``outputs`` at t = 0 and after each step (a refused step fails the test)."""
+    the rows of ``outputs`` at t = 0 and after each step (a refused step fails the test); the steps'
+    messages are appended to ``logs`` if given."""
     m = model_cls()
     for k, v in params.items():
         m.set(k, v)
@@ -383,6 +384,8 @@ def run_runtime_model(model_cls, params: dict, steps, outputs) -> list:
             m.set(k, v)
         ok, msgs = m.step(t, h)
         assert ok, msgs
+        if logs is not None:
+            logs += msgs
         t += h
         rows.append([m.get(n) for n in outputs])
     return rows

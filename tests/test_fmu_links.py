@@ -171,11 +171,29 @@ def test_a_long_step_is_taken_in_bounded_pieces():
 
 
 # ----------------------------------------------------------------------------- bad input
-@pytest.mark.parametrize("values, field", [
-    (dict(backlash=-1e-5), "backlash"), (dict(backlash23=float("nan")), "backlash23"),
-    (dict(bv=-1.0), "bv"), (dict(Mf=2.0, Mst=1.0), "Mst"), (dict(Mst=float("inf")), "Mst")])
-@pytest.mark.parametrize("cls", [FixedEndModel, TorqueModel])
-def test_bad_link_parameters_are_refused_naming_the_variable(cls, values, field):
+def _reducer(variant):
+    """A train FMU's runtime model: the two-stage reducer of examples/ (links named after the train)."""
+    from pathlib import Path
+
+    from torsionchain.fmu.train import make_models
+    from torsionchain.fmu.train_build import spec_from_file
+
+    return make_models(spec_from_file(Path(__file__).resolve().parents[1] / "examples"
+                                      / "two_stage_reducer.toml"))[variant]
+
+
+_FOUR_MASS_BAD = [(dict(backlash=-1e-5), "backlash"), (dict(backlash23=float("nan")), "backlash23"),
+                  (dict(bv=-1.0), "bv"), (dict(Mf=2.0, Mst=1.0), "Mst"), (dict(Mst=float("inf")), "Mst")]
+_TRAIN_BAD = [(dict(backlash_stage1=-1e-6), "backlash_stage1"), (dict(Mf_load=2.0, Mst_load=1.0), "Mst_load"),
+              (dict(bv_load=float("nan")), "bv_load")]
+
+
+@pytest.mark.parametrize("model, values, field",
+                         [(m, v, f) for m in ("FixedEnd", "Torque") for v, f in _FOUR_MASS_BAD]
+                         + [("reducer-" + m, v, f) for m in ("FixedEnd", "Torque") for v, f in _TRAIN_BAD])
+def test_bad_link_parameters_are_refused_naming_the_variable(model, values, field):
+    cls = ({"FixedEnd": FixedEndModel, "Torque": TorqueModel}[model] if not model.startswith("reducer")
+           else _reducer(model.split("-")[1]))
     m = cls()
     for k, v in values.items():
         m.set(k, v)

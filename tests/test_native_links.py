@@ -63,23 +63,11 @@ def _half_gap(p) -> float:
 def _python(model, params, steps, names):
     """The pythonfmu runtime model (a name, or a runtime class) stepped in this process: rows after
     init and each step, logs."""
+    from fmu_helpers import run_runtime_model
     from torsionchain.fmu.model import MODELS
 
-    m = MODELS[model]() if isinstance(model, str) else model()
-    for k, v in params.items():
-        m.set(k, v)
-    m.setup(0.0)
-    m.enter_initialization()
-    m.exit_initialization()
-    rows, logs, t = [[m.get(n) for n in names]], [], 0.0
-    for h, inputs, _ in steps:
-        for k, v in inputs.items():
-            m.set(k, v)
-        ok, msgs = m.step(t, h)
-        assert ok, msgs
-        logs += msgs
-        t += h
-        rows.append([m.get(n) for n in names])
+    logs = []
+    rows = run_runtime_model(MODELS[model] if isinstance(model, str) else model, params, steps, names, logs)
     return np.array(rows, float), logs
 
 

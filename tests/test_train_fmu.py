@@ -474,19 +474,6 @@ def test_train_drive_that_never_reverses_is_the_linear_train_shifted_by_its_half
     assert np.max(np.abs(th_nl - (th_lin + shift))) <= 1e-9 * np.max(np.abs(th_lin))
 
 
-def test_train_links_refuse_bad_values_naming_the_variable():
-    M = make_models(_reducer())["Torque"]
-    for values, field in ((dict(backlash_stage1=-1e-6), "backlash_stage1"),
-                          (dict(Mf_load=2.0, Mst_load=1.0), "Mst_load"),
-                          (dict(bv_load=float("nan")), "bv_load")):
-        m = M()
-        for k, v in values.items():
-            m.set(k, v)
-        m.enter_initialization()
-        with pytest.raises(ParameterError, match=rf"^{field} = "):
-            m.exit_initialization()
-
-
 def test_built_train_fmu_runs_its_links_through_fmpy(train_fmus):
     """A built random train (7 bodies) with a gap in each link and stiction on the last body, run by
     fmpy: every step accepted, the Integer mode outputs read, events logged, the state continues

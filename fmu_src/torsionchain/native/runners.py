@@ -60,22 +60,9 @@ def _slave(fmu, instance="drive"):
 
 def _callbacks(log):
     """fmpy callbacks whose logger appends ``[status, category, message]`` to ``log``."""
-    from ctypes import c_void_p  # noqa: PLC0415
+    from ..hosts.fmpy_runner import fmi2_callbacks  # noqa: PLC0415
 
-    from fmpy import calloc, free  # noqa: PLC0415
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: PLC0415
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-
-    def logger(env, inst, status, category, message):
-        log.append([int(status), category.decode(errors="replace") if category else "",
-                    message.decode(errors="replace") if message else ""])
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    cb.componentEnvironment = c_void_p(None)
-    return cb
+    return fmi2_callbacks(lambda inst, status, category, message: log.append([status, category, message]))
 
 
 def _read(s, out_vrs, int_vrs):
