@@ -267,3 +267,20 @@ def test_bad_link_parameters_through_fmpy(fmus):
         assert st_init >= 3 and st_step >= 2           # pythonfmu 0.7.0: fmi2Fatal (no fmi2Error path)
         assert any(field in m for (_, st, _, m) in case["logs"] if st == 3), case["logs"]
     assert [a[1] for a in good["actions"]] == [0, 0]
+
+
+def test_a_step_too_long_for_the_event_search_is_refused():
+    """More than a million pieces (the native FMUs' limit too): fmi2Discard with the longest step
+    named, the state unchanged; a step of half that length is taken."""
+    from torsionchain.fmu.links import MAX_PIECES
+
+    m = FixedEndModel()
+    m.set("backlash", GAP)
+    m.enter_initialization()
+    m.exit_initialization()
+    x0 = m.x.copy()
+    longest = MAX_PIECES * m._linked.piece
+    ok, msgs = m.step(0.0, 2.0 * longest)
+    assert not ok and "too long for the event search" in msgs[0][1] and f"{longest:.6g} s" in msgs[0][1]
+    assert np.array_equal(m.x, x0) and m.time == 0.0
+    assert m._linked.refusal(0.5 * longest) is None

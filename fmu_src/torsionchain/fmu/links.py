@@ -38,6 +38,9 @@ __all__ = ["LINK_PARAMETERS", "MODE_OUTPUTS", "LINK_NAMES", "LinkNames", "FOUR_M
 #: bracketing intervals of the event search per stepper call: a step longer than this many
 #: intervals (``0.5 / w_max`` each) is taken in equal pieces
 MAX_SUBGRID = 256
+#: pieces one communication step may take (as the native FMUs' ``TL_MAX_PIECES``): a longer step
+#: (4.6e3 s on the paper's chain) is refused, never left to run for hours
+MAX_PIECES = 1_000_000
 
 LINK_PARAMETERS = (
     Var("backlash", "parameter", "m", "Length",
@@ -149,6 +152,15 @@ class LinkedChain:
         if all(values[k] == 0.0 for k in names.parameters):
             return None
         return cls(chain, values, system, names)
+
+    def refusal(self, h: float):
+        """Why a step ``h`` is too long for the event search (``None``: it is not)."""
+        k = math.ceil(h / self.piece - 1e-9)
+        if k <= MAX_PIECES:
+            return None
+        return (f"the step is too long for the event search with links ({k:.3g} pieces of {self.piece:.3g} s, "
+                f"at most {MAX_PIECES}); take steps up to {MAX_PIECES * self.piece:.6g} s; step discarded, "
+                "state unchanged")
 
     def initial_mode(self, x, u) -> tuple:
         return self.model.initial_mode(x, u)

@@ -349,6 +349,8 @@ class _Model(ModelBase):
         """Why a step of ``h`` cannot be exact in float64 (``None``: it can).  A mode that has not
         decayed after ``h`` has a phase ``|lambda| h`` known to ``|lambda| h eps`` only (``h``
         itself is a double): beyond :data:`PHASE_TOL` the result is undetermined."""
+        if self._linked is not None and self._linked.refusal(h) is not None:
+            return self._linked.refusal(h)
         L = self._long_data()
         seen = L["verdicts"]
         if h in seen:                         # masters repeat their step sizes: decide once each
