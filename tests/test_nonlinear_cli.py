@@ -149,3 +149,11 @@ def test_design_backlash_reduction_survives_at_most_and_fully_for_a_vanishing_ga
 def test_design_without_backlash_option_has_no_backlash_key(capsys):
     rc, out, _ = run(capsys, "design", "--angle", "1", "--json")
     assert rc == 0 and "verification" not in json.loads(out)
+
+
+def test_errors_with_four_mass_backlash_on_a_train_file_exits_2_naming_the_field(capsys, tmp_path):
+    """A [train] file's chain has its own links: [backlash] mesh/shaft01/shaft23 is refused in one line."""
+    train = Path(__file__).resolve().parents[1] / "examples" / "two_stage_reducer.toml"
+    f = write(tmp_path / "r.toml", train.read_text() + "\n[backlash]\nmesh = 1e-5\n")
+    rc, out, err = run(capsys, "errors", "--params", str(f))
+    assert rc == 2 and "error: backlash = 'mesh = 1e-05'" in err and "6 links" in err and "Traceback" not in err

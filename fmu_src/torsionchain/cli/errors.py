@@ -51,6 +51,14 @@ def nonlinear_dict(chain, motion, M30: float, backlash=None, friction=None) -> d
     from ..nonlinear import NonlinearChain, PiecewiseLinearInput  # noqa: PLC0415
     from ..profiles import PiecewiseConstantAcceleration  # noqa: PLC0415
 
+    if backlash is not None and not backlash.is_zero and chain.n_links != 3:
+        from ..params import ParameterError  # noqa: PLC0415
+
+        raise ParameterError("backlash", ", ".join(f"{k} = {v!r}" for k, v in zip(("shaft01", "mesh", "shaft23"),
+                                                                            backlash.gaps) if v),
+                             f"[backlash] (mesh, shaft01, shaft23) is the four-mass chain's; this chain has "
+                             f"{chain.n_links} links: give a train's gaps to its FMUs (backlash_<link>, "
+                             "torsionchain build --params)")
     ch = physical_chain(chain, backlash)
     model = NonlinearChain(ch, backlash, friction, system="fixed-end")
     times, levels = motion.breakpoints()
