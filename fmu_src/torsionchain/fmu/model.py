@@ -29,9 +29,17 @@ in closed form): exact at any ``h`` for a damped chain, where the augmented expo
 ~1e-12 h relative.  A step whose undecayed modes have a phase undetermined in float64 beyond
 :data:`PHASE_TOL` is refused (fmi2Discard, with a message): issue 17, item 6.
 
+Backlash and friction (issue #14)
+---------------------------------
+With any link parameter nonzero (:mod:`.links`: the names, :class:`~torsionchain.fmu.links.LinkedChain`:
+the stepping) ``_advance`` takes the exact piecewise step of :mod:`torsionchain.nonlinear` and
+leaves the new mode pending until :meth:`ModelBase.step` accepts the state (``_commit``); the
+outputs the links change (link loads, the fixed end's ``M0``, the modes) are overlaid on the
+linear ones.  :class:`_PrescribedRotor` carries the fixed end's rotor, integrated from ``eps0``.
+
 This module is long because the two models, their variable tables and the private ``_Model``
-base with the exact long-step form are one class hierarchy; split apart, each part would be
-read only with the others.
+base with the exact long-step form and the links' hooks are one class hierarchy; split apart,
+each part would be read only with the others.
 """
 from __future__ import annotations
 
