@@ -367,25 +367,33 @@ if __name__ == "__main__":
     main(sys.argv)
 
 
-def run_runtime_model(model_cls, params: dict, steps, outputs, logs: list | None = None) -> list:
+def drive_runtime_model(model_cls, params: dict, steps, outputs) -> tuple:
     """The pythonfmu FMUs' runtime model ``model_cls`` (a ``fmu.lifecycle.ModelBase``) stepped in this
-    process, no FMU: ``params`` set, initialized at t = 0, then ``steps`` = ``[(h, inputs, _), ...]``;
-    the rows of ``outputs`` at t = 0 and after each step (a refused step fails the test); the steps'
-    messages are appended to ``logs`` if given."""
+    process, no FMU: ``params`` (parameters, and inputs' initial values) set, initialized at t = 0,
+    then ``steps`` = ``[(h, inputs, _), ...]``.  Returns ``(rows, logs, model)``: the rows of
+    ``outputs`` at t = 0 and after each step (a refused step fails the test), the steps' messages,
+    the instance."""
     m = model_cls()
     for k, v in params.items():
         m.set(k, v)
     m.setup(0.0)
     m.enter_initialization()
     m.exit_initialization()
-    rows, t = [[m.get(n) for n in outputs]], 0.0
+    rows, logs, t = [[m.get(n) for n in outputs]], [], 0.0
     for h, inputs, _ in steps:
         for k, v in inputs.items():
             m.set(k, v)
         ok, msgs = m.step(t, h)
         assert ok, msgs
-        if logs is not None:
-            logs += msgs
+        logs += msgs
         t += h
         rows.append([m.get(n) for n in outputs])
+    return rows, logs, m
+
+
+def run_runtime_model(model_cls, params: dict, steps, outputs, logs: list | None = None) -> list:
+    """The rows of :func:`drive_runtime_model`; its messages appended to ``logs`` if given."""
+    rows, msgs, _ = drive_runtime_model(model_cls, params, steps, outputs)
+    if logs is not None:
+        logs += msgs
     return rows

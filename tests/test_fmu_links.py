@@ -13,7 +13,7 @@ import re
 import numpy as np
 import pytest
 
-from fmu_helpers import run_job
+from fmu_helpers import drive_runtime_model, run_job
 from torsionchain.chain import Chain
 from torsionchain.fmu.model import FixedEndModel, TorqueModel, _FreeDeformationSystem
 from torsionchain.params import GearTrain, ParameterError
@@ -44,27 +44,12 @@ def half_gap(p, gap=GAP) -> float:
 
 
 def run_model(cls, params, t, inputs, outputs):
-    """Drive a runtime model directly (in process): inputs of row k held over [t_k, t_k+1]."""
-    m = cls()
-    for k, v in params.items():
-        m.set(k, v)
-    for k, v in inputs.items():
-        m.set(k, v[0])
-    m.enter_initialization()
-    m.exit_initialization()
-    out = {n: [m.get(n)] for n in outputs}
-    logs = []
-    for k in range(t.size - 1):
-        for n, v in inputs.items():
-            m.set(n, v[k])
-        ok, msgs = m.step(t[k], t[k + 1] - t[k])
-        assert ok, msgs
-        logs += msgs
-        for n, v in inputs.items():
-            m.set(n, v[k + 1])
-        for n in outputs:
-            out[n].append(m.get(n))
-    return {n: np.array(v) for n, v in out.items()}, logs, m
+    """Drive a runtime model directly (in process, :func:`fmu_helpers.drive_runtime_model`): the
+    inputs of row k held over [t_k, t_k+1], row 0 set before initialization."""
+    first = {n: v[0] for n, v in inputs.items()}
+    steps = [(t[k + 1] - t[k], {n: v[k] for n, v in inputs.items()}, None) for k in range(t.size - 1)]
+    rows, logs, m = drive_runtime_model(cls, dict(params, **first), steps, outputs)
+    return dict(zip(outputs, np.array(rows, dtype=float).T)), logs, m
 
 
 def fixed_inputs(t, prof, Mc=0.0):

@@ -178,12 +178,17 @@ class ExudynNonlinearGearTrain(ExudynGearTrain):
 
 @contextmanager
 def _user_function_runs():
-    """Exudyn's warnings off for one run: RK44 with Python user functions (the links here, by
-    design) prints on every run that they allocate memory each step, which is known and accepted
-    (it costs speed, not accuracy); a failed solve still raises (``SolveDynamic``'s result)."""
-    old = exu.config.suppressWarnings
-    exu.config.suppressWarnings = True
+    """Exudyn's memory-allocation warning off for one run (its threshold,
+    ``exudyn.solver.solverCheckMemoryAllocationsThreshold``, made infinite: Exudyn 1.13.6's explicit
+    branch does not read ``solverCheckMemoryAllocations``):
+    RK44 with Python user functions (the links here, by design) allocates in every step, and the
+    check would print a warning after each run that is known and accepted (it costs speed, not
+    accuracy); a failed solve still raises (``SolveDynamic``'s result)."""
+    import exudyn.solver as exs  # noqa: PLC0415
+
+    old = exs.solverCheckMemoryAllocationsThreshold
+    exs.solverCheckMemoryAllocationsThreshold = math.inf
     try:
         yield
     finally:
-        exu.config.suppressWarnings = old
+        exs.solverCheckMemoryAllocationsThreshold = old

@@ -116,16 +116,15 @@ def run_case(name, h=2e-5, dt_out=1e-3):
 
 def run_fmu_reversal(fmu, dt: float = 1e-3):
     """The reversal case through a built fixed-end FMU (``GearTrainFixedEnd``, pythonfmu or native;
-    fmpy in a fresh process, ``dt`` steps, eps0 held: exact for the trapezoid, whose switches lie on
-    the grid), started at rest on the drive flank.  Returns its TimeResponse (theta1..3, mesh_contact)."""
-    from .fmu_runner import run_fmu  # noqa: PLC0415
+    :func:`.campaign.run_fixed`: fmpy in a fresh process, ``dt`` steps, eps0 held: exact for the
+    trapezoid, whose switches lie on the grid), started at rest on the drive flank.  Returns its
+    TimeResponse (theta1..3, q0..3, mesh_contact)."""
+    from .campaign import run_fixed  # noqa: PLC0415
 
     p, ch, bl, _, prof, T = _case("reversal")
     g = 0.5 * bl.mesh / ch.link_factor[1]
-    t = np.arange(int(round(T / dt)) + 1) * dt
-    sv = dict({k: float(v) for k, v in p.items()}, backlash=bl.mesh, theta2_start=-g, theta3_start=-g)
-    return run_fmu(fmu, T, dt, ["theta1", "theta2", "theta3", "mesh_contact"], sv,
-                   {"time": t, "phi0": prof.phi(t), "w0": prof.w(t), "eps0": prof.eps(t), "Mc": 0.0 * t})
+    return run_fixed({"GearTrainFixedEnd": fmu}, dict(p, backlash=bl.mesh), T, dt, None, 0.0, prof=prof,
+                     theta0=(0.0, -g, -g), dtheta0=(0.0, 0.0, 0.0), extra=("mesh_contact",))
 
 
 def fmu_reversal(fmus, h: float = 2e-5, dt: float = 1e-3):

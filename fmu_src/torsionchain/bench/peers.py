@@ -137,9 +137,10 @@ def bench_peers(quick: bool = False, log=print) -> dict:
     ref = transient_error(fx, prof, t).theta            # exact closed form (eq 26)
     batch_response(fx, t[:1000], eps[:1000], hold="zoh")  # imports, warm-up
     core_runs = []
-    for _ in range(5):
-        t_run, th = best_of(lambda: batch_response(fx, t, eps, hold="zoh"), n=1)
-        core_runs.append(t_run)
+    for _ in range(5):                                # each run kept: the speed-up's spread
+        t0 = time.perf_counter()
+        th = batch_response(fx, t, eps, hold="zoh")
+        core_runs.append(time.perf_counter() - t0)
     t_core = min(core_runs)
     out = {"samples": int(t.size), "t_end_s": t_end, "dt_s": DT,
            "core_batch": {"wall_time_s": t_core, "max_rel_error": _relerr(th, ref)}}

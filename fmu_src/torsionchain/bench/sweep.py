@@ -7,6 +7,7 @@ import numpy as np
 
 from ..hosts.isolated import safe_tempdir
 from .peers import best_of
+from .ratios import paired_ratio
 
 __all__ = ["bench_sweep"]
 
@@ -49,17 +50,13 @@ def bench_sweep(quick: bool = False, log=print) -> dict:
         # alternating pairs (1 worker, then 2): the speed-up is the median of the pairs' ratios,
         # with their spread, so one noisy run neither passes nor fails the target alone
         pairs = 3 if quick else 5
-        walls = {1: [], 2: []}
-        for _ in range(pairs):
-            for w in (1, 2):
-                _, _, info = run_sweep(g, "fmu", n_workers=w, fmu_path=fmu, progress=False)
-                walls[w].append(info["wall_time_s"])
-        ratios = np.array(walls[1]) / np.array(walls[2])
-        speedup = float(np.median(ratios))
-        out.update({"fmu_points": int(g.points().shape[0]), "fmu_wall_1_worker_s": float(np.median(walls[1])),
-                    "fmu_wall_2_workers_s": float(np.median(walls[2])), "fmu_speedup_2_workers": speedup,
-                    "fmu_speedup_spread": [float(ratios.min()), float(ratios.max())],
-                    "fmu_speedup_runs": ratios.tolist(), "fmu_speedup_pairs": pairs, "fmu_speedup_target": 1.7})
-        log(f"sweep FMU: 1 worker {np.median(walls[1]):.2f} s, 2 workers {np.median(walls[2]):.2f} s, "
-            f"speed-up {speedup:.2f} (median of {pairs} pairs, {ratios.min():.2f}..{ratios.max():.2f})")
+        wall = lambda w: run_sweep(g, "fmu", n_workers=w, fmu_path=fmu, progress=False)[2]["wall_time_s"]  # noqa: E731
+        m = paired_ratio(lambda: wall(1), lambda: wall(2), pairs=pairs)
+        lo, hi = m["ratio_spread"]
+        out.update({"fmu_points": int(g.points().shape[0]), "fmu_wall_1_worker_s": m["a_s"],
+                    "fmu_wall_2_workers_s": m["b_s"], "fmu_speedup_2_workers": m["ratio"],
+                    "fmu_speedup_spread": m["ratio_spread"], "fmu_speedup_runs": m["ratio_runs"],
+                    "fmu_speedup_pairs": pairs, "fmu_speedup_target": 1.7})
+        log(f"sweep FMU: 1 worker {m['a_s']:.2f} s, 2 workers {m['b_s']:.2f} s, "
+            f"speed-up {m['ratio']:.2f} (median of {pairs} pairs, {lo:.2f}..{hi:.2f})")
     return out

@@ -121,8 +121,12 @@ def _link_values(given: dict) -> dict:
     for k, v in values.items():
         if not _is_number(v):
             raise ParameterError(f"links.{k}", v, "must be a number")
-    links_from_values({k: float(v) for k, v in values.items()})
-    return {k: float(v) for k, v in values.items()}
+    values = {k: float(v) for k, v in values.items()}
+    try:
+        links_from_values(values)
+    except ParameterError as e:
+        raise ParameterError(f"links.{e.field}", e.value, e.reason) from None
+    return values
 
 
 def _links_section(d: dict) -> dict:

@@ -137,8 +137,8 @@ class LinkedChain:
     names : LinkNames
     """
 
-    def __init__(self, chain, values: dict, system: str, names: LinkNames = FOUR_MASS_LINKS):
-        gaps, friction = links_from_values(values, names)
+    def __init__(self, chain, values: dict, system: str, names: LinkNames = FOUR_MASS_LINKS, links=None):
+        gaps, friction = links or links_from_values(values, names)
         self.names = names
         self.model = NonlinearChain(chain, gaps, friction, system=system)
         self.stepper = PiecewiseStepper(self.model)
@@ -148,14 +148,18 @@ class LinkedChain:
     def from_values(cls, chain, values: dict, system: str, names: LinkNames = FOUR_MASS_LINKS):
         """A LinkedChain, or ``None`` when every link parameter is 0 (the linear FMU).  Raises
         ParameterError for a bad value."""
-        links_from_values(values, names)
+        links = links_from_values(values, names)
         if all(values[k] == 0.0 for k in names.parameters):
             return None
-        return cls(chain, values, system, names)
+        return cls(chain, values, system, names, links)
+
+    def _pieces(self, h: float) -> int:
+        """The equal pieces a step ``h`` is cut into (each at most :attr:`piece` seconds)."""
+        return max(1, math.ceil(h / self.piece - 1e-9))
 
     def refusal(self, h: float):
         """Why a step ``h`` is too long for the event search (``None``: it is not)."""
-        k = math.ceil(h / self.piece - 1e-9)
+        k = self._pieces(h)
         if k <= MAX_PIECES:
             return None
         return (f"the step is too long for the event search with links ({k:.3g} pieces of {self.piece:.3g} s, "
@@ -169,7 +173,7 @@ class LinkedChain:
         """``(x, mode, events)`` after ``h`` with ``u`` held (zero-order hold), in equal pieces of at
         most :attr:`piece` seconds; the stuck body's speed is set to 0 first."""
         x = self.model.project(np.asarray(x, float), mode)
-        k = max(1, math.ceil(h / self.piece - 1e-9))
+        k = self._pieces(h)
         d = h / k
         events = []
         for j in range(k):
@@ -181,13 +185,7 @@ class LinkedChain:
         """Reduced link torques on the motor axis, link by link (0 in a gap)."""
         m = self.model
         z = m.augment(np.asarray(x, float), np.asarray(u, float), np.zeros(2))
-        out = np.zeros(m.n_links)
-        for s in range(m.n_links):
-            if s in m.gap_links:
-                out[s] = 0.0 if mode[s] == 0 else float(m.link_torque_form(s, mode[s]) @ z)
-            else:
-                out[s] = float(m.link_torque_form(s, 0) @ z)
-        return out
+        return np.array([m.load_form(s, mode[s]) @ z for s in range(m.n_links)])
 
     def mode_outputs(self, mode) -> dict:
         out = {c: int(mode[s]) for s, c in enumerate(self.names.contacts)}

@@ -252,7 +252,7 @@ class _Model(ModelBase):
         self._long = None             # (A_dd, eigenvalues, ...) of the split long step, per system
         self._linked = None           # the LinkedChain (backlash, friction), None: the linear chain
         self._mode = ()               # its mode (contact01, mesh, contact23, friction); () linear
-        self._pending = None          # (mode, events) of the step being taken
+        self._pending = None          # (x on the chain's coordinates, mode, events) of the step being taken
         #: the mode outputs of the linear chain (every link in contact, nothing stuck)
         self._linear_modes = self.LINKS.linear_outputs() if self.LINKS is not None else None
 
@@ -316,9 +316,8 @@ class _Model(ModelBase):
     def _advance(self, t, h):
         u = self._input_vector()
         if self._linked is not None:                  # backlash, friction: exact pieces, events
-            x, mode, events = self._linked.step(self._link_state(self.x), self._mode, u, h, t)
-            self._pending = (mode, events)
-            return self._from_link_state(x)
+            self._pending = self._linked.step(self._link_state(self.x), self._mode, u, h, t)
+            return self._from_link_state(self._pending[0])
         if h * self._long["rho"] > LONG_STEP_WH:       # (_refuse_step has built _long)
             return self._long_step(u, h)
         return self._stepper.step(self.x, u, u, h)
@@ -326,7 +325,7 @@ class _Model(ModelBase):
     def _commit(self) -> list:
         if self._pending is None:
             return []
-        self._mode, events = self._pending
+        _, self._mode, events = self._pending
         self._pending = None
         return [self._linked.event_message(e) for e in events]
 
@@ -357,8 +356,9 @@ class _Model(ModelBase):
         """Why a step of ``h`` cannot be exact in float64 (``None``: it can).  A mode that has not
         decayed after ``h`` has a phase ``|lambda| h`` known to ``|lambda| h eps`` only (``h``
         itself is a double): beyond :data:`PHASE_TOL` the result is undetermined."""
-        if self._linked is not None and self._linked.refusal(h) is not None:
-            return self._linked.refusal(h)
+        why = self._linked.refusal(h) if self._linked is not None else None
+        if why is not None:
+            return why
         L = self._long_data()
         seen = L["verdicts"]
         if h in seen:                         # masters repeat their step sizes: decide once each
@@ -600,13 +600,12 @@ class _PrescribedRotor(_Model):
 
     def _from_link_state(self, x):
         m = x.size // 2
-        self._pending = self._pending + ((float(x[0]), float(x[m])),)
         return np.concatenate([x[1:m], x[m + 1:]])
 
     def _commit(self) -> list:
-        if self._pending is not None:
-            self._rotor = self._pending[2]
-            self._pending = self._pending[:2]
+        if self._pending is not None:             # the rotor of the accepted step
+            x = self._pending[0]
+            self._rotor = (float(x[0]), float(x[x.size // 2]))
         return super()._commit()
 
     def exit_initialization(self) -> list:

@@ -160,6 +160,14 @@ class NonlinearChain:
         ch, re = self.chain, self._link_rows(s)
         return self._form(ch.c[s] * re, ch.b[s] * re, const=-ch.c[s] * m * self.half_gap[s])
 
+    def load_form(self, s: int, m: int) -> np.ndarray:
+        """Reduced torque of link ``s`` with its mode entry ``m``: zero in a gap, else
+        :meth:`link_torque_form` (a link without a gap has no offset whatever ``m``)."""
+        gap = s in self.gap_links
+        if gap and m == 0:
+            return np.zeros(self.nz)
+        return self.link_torque_form(s, m if gap else 0)
+
     def deflection_form(self, s: int, offset: float = 0.0) -> np.ndarray:
         return self._form(self._link_rows(s), const=-offset)
 
@@ -171,13 +179,10 @@ class NonlinearChain:
         """Generalized torque on the friction body from the links and the loads, friction excluded."""
         k, z = self.fbody, np.zeros(self.nz)
         for s in range(self.n_links):
-            if s in self.gap_links and mode[s] == 0:
-                continue
-            tq = self.link_torque_form(s, mode[s] if s in self.gap_links else 0)
             if s == k:          # body k is the left end of link s: +torque
-                z += tq
+                z += self.load_form(s, mode[s])
             elif s + 1 == k:
-                z -= tq
+                z -= self.load_form(s, mode[s])
         if k == self.n - 1:
             z[2 * self.n + 1] += 1.0                # M_N
         if k == 0 and self.system == "free":

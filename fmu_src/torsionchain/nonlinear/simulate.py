@@ -196,11 +196,10 @@ def _response(model, time, states, modes, pl, events, info) -> TimeResponse:
     names, cols = [], []
     lnames = ("T01", "F12", "T23") if model.n_links == 3 else tuple(f"load{s}" for s in range(model.n_links))
     for s in range(model.n_links):
-        gap = s in model.gap_links
-        m = modes[:, s] if gap else np.ones(time.size, int)
-        red = np.where(m == 1, z @ model.link_torque_form(s, 1), 0.0)
-        red = np.where(m == -1, z @ model.link_torque_form(s, -1), red) if gap else (
-            z @ model.link_torque_form(s, 0))
+        red = np.zeros(time.size)
+        for m in np.unique(modes[:, s]):
+            sel = modes[:, s] == m
+            red[sel] = z[sel] @ model.load_form(s, int(m))
         names.append(lnames[s])
         cols.append(red / ch.link_factor[s])
     k = model.fbody
