@@ -12,13 +12,16 @@ the raw chain parameters ``J``, ``c``, ``b`` only:
   ``scipy.linalg.expm`` of that block (the library uses Van Loan's Gamma/Lambda block, balanced,
   with its own Padé code);
 * :func:`link_quadratic_form` -- modal quantities from the link-wise energies (eqs 3, 5, 7) instead of
-  the matrix products ``H^T X H``.
+  the matrix products ``H^T X H``;
+* :func:`solve_ivp` -- scipy's ``solve_ivp`` that fails the test with the solver's own message when
+  the reference integration did not finish (every ODE reference in the tests goes through it).
 """
 from __future__ import annotations
 
 from fractions import Fraction
 
 import numpy as np
+import scipy.integrate
 import scipy.linalg as sla
 
 
@@ -154,3 +157,116 @@ def link_quadratic_form(J, k, H, fixed_end: bool = True) -> tuple:
     alpha = np.sum(Jb[:, None] * H**2, axis=0)
     X = D.T @ (np.asarray(k, float)[:, None] * D)
     return alpha, X
+
+
+def solve_ivp(fun, t_span, y0, **kw):
+    """``scipy.integrate.solve_ivp(fun, t_span, y0, **kw)``, checked: a reference that stopped early
+    (step size underflow, too much work, an event with ``terminal`` is *not* a failure) fails the
+    test with the solver's message and where it stopped, never later with a shape error."""
+    sol = scipy.integrate.solve_ivp(fun, t_span, y0, **kw)
+    if sol.status < 0:
+        raise AssertionError(f"reference solve_ivp({kw.get('method', 'RK45')}) failed at t = {sol.t[-1]!r} "
+                             f"of {tuple(t_span)!r}: {sol.message}")
+    return sol
+
+
+def backlash_chain_reference(J, c, b, half_gap, eps, t_eval, s0, mode0, breaks=(), rtol=1e-12, atol=1e-15,
+                             method="DOP853"):
+    """The fixed-end chain with ElastoBacklash links, in absolute reduced angles, integrated by
+    scipy with every contact change located as an event and the integration restarted there.
+
+    A body-0 acceleration ``eps(t)`` drives bodies ``1..N-1``; link ``k`` (bodies ``k``, ``k+1``,
+    deformation ``e``) with half gap ``g = half_gap[k] > 0`` is in one of three modes: ``+1``
+    (``c (e - g) + b e'``), ``0`` (no torque), ``-1`` (``c (e + g) + b e'``); ``g = 0`` is the
+    linear link.  Within a mode the right-hand side is linear, ``s' = A s + f + e0 eps(t)``, and
+    smooth (DOP853 by default; ``Radau``/``BDF`` get the exact Jacobian ``A``); the guards (gap: ``e - g`` rising,
+    ``e + g`` falling; contact: the torque crossing 0) end the piece, and the next mode follows from
+    which guard fired.  ``breaks`` are the input's kinks (integrated up to, never across; ``eps`` is read on the
+    piece's own side of them, since an implicit method's last stage sits on the end point).  The
+    mode is an explicit state of the reference, not derived from the state, so a restart on a guard
+    does not fire it again.  Returns ``(s at t_eval, the list of (time, link, new mode))``.
+    """
+    J, c, b, half_gap = (np.asarray(a, float) for a in (J, c, b, half_gap))
+    n = J.size
+    mode = [int(m) for m in mode0]
+
+    def torque_row(k, m):
+        """``(row, const)`` with link k's torque ``row @ s + const`` in mode ``m``."""
+        row = np.zeros(2 * n)
+        if half_gap[k] > 0 and m == 0:
+            return row, 0.0
+        row[[k + 1, k]], row[[n + k + 1, n + k]] = (c[k], -c[k]), (b[k], -b[k])
+        return row, (-c[k] * m * half_gap[k] if half_gap[k] > 0 else 0.0)
+
+    def system():
+        """``s' = A s + f + e0 eps(t)`` in the current modes (linear in each)."""
+        rows = [torque_row(k, mode[k]) for k in range(n - 1)]
+        T, t0 = np.array([r for r, _ in rows]), np.array([k0 for _, k0 in rows])
+        D = np.zeros((n, n - 1))                  # body j gets +T_j (link j, j+1) - T_{j-1}
+        for k in range(n - 1):
+            D[k + 1, k] -= 1.0 / J[k + 1]
+            if k + 1 < n - 1:
+                D[k + 1, k + 1] += 1.0 / J[k + 1]
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:] = D @ T
+        f = np.r_[np.zeros(n), D @ t0]
+        return A, f
+
+    def guards():
+        evs, what = [], []
+        for k in range(n - 1):
+            if half_gap[k] <= 0:
+                continue
+            if mode[k] == 0:
+                for new, sign in ((1, 1.0), (-1, -1.0)):
+                    f = (lambda k, sign: lambda t, s: sign * (s[k + 1] - s[k]) - half_gap[k])(k, sign)
+                    f.terminal, f.direction = True, 1.0
+                    evs.append(f)
+                    what.append((k, new))
+            else:
+                m = mode[k]
+                row, k0 = torque_row(k, m)
+                f = (lambda row, k0, m: lambda t, s: m * (row @ s + k0))(row, k0, m)
+                f.terminal, f.direction = True, -1.0
+                evs.append(f)
+                what.append((k, 0))
+        return evs, what
+
+    t_eval = np.asarray(t_eval, float)
+    knots = sorted({float(t_eval[0]), float(t_eval[-1]), *(float(x) for x in breaks
+                                                            if t_eval[0] < x < t_eval[-1])})
+    out = np.empty((t_eval.size, 2 * n))
+    s, events = np.asarray(s0, float), []
+    out[0] = s
+    for a, z in zip(knots[:-1], knots[1:]):
+        t = a
+        while t < z:
+            evs, what = guards()
+            A, f = system()
+
+            inner = (a + 1e-12 * (z - a), z - 1e-12 * (z - a))
+
+            def rhs(t, s, A=A, f=f, inner=inner):
+                d = A @ s + f
+                d[n] += eps(min(max(t, inner[0]), inner[1]))    # this piece's side of a kink
+                return d
+
+            jac = {"jac": A} if method in ("Radau", "BDF") else {}
+            sol = solve_ivp(rhs, (t, z), s, method=method, rtol=rtol, atol=atol, events=evs or None,
+                            dense_output=True, **jac)
+            end = float(sol.t[-1])
+            inside = (t_eval > t) & (t_eval <= end)
+            if inside.any():
+                out[inside] = sol.sol(t_eval[inside]).T
+            if sol.status == 1:                                  # a guard fired: switch its link
+                i = next(i for i, te in enumerate(sol.t_events) if te.size)
+                t, s = float(sol.t_events[i][0]), sol.y_events[i][0]
+                k, new = what[i]
+                mode[k] = new
+                events.append((t, k, new))
+                if len(events) > 100_000:
+                    raise AssertionError("reference: more than 1e5 contact changes (chattering)")
+            else:
+                t, s = z, sol.y[:, -1]
+    return out, events

@@ -471,7 +471,7 @@ def job_entry(spec: dict, workdir: str) -> dict:
     return pickled(run, spec, workdir)
 
 
-# ============================================================================ issue 17: hostile master
+# ============================================================================ hostile master
 # One case per process (``job["case"]``), on any FMU (pythonfmu or native): the results are
 # statuses, values and logs; the tests decide.  The job side still imports no torsionchain.
 def _vr(inst, names):
@@ -679,14 +679,136 @@ def _h17_fatal_leak(job):
     return {"growth_kb": r2 - r1, "cycles": job["cycles"], "statuses": sorted(set(int(s) for s in sts))}
 
 
+def _status_after_discards(job):
+    """What a master reads after a Discard: ``job["n_steps"]`` good steps of ``job["step"]``, then
+    refused steps (a repeated and a gapped currentCommunicationPoint, a step size < 0), each with the
+    status, the messages it logged, fmi2GetRealStatus(fmi2LastSuccessfulTime) and
+    fmi2GetBooleanStatus(fmi2Terminated); then a good step and the same two; then fmi2Instantiate
+    with a wrong GUID and with ``job["other_fmu"]``'s GUID (NULL or not, and the messages)."""
+    from ctypes import byref  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    from fmpy import read_model_description  # noqa: PLC0415
+    from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
+
+    inst = _instance(job["fmu"], "status")
+    init = inst.init({}, {})
+    h, n = job["step"], job["n_steps"]
+    good = [_status(inst, "doStep", k * h, h) for k in range(n)]
+    t_end = (n - 1) * h + h                       # the FMU's time: the last point plus the last step
+
+    def ask(what, t, step):
+        mark = len(inst.logs)
+        st = _status(inst, "doStep", t, step)
+        return dict(what=what, t=t, h=step, status=st, logs=inst.logs[mark:],
+                    last=inst.call("getRealStatus", 2), terminated=inst.call("getBooleanStatus", 3))
+
+    refused = [ask("repeated", t_end - h, h), ask("gapped", t_end + h, h), ask("negative step", t_end, -h)]
+    after = ask("good", t_end, h)
+    md, res = inst.md, {}
+    uri = Path(inst.dir, "resources").as_uri().encode()
+    for what, guid in (("wrong", "{00000000-0000-0000-0000-000000000000}"),
+                       ("other model's", read_model_description(job["other_fmu"]).guid)):
+        fmu2 = FMU2Slave(guid=md.guid, unzipDirectory=inst.dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                         instanceName="guid")
+        mark = len(inst.logs)
+        comp = fmu2.fmi2Instantiate(b"guid", 1, guid.encode(), uri, byref(inst._cb), 0, 1)
+        res[what] = dict(guid=guid, null=comp is None, logs=inst.logs[mark:])
+    return {"init": init, "good": good, "t_end": t_end, "refused": refused, "after": after,
+            "own_guid": md.guid, "instantiate": res}
+
+
+def _memory_cycles(job):
+    """What ``job["cycles"]`` cycles leave in memory, after ``job["warmup"]`` cycles.
+
+    A cycle (``job["cycle"]``): ``"full"`` -- fmi2Instantiate (logging off), setup, initialization,
+    a good step, a refused step (a negative step size, its reason logged), terminate, free;
+    ``"fatal_reset"`` -- fmi2Reset of one instance, ``J0 = -1``, initialization (refused: fmi2Fatal
+    or fmi2Error).  With ``job["trace"]``, tracemalloc runs over the measured cycles and the growth
+    is split by where it was allocated: in the FMU's own Python (its resources folder), or elsewhere
+    (pythonfmu's C++ wrapper, the host); without, VmRSS only (tracemalloc's own records grow it).
+    Works on any FMU (a native one allocates no Python).
+    """
+    import gc  # noqa: PLC0415
+    import tracemalloc  # noqa: PLC0415
+
+    from fmpy.fmi1 import FMICallException  # noqa: PLC0415
+    from fmpy.fmi2 import FMU2Slave  # noqa: PLC0415
+
+    first = _instance(job["fmu"], "first", logging=False)
+    md = first.md
+    fmu2 = FMU2Slave(guid=md.guid, unzipDirectory=first.dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                     instanceName="cycle")
+    statuses = set()
+
+    def call(fn, *args):
+        try:
+            getattr(fmu2, fn)(*args)
+            return 0
+        except FMICallException as e:
+            return int(e.status)
+
+    def full():
+        fmu2.instantiate(loggingOn=False)
+        fmu2.setupExperiment(startTime=0.0)
+        fmu2.enterInitializationMode()
+        fmu2.exitInitializationMode()
+        statuses.update((call("doStep", 0.0, 1e-3), call("doStep", 1e-3, -1e-3)))
+        fmu2.terminate()
+        fmu2.fmi2FreeInstance(fmu2.component)     # (fmpy's freeInstance also unloads the library)
+
+    if job["cycle"] == "fatal_reset":
+        fmu2.instantiate(loggingOn=False)
+
+    def fatal_reset():
+        fmu2.reset()
+        fmu2.setupExperiment(startTime=0.0)
+        fmu2.setReal([first.vr["J0"]], [-1.0])
+        fmu2.enterInitializationMode()
+        statuses.add(call("exitInitializationMode"))
+
+    cycle = {"full": full, "fatal_reset": fatal_reset}[job["cycle"]]
+    for _ in range(job["warmup"]):
+        cycle()
+    gc.collect()
+    if job.get("trace"):
+        tracemalloc.start(16)
+        before = tracemalloc.take_snapshot()
+    r1 = _rss_kb()
+    for _ in range(job["cycles"]):
+        cycle()
+    gc.collect()
+    r2 = _rss_kb()
+    res = {"rss_growth_kb": r2 - r1, "cycles": job["cycles"], "statuses": sorted(statuses)}
+    if job.get("trace"):
+        after = tracemalloc.take_snapshot()
+        tracemalloc.stop()
+        resources = Path(first.dir, "resources")
+        entry = Path(resources, "slavemodule.txt")       # pythonfmu compiles the entry module under its name
+        entry = entry.read_text().strip() if entry.is_file() else None
+        own = other = 0
+        top = []
+        for st in after.compare_to(before, "traceback"):
+            mine = any(f.filename.startswith(str(resources)) or f.filename == entry for f in st.traceback)
+            if mine:
+                own += st.size_diff
+                if st.size_diff > 0:
+                    top.append([st.size_diff, [f"{Path(f.filename).name}:{f.lineno}" for f in st.traceback][-4:]])
+            else:
+                other += st.size_diff
+        res.update(fmu_python_bytes=own, other_bytes=other, top=sorted(top, reverse=True)[:5])
+    return res
+
+
 _H17 = {"bystander": _h17_bystander, "free_twice": _h17_free_twice, "free_state": _h17_free_state,
         "getstate_update": _h17_getstate_update, "time": _h17_time, "sequence": _h17_sequence,
         "instantiate": _h17_instantiate, "warnings": _h17_warnings, "step": _h17_step,
-        "fatal_leak": _h17_fatal_leak}
+        "fatal_leak": _h17_fatal_leak, "status": _status_after_discards,
+        "memory": _memory_cycles}
 
 
 def job_hostile(job):
-    """Issue 17: one hostile-master case ``job["case"]`` (see the ``_h17_*`` functions)."""
+    """One hostile-master case ``job["case"]`` (see the ``_h17_*`` functions)."""
     return _H17[job["case"]](job)
 
 

@@ -19,6 +19,7 @@ VALIDATION = ROOT / "validation"
 
 #: the layering, bottom (0) to top; peers of one rank may not import each other
 RANK = {
+    "errors": -1,
     "__init__": 0, "timeresp": 0, "linalg": 0, "params": 0, "threads": 0, "kernels": 0, "files": 0.5,
     "chain": 1, "profiles": 1,
     "presets": 2, "modal": 2, "stepper": 2, "motor": 2,

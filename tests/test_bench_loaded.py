@@ -1,4 +1,4 @@
-"""#15 on a loaded machine: the batch path with default BLAS threads within 1.2x of one thread.
+"""A loaded machine: the batch path with default BLAS threads within 1.2x of one thread.
 
 A CPU burner (one ``while True: pass`` process per core, bounded in time and killed by the
 fixture's finalizer) runs for the duration of the measurement.  The check is a ratio of two

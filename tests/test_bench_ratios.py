@@ -122,7 +122,7 @@ def test_plot_scaling_draws_the_fmu_step_panel_where_measured(tmp_path):
 
 
 def test_native_step_targets_from_a_hand_made_document():
-    """Issue #11's three speed targets: <= 1 us in the C host, >= 50x cheaper than pythonfmu there,
+    """The native FMUs' three speed targets: <= 1 us in the C host, >= 50x cheaper than pythonfmu there,
     <= 1.2x a null native FMU through fmpy."""
     doc = {"native_step": {"c_host_native_ns": 190.0, "c_host_null_ns": 170.0, "c_host_pythonfmu_ns": 49600.0,
                            "pythonfmu_over_native": 49600.0 / 190.0, "fmpy_native_us": 7.05, "fmpy_null_us": 6.96,

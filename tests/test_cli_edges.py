@@ -1,4 +1,4 @@
-"""The command line's rough edges (issue #13, items 7-11 and 13): one-line usage errors, help
+"""The command line's rough edges: one-line usage errors, help
 with defaults, sweep's FMU and table checks before the work, output paths named with their
 flag, ``bench --check``, the report folder of ``validate``, what ``errors`` used, progress."""
 from __future__ import annotations
@@ -30,7 +30,7 @@ def one_error_line(err: str) -> str:
     return err
 
 
-# ------------------------------------------------------------------ #13.8 argparse
+# ------------------------------------------------------------------ argparse errors in one line
 @pytest.mark.parametrize("argv, line", [
     (["modal", "--system", "sideways"], "error: --system = 'sideways': must be one of 'fixed-end', 'free'"),
     (["no-such-command"], "error: command = 'no-such-command': must be one of 'modal', "),
@@ -74,7 +74,7 @@ def test_every_command_help_shows_text_and_defaults(capsys):
     assert "monolithic" in flat and "(default: 1e-3,5e-4,2.5e-4,1.25e-4)" in flat and "(default: 2)" in flat
 
 
-# ------------------------------------------------------------------ #13.9 sweep checks before the work
+# ------------------------------------------------------------------ sweep checks before the work
 @pytest.fixture
 def no_cluster(monkeypatch):
     """Fail the test if a sweep gets as far as starting its cluster."""
@@ -175,7 +175,7 @@ def test_sweep_shows_progress_on_stderr(capsys, tmp_path):
     assert json.loads(out)["points"] == 5                  # stdout holds only the JSON
 
 
-# ------------------------------------------------------------------ #13.10 output paths
+# ------------------------------------------------------------------ output paths
 def test_plot_into_a_directory_names_flag_and_path(capsys, tmp_path):
     for cmd in ("modal", "errors", "paper"):
         rc, _, err = run(capsys, cmd, "--plot", str(tmp_path))
@@ -192,7 +192,7 @@ def test_build_out_file_names_flag_and_path(capsys, tmp_path):
     assert rc == 2 and "lies under the file" in err and "Errno" not in err
 
 
-# ------------------------------------------------------------------ #13.11 bench --check
+# ------------------------------------------------------------------ bench --check
 def _bench_doc(speedup=150.0, mem_ratio=1.5):
     return {"machine": {"python": "3", "platform": "p", "processor": "x", "cpus": 2}, "versions": {"numpy": "2"},
             "peers": {"samples": 10, "core_batch": {"wall_time_s": 0.1, "max_rel_error": 1e-9},
@@ -255,7 +255,7 @@ def test_validate_writes_to_the_default_report_dir_not_the_package(capsys, monke
     assert rc == 0 and seen["out_dir"] == str(tmp_path) and json.loads(out)["report"] == str(tmp_path / "summary.md")
 
 
-# ------------------------------------------------------------------ #13.7 errors says what it used
+# ------------------------------------------------------------------ errors says what it used
 def test_errors_prints_damping_load_and_defaults(capsys, tmp_path):
     s = tmp_path / "s.toml"
     s.write_text("[load]\nM30 = 3.0\n[damping]\nmodel = 'proportional'\nlambda = 2e-5\n")
@@ -290,7 +290,7 @@ def test_parameter_file_defaults_are_printed_on_stderr(capsys, tmp_path):
     assert rc == 0 and err == ""                 # every key given: nothing to report
 
 
-# ------------------------------------------------------------------ #13.13 progress of long commands
+# ------------------------------------------------------------------ progress of long commands
 def test_cosim_study_progress_per_engine_and_step(capsys, monkeypatch, tmp_path):
     import torsionchain.cosim as cosim
 

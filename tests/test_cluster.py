@@ -107,6 +107,18 @@ def _table(path: Path):
     return cols, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
 
 
+#: Results computed in a worker process against the same computation here: other BLAS thread
+#: counts reorder the sums of the eigensolves and products (a few eps, times the modal spread
+#: (w3/w1)^2 ~ 6e3 of the paper's chain): 1e-11 of a column's peak on any IEEE machine.
+CROSS_PROCESS_RTOL = 1e-11
+
+
+def _close(a, b) -> bool:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    peak = np.maximum(np.max(np.abs(b), axis=0), np.finfo(float).tiny)
+    return a.shape == b.shape and bool(np.all(np.max(np.abs(a - b), axis=0) <= CROSS_PROCESS_RTOL * peak))
+
+
 @pytest.mark.slow          # about 15 s: real processes, an FMU sweep
 def test_sweeps_and_monte_carlo_on_a_real_cluster(cluster, tmp_path, fmus):
     client_dir = tmp_path / "client"
@@ -119,7 +131,8 @@ def test_sweeps_and_monte_carlo_on_a_real_cluster(cluster, tmp_path, fmus):
     grid = SweepGrid(parse_range("c", "0.5:2:4"), parse_range("J", "1,1.5"), parse_range("tp", "0.05:3:60"),
                      parse_range("psi", "0.4"))
     base = preset_chain("paper")
-    assert np.array_equal(tab[:, 4:], closed_form_points(grid.points(), base.J, base.c))
+    # the workers run in other processes with one BLAS thread: the same numbers to reordered sums
+    assert _close(tab[:, 4:], closed_form_points(grid.points(), base.J, base.c))
     assert np.array_equal(tab[:, :4], grid.points())
     # FMU sweep with a RELATIVE --fmu path (the workers run elsewhere): equal to a local run
     _cli(["sweep", "--scheduler", cluster.address, "--evaluator", "fmu", "--fmu", "build/GearTrainFixedEnd.fmu",
@@ -127,15 +140,16 @@ def test_sweeps_and_monte_carlo_on_a_real_cluster(cluster, tmp_path, fmus):
     _, ftab = _table(client_dir / "fmu.csv")
     g2 = SweepGrid(np.array([1.0]), np.array([1.0]), parse_range("tp", "0.1:0.3:6"), np.array([0.4]))
     _, ref, _ = run_sweep(g2, evaluator="fmu", n_workers=1, fmu_path=fmus["fixed"], progress=False)
-    assert np.array_equal(ftab, ref)
+    assert np.array_equal(ftab[:, :4], ref[:, :4]) and _close(ftab, ref)
     # Monte Carlo through the CLI: equal to the in-process study
     proc = _cli(["sweep", "--scheduler", cluster.address, "--monte-carlo", "3000", "--vary", "c12=10%,J3=5%",
                  "--seed", "3", "--out", "mc.csv", "--json"], client_dir)
     doc = json.loads(proc.stdout)
     ref = T.monte_carlo(preset_chain("paper"), T.parse_vary("c12=10%,J3=5%"), n=3000, seed=3, n_workers=0)
     mcols, mtab = _table(client_dir / "mc.csv")
-    assert mcols == ref.table()[0] and np.array_equal(mtab, ref.table()[1])
-    assert doc["metrics"]["residual_rad"]["percentiles"]["p99"] == ref.percentiles["residual_rad"][99.0]
+    assert mcols == ref.table()[0] and _close(mtab, ref.table()[1])
+    assert doc["metrics"]["residual_rad"]["percentiles"]["p99"] == pytest.approx(ref.percentiles["residual_rad"][99.0],
+                                                                                 rel=CROSS_PROCESS_RTOL)
 
 
 def _finished(address) -> int:

@@ -205,7 +205,7 @@ def test_dynamic_error_of_a_motor_driven_run_up(fmu_dir, tmp_path):
 
 
 def test_run_up_with_backlash_and_friction_settles_at_the_shifted_closed_form(fmu_dir):
-    """Issue #14 in a co-simulation: the same run-up with a mesh gap b and Coulomb friction Mf on the
+    """Backlash and friction in a co-simulation: the same run-up with a mesh gap b and Coulomb friction Mf on the
     actuating element.  The run starts at rest in the gap (F12 = 0 exactly until the teeth meet);
     once the transients have died out the mesh sits on its drive flank, so err3 is the linear
     closed form with the drag Mc - Mf, shifted by the half gap: -(b/2)/rb1 on the motor axis."""
@@ -477,7 +477,7 @@ def test_cli_bad_scenario_exits_2_without_traceback(tmp_path, name, text):
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "build").exists()
 
 
-# ============================================================================ robustness (#17)
+# ============================================================================ robustness (hostile paths, signals, absurd steps)
 @pytest.mark.parametrize("kw, text", [
     (dict(step=1e-300), "steps over stop_time"),                  # 2.5e297 steps
     (dict(stop_time=1e3, step=1e-6), "at most 1e+08 steps"),      # 1e9 steps
@@ -501,7 +501,7 @@ def test_a_scenario_with_an_absurd_step_is_refused_quickly():
 
 
 def test_cosim_runs_with_a_tmpdir_with_an_accent_and_a_percent(fmu_dir, tmp_path):
-    """pythonfmu crashes on resource paths with non-ASCII, % or # (issue #17 item 2): the runs
+    """pythonfmu crashes on resource paths with non-ASCII, % or #: the runs
     keep their FMUs in folders of isolated.safe_tempdir whatever TMPDIR is."""
     odd = tmp_path / "tmp é%20#x"
     odd.mkdir()

@@ -1,4 +1,4 @@
-"""Tests of torsionchain.motion (issue 8: motion design without residual vibration).
+"""Tests of torsionchain.motion (motion design without residual vibration).
 
 Independent references:
 * the core's closed form (``response.transient_error``) and exact steppers (``response.duhamel``,
@@ -18,7 +18,6 @@ import sys
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 from hypothesis import given, settings, strategies as st
 
@@ -29,6 +28,7 @@ from torsionchain.modal import modal_analysis
 from torsionchain.presets import PAPER_PHYSICAL, preset_chain
 from torsionchain.response import duhamel, transient_error
 from torsionchain.stepper import simulate
+from references import solve_ivp  # noqa: E402 - checked: fails with the solver's message
 
 TWO_PI = 2 * math.pi
 
@@ -333,7 +333,7 @@ def test_shaping_multiplies_the_residual_by_the_vibration_ratio(f, n1, tp, which
 
 # ----------------------------------------------------------------------------- design and targets
 def test_design_targets_paper(paper_design):
-    """Issue 8 targets against the paper's trapezoid (eps0 = 10, tp = 3 s, n1 = 1/s)."""
+    """The motion-design targets against the paper's trapezoid (eps0 = 10, tp = 3 s, n1 = 1/s)."""
     res = paper_design
     by = {c.name: c for c in res.candidates}
     base = res.baseline

@@ -16,7 +16,6 @@ import os
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from scipy.integrate import solve_ivp
 
 from torsionchain.timeresp import TimeResponse
 
@@ -24,6 +23,7 @@ exudyn = pytest.importorskip("exudyn")
 
 from torsionchain.validation.exudyn_model import (  # noqa: E402
     PAPER_PHYSICAL, STATE_LABELS, ExudynGearTrain)
+from references import solve_ivp  # noqa: E402 - checked: fails with the solver's message
 
 MESHES = ["spring-damper-ext", "generic-ode2"]
 SOLVERS = ["generalized-alpha", "trapezoidal", "RK44"]

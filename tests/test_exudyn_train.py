@@ -1,4 +1,4 @@
-"""The Exudyn model of any train (issue 16) against the core, and the campaign on the example trains.
+"""The Exudyn model of any train against the core, and the campaign on the example trains.
 
 Exudyn assembles the PHYSICAL bodies, shafts and meshes itself; the references are the core's
 eigh of the reduced chain, its static solution ``C^-1 M`` and the four-mass Exudyn model of

@@ -1,5 +1,5 @@
 """Files: the one atomic writer (modes, symlinks, device nodes, FIFOs) and the TOML guards
-(size, depth, long values, absurd sizes, BOM) -- issues #13.6, #17.10 and #17.11.
+(size, depth, long values, absurd sizes, BOM).
 
 The hostile files are generated in tmp_path; the case that once used 23 GB runs in a child
 process under an address-space limit, so a regression fails the test instead of the machine.
@@ -39,7 +39,7 @@ def _mode(p) -> int:
     return stat.S_IMODE(os.stat(p).st_mode)
 
 
-# ------------------------------------------------------------------ modes (#13.6)
+# ------------------------------------------------------------------ modes (readable by others, not 0600)
 @pytest.mark.parametrize("mask", [0o022, 0o002, 0o077])
 def test_new_file_gets_0666_less_the_umask(tmp_path, umask, mask):
     umask(mask)
@@ -86,7 +86,7 @@ def test_no_other_temp_file_writer_in_my_modules():
             assert "savefig" not in names, f"{rel} saves a figure itself; use plots.save"
 
 
-# ------------------------------------------------------------------ links, devices, FIFOs (#17.10)
+# ------------------------------------------------------------------ links, devices, FIFOs (written through, never replaced)
 def test_symlink_is_written_through(tmp_path):
     target = tmp_path / "real" / "out.txt"
     target.parent.mkdir()
@@ -155,7 +155,7 @@ def test_directory_and_failed_write_name_the_path(tmp_path):
     assert not p.exists() and not list(tmp_path.glob(".x.txt.*"))
 
 
-# ------------------------------------------------------------------ TOML guards (#17.11)
+# ------------------------------------------------------------------ TOML guards (size, depth, long values, BOM)
 def test_bom_is_accepted(tmp_path):
     p = tmp_path / "bom.toml"
     p.write_bytes(b"\xef\xbb\xbf" + GOOD_CHAIN.encode())
@@ -173,7 +173,7 @@ def test_file_size_is_bounded_before_reading_it_all(tmp_path):
 def test_deep_arrays_are_refused_without_recursion_error(tmp_path):
     p = tmp_path / "deep.toml"
     p.write_text("x = " + "[" * 1000 + "]" * 1000 + "\n")
-    with pytest.raises(ParameterError, match=f"nested 1001 deep.*at most {MAX_TOML_DEPTH}"):
+    with pytest.raises(ParameterError, match=f"nested more than {MAX_TOML_DEPTH} deep.*at most {MAX_TOML_DEPTH}"):
         load_toml(p)
     p.write_text("x = " + "{a = " * 200 + "1" + "}" * 200 + "\n")
     with pytest.raises(ParameterError, match="deep"):
@@ -193,7 +193,7 @@ def test_deep_dotted_key_refused_in_bounded_memory(tmp_path):
     """)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr[-2000:]
-    assert proc.stderr.startswith("error: file = ") and "nested 100001 deep" in proc.stderr
+    assert proc.stderr.startswith("error: file = ") and f"nested more than {MAX_TOML_DEPTH} deep" in proc.stderr
     assert proc.stderr.count("\n") == 1
 
 
@@ -251,7 +251,7 @@ def test_a_chain_at_the_bound_is_accepted(tmp_path):
     assert load_chain(p).n_links == MAX_BODIES - 1
 
 
-# ------------------------------------------------------------------ defaults allowed and reported (#13.7)
+# ------------------------------------------------------------------ defaults allowed and reported
 def test_defaults_are_reported_for_every_file_kind(tmp_path):
     p = tmp_path / "gt.toml"
     p.write_text("[gear_train]\nJ0 = 0.6\nJ1 = 2.9e-3\nJ2 = 0.135\nJ3 = 24.3\nc01 = 8e5\nc12 = 9e8\nc23 = 1.08e7\n"

@@ -45,7 +45,7 @@ FIXED_IO = {
 }
 TRAIN = list(FOUR_MASS_KEYS)
 STARTS = [f"theta{s}_start" for s in (1, 2, 3)] + [f"dtheta{s}_start" for s in (1, 2, 3)]
-#: issue #14: the link parameters and the mode outputs come after everything else (no value reference moved)
+#: backlash and friction: the link parameters and the mode outputs come after everything else (no value reference moved)
 LINKS = ["backlash", "backlash01", "backlash23", "Mf", "bv", "Mst"]
 MODES = ["mesh_contact", "stuck3", "contact01", "contact23"]
 TORQUE_IO["parameter"] = TRAIN + ["q0_start", "w0_start"] + STARTS + LINKS
@@ -562,12 +562,12 @@ def test_nan_input_and_nonpositive_steps_are_discarded(fmus, key):
     st = [a[1] for a in nan_case["actions"]]
     assert st == [0, 0, 2, 0, 2, 0, 0, 0]                 # discard, discard, then recovers
     assert nan_case["actions"][-1][2] == clean["actions"][-1][2]   # the discarded steps changed nothing
-    errs = _msgs(nan_case, 3)
+    errs = _msgs(nan_case, 2)                             # a discard's reason: status fmi2Discard
     assert any(f"{u} = nan" in m for m in errs) and any(f"{u} = inf" in m for m in errs)
     assert [a[1] for a in steps["actions"]] == [0, 2, 2, 2, 2, 0]
-    assert sum("step size must be > 0" in m for m in _msgs(steps, 3)) == 4
+    assert sum("step size must be > 0" in m for m in _msgs(steps, 2)) == 4
     (_, s0, _), (_, s1, _), (_, s2, v2), (_, s3, _), (_, s4, _) = misuse["actions"]
-    # fixed parameter / output after init: refused, fmi2Fatal (pythonfmu cannot return fmi2Error; issue 17.9)
+    # fixed parameter / output after init: refused, fmi2Fatal (pythonfmu cannot return fmi2Error: the status agrees with the log)
     assert (s0, s1, s2, s3) == (0, 4, 0, 4) and v2 == [P["J0"]]
     assert s4 == 4                                                          # invalid vr: fmi2Fatal
     m = " ".join(_msgs(misuse, 3))
@@ -578,11 +578,11 @@ def test_nan_input_and_nonpositive_steps_are_discarded(fmus, key):
 def test_log_categories_are_honoured(fmus):
     acts = [["init", {}, {}], ["step", 0.0, -1.0]]
     cases = [{"fmu": fmus["fixed"], "actions": acts},
-             {"fmu": fmus["fixed"], "actions": acts, "categories": ["logStatusError"]},
+             {"fmu": fmus["fixed"], "actions": acts, "categories": ["logStatusDiscard"]},
              {"fmu": fmus["fixed"], "actions": acts, "logging": False}]
     every, errors_only, silent = run_job({"kind": "actions", "cases": cases})["cases"]
-    assert {c for (_, _, c, _) in every["logs"]} == {"logInfo", "logStatusError"}
-    assert {c for (_, _, c, _) in errors_only["logs"]} == {"logStatusError"}
+    assert {c for (_, _, c, _) in every["logs"]} == {"logInfo", "logStatusDiscard"}
+    assert {(s, c) for (_, s, c, _) in errors_only["logs"]} == {(2, "logStatusDiscard")}
     assert silent["logs"] == []
     assert all(a[1] == b[1] for a, b in zip(every["actions"], silent["actions"]))
 

@@ -1,4 +1,4 @@
-"""Backlash and friction in the pythonfmu gear-train FMUs (issue #14).
+"""Backlash and friction in the pythonfmu gear-train FMUs.
 
 References, independent of the FMU's link code: the linear ExactStepper stepped here (the FMU with
 every link parameter 0 must be it, bit for bit), closed forms (a drive that never reverses is the

@@ -1,4 +1,4 @@
-"""The compiled kernel of the batch path (kernels.py, #15) against independent references.
+"""The compiled kernel of the batch path (kernels.py) against independent references.
 
 References: scipy's ``lsim`` (its own augmented-matrix exponential, zero- and first-order hold,
 stepped one sample at a time), the closed form of eq 26 (``transient_error``, exact for the
@@ -41,6 +41,27 @@ def _case(n, seed=0):
 
 def _rel(a, b):
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+EPS = np.finfo(float).eps
+
+
+def recursion_rtol(fx, n: int, rates: bool = False) -> float:
+    """How far two float64 runs of the same recursion ``x_{k+1} = Phi x_k + f_k`` may be apart,
+    relative to the peak, on any IEEE machine (BLAS kernels, FMA or not, numba or numpy).
+
+    Each of the ``n`` steps rounds the state by a few eps of the peak (4 eps: the product, the
+    sum, the forcing and the hold's second term), and a stable recursion (|eig Phi| <= 1, here
+    lightly damped) carries each rounding on undamped at worst, so the gap grows at most as
+    ``4 (n + 64) eps`` (64: the discretization's own rounding).  The velocity rows feel the
+    fastest mode's share of that error ``w_max / w_1`` times more than the peak rate, which the
+    slowest mode sets.  (Measured on AMD EPYC, Haswell and Sandybridge kernels, numba host and
+    generic: 0.5-0.7 n eps for the rates, 20x below the bound for the positions.)
+    """
+    from torsionchain.modal import modal_analysis  # noqa: PLC0415
+
+    k = modal_analysis(fx).k
+    return 4.0 * (n + 64) * EPS * (float(k[-1] / k[0]) if rates else 1.0)
 
 
 def _numpy_path(monkeypatch, *args, **kw):
@@ -98,23 +119,22 @@ def _extended_recursion(fx, eps, mn, hold):
 @pytest.mark.parametrize("n", SIZES)
 @pytest.mark.parametrize("hold", ["zoh", "foh"])
 def test_fallback_gives_the_same(monkeypatch, n, hold):
-    """The deformations agree within 1e-13 of their peak.  The rates come from the same
-    recursion, whose velocity rows are ~1e4 times its position rows: both paths are within
-    2e-12 of the recursion stepped in 80-bit floats (numpy's fewer, longer products a little
-    closer), and so within 3e-12 of each other."""
+    """The compiled lanes and numpy's block products, and both against the same recursion stepped
+    in 80-bit floats, agree within the rounding bound of the recursion (:func:`recursion_rtol`)."""
     fx, t, eps, mn = _case(max(n, 2), seed=n)
+    tol, tol_rates = recursion_rtol(fx, t.size), recursion_rtol(fx, t.size, rates=True)
     a = response.batch_response(fx, t, eps, hold=hold)
     b = _numpy_path(monkeypatch, fx, t, eps, hold=hold)
     assert a.shape == b.shape == (t.size, fx.n_dof)
-    assert _rel(a, b) <= 1e-13
+    assert _rel(a, b) <= 2 * tol                     # each within tol of the exact recursion
     (th, thd), (th_n, thd_n) = (response.batch_response(fx, t, eps, M_N=mn, rates=True, hold=hold),
                                 _numpy_path(monkeypatch, fx, t, eps, M_N=mn, rates=True, hold=hold))
-    assert _rel(th, th_n) <= 1e-13
-    assert _rel(thd, thd_n) <= 3e-12
+    assert _rel(th, th_n) <= 2 * tol
+    assert _rel(thd, thd_n) <= 2 * tol_rates
     if n >= 1000:
         ref = _extended_recursion(fx, eps, mn, hold)
-        assert _rel(th, ref[:, :fx.n_dof]) <= 1e-13
-        assert _rel(thd, ref[:, fx.n_dof:]) <= 2e-12 and _rel(thd_n, ref[:, fx.n_dof:]) <= 2e-12
+        assert _rel(th, ref[:, :fx.n_dof]) <= tol and _rel(th_n, ref[:, :fx.n_dof]) <= tol
+        assert _rel(thd, ref[:, fx.n_dof:]) <= tol_rates and _rel(thd_n, ref[:, fx.n_dof:]) <= tol_rates
 
 
 def test_a_general_damping_and_other_sizes(monkeypatch):
@@ -128,7 +148,7 @@ def test_a_general_damping_and_other_sizes(monkeypatch):
         eps = np.sign(np.sin(2 * np.pi * 5.0 * t))
         assert response.batch_method(fx) == kernels.METHOD
         a = response.batch_response(fx, t, eps, hold="foh")
-        assert _rel(a, _numpy_path(monkeypatch, fx, t, eps, hold="foh")) <= 1e-13
+        assert _rel(a, _numpy_path(monkeypatch, fx, t, eps, hold="foh")) <= 2 * recursion_rtol(fx, t.size)
 
 
 @pytest.mark.parametrize("where", ["first", "block_end", "middle", "last"])
@@ -159,7 +179,7 @@ def test_subnormal_inputs(monkeypatch, n):
     assert np.max(np.abs(tiny - other)) <= 1e-6 * np.max(np.abs(other))
     stop = np.where(t < 0.3 * t[-1], 1e-300, 0.0)                      # then only the decay
     a, b = (response.batch_response(fx, t, stop, hold="foh"), _numpy_path(monkeypatch, fx, t, stop, hold="foh"))
-    assert np.all(np.isfinite(a)) and _rel(a, b) <= 1e-13
+    assert np.all(np.isfinite(a)) and _rel(a, b) <= 2 * recursion_rtol(fx, n)
     assert not np.any(response.batch_response(fx, t, np.zeros(n), hold="foh"))
 
 

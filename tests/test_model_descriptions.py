@@ -1,7 +1,7 @@
-"""The FMU interface is frozen: each built FMU's modelDescription.xml against a checked-in copy (issue #16).
+"""The FMU interface is frozen: each built FMU's modelDescription.xml against a checked-in copy.
 
 ``tests/data/model_descriptions/<Model>.xml`` are the descriptions of the pythonfmu FMUs as
-built before the #12 redesign, with the attributes that change on every build or code change
+built before the package was split into one-way layers, with the attributes that change on every build or code change
 replaced by placeholders: ``guid``, ``generationDateAndTime`` and the runtime hash inside
 ``generationTool``.  Everything else -- variable names, value references, causality,
 variability, units, start values, min/max, display units, descriptions, UnitDefinitions,

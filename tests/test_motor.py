@@ -18,12 +18,12 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from torsionchain.motor import (DCServoMotor, DCServoParams, InductionMotor, InductionParams,
                                 ReferenceProfile, kloss_torque)
 from torsionchain.params import ParameterError
 from torsionchain.profiles import trapezoid
+from references import solve_ivp  # checked: fails with the solver's message
 
 DC = dict(R=0.2, L=2e-3, kt=4.0, Kp=10.0, Ki=200.0)
 REPO = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""The native (C) FMUs of issue #11: the same interface and results as the pythonfmu FMUs.
+"""The native (C) FMUs: the same interface and results as the pythonfmu FMUs.
 
 Every FMU runs in its own process (``run_isolated`` with fmpy, or the C host); nothing is
 loaded into the pytest process.  References: the pythonfmu FMUs (their model descriptions and
@@ -93,7 +93,7 @@ def test_description_equals_pythonfmu(native_dir, fmu_dir, model):
     skip = {"guid", "generationTool", "generationDateAndTime", "numberOfEventIndicators"}
     assert {k: v for k, v in py.attrib.items() if k not in skip} == \
            {k: v for k, v in nat.attrib.items() if k not in skip}
-    # Model Exchange: the chains' backlash and friction guards (issue #14), two per link and two for the friction
+    # Model Exchange: the chains' backlash and friction guards, two per link and two for the friction
     assert (py.get("numberOfEventIndicators"), nat.get("numberOfEventIndicators")) == \
            ("0", "8" if model in MODELS else "0")
     cs_py, cs_nat = py.find("CoSimulation").attrib, dict(nat.find("CoSimulation").attrib)
@@ -398,7 +398,7 @@ def test_hostile_calling_sequences(native_dir):
 
 
 def test_odd_resource_uris_and_instance_names(native_dir, host, tmp_path):
-    """#17 item 2: the native FMU never parses its resource location; any instance name is copied."""
+    """Hostile resource paths: the native FMU never parses its resource location; any instance name is copied."""
     d = _extract(native_dir / "GearTrainFixedEnd.fmu", tmp_path / "fmu")
     guid = fromstring((d / "modelDescription.xml").read_bytes()).get("guid")
     lines = None
@@ -424,7 +424,7 @@ def test_wrong_guid_gives_no_instance(native_dir, host, tmp_path):
 def _asan_build(native_dir, tmp_path, model):
     d = _extract(native_dir / f"{model}.fmu", tmp_path / "asan")
     lib = d / "binaries" / "linux64" / f"{model}.so"
-    flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-g", "-O1"]
+    flags = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=undefined", "-g", "-O1"]
     native.compile_binary(d / "sources", model, lib, extra_flags=flags)
     from torsionchain.hosts.c_host import c_host_source
 
@@ -484,7 +484,7 @@ def test_1000_instantiate_cycles_and_100_plain_exits(native_dir, host, tmp_path)
 
 @pytest.mark.slow
 def test_step_cost(fmu_dir):
-    """Issue #11 speed: <= 1 us per step in a C host, >= 50x cheaper than pythonfmu, <= 1.2x a null FMU
+    """The native FMUs' speed targets: <= 1 us per step in a C host, >= 50x cheaper than pythonfmu, <= 1.2x a null FMU
     through fmpy (measured 0.19 us, 267x, 1.01x on 2 shared cores)."""
     from torsionchain.native.bench import bench_native
 
@@ -495,7 +495,7 @@ def test_step_cost(fmu_dir):
 
 
 def test_chain_code_takes_any_number_of_bodies(host, tmp_path):
-    """#16: the C chain model reads the number of bodies and the link kinds from its table: a
+    """Any train: the C chain model reads the number of bodies and the link kinds from its table: a
     six-body, two-stage train (shaft, mesh, shaft, mesh, shaft) against the core's exact stepper."""
     from torsionchain.chain import Chain
     from torsionchain.native.description import CHAIN_SOURCES, _table_c

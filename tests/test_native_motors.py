@@ -56,7 +56,7 @@ def exe(tmp_path_factory):
 @pytest.fixture(scope="module")
 def asan_exe(tmp_path_factory):
     return _compile(tmp_path_factory.mktemp("native_motors_asan") / "test_motors",
-                    ("-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+                    ("-g", "-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all",
                      "-fno-omit-frame-pointer"))
 
 
@@ -317,7 +317,7 @@ def test_ramp_step_with_zero_slopes_is_the_held_step(exe):
 def test_ramp_step_matches_solve_ivp(exe):
     """w0 and w_ref piecewise linear (a first-order hold): against DCServoMotor.rhs with the
     ramps, integrated by scipy's DOP853 between the breakpoints (no limit: a smooth right side)."""
-    solve_ivp = pytest.importorskip("scipy.integrate").solve_ivp
+    from references import solve_ivp  # noqa: PLC0415 - checked: fails with the solver's message
     for profile in ("trapezoid", "input"):
         params = dict(DC, profile=profile, eps0=100.0, tp=0.1, tT=0.25)
         m = DCServoMotor(**params)

@@ -1,4 +1,4 @@
-"""Native (C) builds of the user's own train FMUs (issue 16 with issue 11): the pythonfmu train FMU's interface
+"""Native (C) builds of the user's own train FMUs : the pythonfmu train FMU's interface
 and results.
 
 Trains: the two examples (``examples/two_stage_reducer.toml``: 7 bodies, two meshes; ``examples/robot_joint.toml``:
@@ -34,7 +34,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TRAINS = ("reducer", "robot", "random")
 VARIANTS = ("Torque", "FixedEnd")
 REF = "extra/org.fmi-standard.fmi-ls-ref"
-#: native vs pythonfmu on the 8000-step reference experiment, every output (issue 16 asks <= 1e-10;
+#: native vs pythonfmu on the 8000-step reference experiment, every output (the target is <= 1e-10;
 #: measured <= 9.8e-12: torque models, absolute angles q_*; fixed end <= 1.8e-13)
 AGREE_RTOL = 1e-10
 #: native vs the closed form of extra/ (complex modes / Duhamel's integral, not exact steps):
@@ -112,7 +112,7 @@ def test_description_equals_pythonfmu(built, train, variant):
     skip = {"guid", "generationTool", "generationDateAndTime", "numberOfEventIndicators"}
     assert {k: v for k, v in py.attrib.items() if k not in skip} == \
            {k: v for k, v in nat.attrib.items() if k not in skip}
-    # Model Exchange: the backlash and friction guards (issue #14), two per link and two for the friction
+    # Model Exchange: the backlash and friction guards, two per link and two for the friction
     n_bodies = built[0][train][0].n_bodies
     assert (py.get("numberOfEventIndicators"), nat.get("numberOfEventIndicators")) == ("0", str(2 * n_bodies))
     cs_py, cs_nat = py.find("CoSimulation").attrib, dict(nat.find("CoSimulation").attrib)
@@ -172,7 +172,20 @@ def test_validates_and_ships_the_same_references(built, train, variant):
         ref_n = sorted(n for n in zn.namelist() if n.startswith(REF))
         assert ref_n == sorted(n for n in zp.namelist() if n.startswith(REF)) and len(ref_n) == 3
         for name in ref_n:
-            assert zn.read(name) == zp.read(name), name
+            a, b = zn.read(name), zp.read(name)
+            if not name.endswith(".csv"):
+                assert a == b, name
+                continue
+            # built in two processes, so computed twice: numerically the same (one computation in
+            # ``torsionchain build`` writes the same bytes into both).  The closed form sums the
+            # modes of an eigendecomposition, which BLAS/LAPACK kernels round differently by
+            # ~kappa eps, kappa <= (w_max / w_1)^2 ~ 1e4 for these trains: 1e-10 of a column's peak
+            # is a 10x margin on that; a wrong reference is off by far more
+            ca, cb = (np.genfromtxt(io.BytesIO(x), delimiter=",", names=True) for x in (a, b))
+            assert ca.dtype.names == cb.dtype.names and ca.shape == cb.shape, name
+            for col in ca.dtype.names:
+                peak = max(np.max(np.abs(cb[col])), np.finfo(float).tiny)
+                assert np.max(np.abs(ca[col] - cb[col])) <= 1e-10 * peak, (name, col)
 
 
 # ------------------------------------------------------------------ the results
@@ -195,7 +208,7 @@ def test_reference_experiment_matches_pythonfmu_and_closed_form(built, train, va
     variables = [sv for sv in fromstring(_xml(py_fmu).encode()).find("ModelVariables")
                  if sv.get("causality") == "output"]
     outputs = [sv.get("name") for sv in variables if sv.find("Real") is not None]
-    modes = [sv.get("name") for sv in variables if sv.find("Integer") is not None]   # issue #14: linear here
+    modes = [sv.get("name") for sv in variables if sv.find("Integer") is not None]   # no links: linear here
     assert list(closed.dtype.names[1:]) == outputs and len(nat["time"]) == 8001
     for name in outputs:
         assert _rel(nat[name], py[name]) <= AGREE_RTOL, name
@@ -298,7 +311,7 @@ def test_bad_parameter_is_fmi2Error_naming_it(built, host, tmp_path, train, vari
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_c_host_checks_without_any_environment(built, host, tmp_path, variant):
     """The 7-body reducer under ``env -i``: FMU state get/set, serialization (checksummed), reset, refused
-    steps and NaN inputs leave the state unchanged, the lifecycle (issue 11's checks, this train's table)."""
+    steps and NaN inputs leave the state unchanged, the lifecycle (the four-mass native FMUs' checks, this train's table)."""
     model, _, fmu = _pair(built, "reducer", variant)
     with zipfile.ZipFile(fmu) as z:
         z.extractall(tmp_path / "fmu")
@@ -323,7 +336,7 @@ def test_under_address_and_undefined_sanitizers_rebuilt_from_own_sources(built, 
     outputs as the shipped binary, no sanitizer report in any mode (sizes come from this train's table)."""
     from torsionchain.hosts.c_host import c_host_source
 
-    flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=undefined", "-g", "-O1"]
+    flags = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=undefined", "-g", "-O1"]
     src = tmp_path / "fmi2_host.c"
     src.write_text(c_host_source())
     exe = tmp_path / "fmi2_host_asan"

@@ -1,4 +1,4 @@
-"""Backlash and friction with stiction (torsionchain.nonlinear, issue #14).
+"""Backlash and friction with stiction (torsionchain.nonlinear).
 
 References, all independent of the code under test: the linear code (stepper.simulate,
 response.transient_error: bit-identical / closed form), closed forms (a contact that never opens
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import simpson, solve_ivp
+from scipy.integrate import simpson
 
 from torsionchain.chain import Chain
 from torsionchain.nonlinear import (Backlash, Friction, NonlinearChain, PiecewiseLinearInput,
@@ -20,6 +20,7 @@ from torsionchain.presets import PAPER_PHYSICAL
 from torsionchain.profiles import trapezoid
 from torsionchain.response import transient_error
 from torsionchain.stepper import simulate as linear_simulate
+from references import backlash_chain_reference
 
 LAM = 2e-4          # stiffness-proportional damping [s] (zeta_1 ~ 0.04, as the paper's psi = 0.4 at 350 rad/s)
 GAP = 1e-4          # mesh gap [m]
@@ -224,29 +225,10 @@ def test_results_do_not_depend_on_the_communication_step():
 
 
 # ----------------------------------------------------------------------------- scipy reference
-def _physical_rhs(ch, half_gap, eps):
-    """Fixed-end chain in absolute reduced angles with the MSL ElastoBacklash law, written out."""
-    J, c, b = ch.J, ch.c, ch.b
-
-    def rhs(t, s):
-        phi, w = s[:4], s[4:]
-        tq = np.zeros(3)
-        for k in range(3):
-            e, ed, g = phi[k + 1] - phi[k], w[k + 1] - w[k], half_gap[k]
-            if g == 0.0:
-                tq[k] = c[k] * e + b[k] * ed
-            elif e > g:
-                tq[k] = max(c[k] * (e - g) + b[k] * ed, 0.0)
-            elif e < -g:
-                tq[k] = min(c[k] * (e + g) + b[k] * ed, 0.0)
-        acc = np.zeros(4)
-        acc[0] = eps(t)
-        acc[1:] = (np.r_[tq[1:], 0.0] - tq) / J[1:]     # link k pushes body k+1 back by tq[k]
-        return np.concatenate([w, acc])
-    return rhs
-
-
 def test_run_up_and_braking_with_backlash_matches_scipy():
+    """The exact piecewise stepper against scipy's DOP853 with every contact change located as an
+    event (:func:`references.backlash_chain_reference`), on the run-up and braking that closes the
+    forward flank at the reversal."""
     ch = chain()
     model = NonlinearChain(ch, Backlash(mesh=GAP))
     prof = trapezoid(10.0, 0.1, 0.2)
@@ -256,11 +238,21 @@ def test_run_up_and_braking_with_backlash_matches_scipy():
     closings = [e for e in r.info["events"] if e["element"] == "mesh" and e["after"] == 1]
     assert closings, "the braking must close the forward flank (the reversal impact)"
     s0 = np.r_[x0[0], x0[1:4] + x0[0], np.zeros(4)]
-    sol = solve_ivp(_physical_rhs(ch, model.half_gap, prof.eps), (0, 0.25), s0, method="DOP853",
-                    t_eval=t, rtol=1e-11, atol=1e-14, max_step=2e-5)
-    th_ref = sol.y[1:4].T - sol.y[:1].T
-    err = np.max(np.abs(r.states[:, 1:4] - th_ref)) / np.max(np.abs(th_ref))
-    assert err <= 2e-6, err
+    refs = [backlash_chain_reference(ch.J, ch.c, ch.b, model.half_gap, prof.eps, t, s0, (1, -1, 1),
+                                     breaks=(0.1, 0.2), rtol=rtol, atol=1e-4 * rtol) for rtol in (1e-9, 1e-10)]
+    th = [ref[:, 1:4] - ref[:, :1] for ref, _ in refs]
+    peak = np.max(np.abs(th[1]))
+    # DOP853's global error over the ~10^4 steps the damped fast modes force on it is ~10 rtol of
+    # the peak, so the two references (rtol 1e-9, 1e-10) must agree to 1e-8 of it: they converge
+    assert np.max(np.abs(th[0] - th[1])) <= 1e-8 * peak
+    # the stepper is exact (matrix exponentials, events to 1e-14 s): the bound is the finer
+    # reference's own error, ~10 rtol = 1e-9, with a 10x margin
+    err = np.max(np.abs(r.states[:, 1:4] - th[1])) / peak
+    assert err <= 1e-8, err
+    ev_ref = [te for te, k, new in refs[1][1] if k == 1]
+    ev = [e["time"] for e in r.info["events"] if e["element"] == "mesh"]
+    # an event time is off by the angle error over the approach speed: ~1e-9 peak / (w_1 peak)
+    assert len(ev) == len(ev_ref) and np.max(np.abs(np.array(ev) - ev_ref)) <= 1e-9
 
 
 # ----------------------------------------------------------------------------- stop, chatter, API

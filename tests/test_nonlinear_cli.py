@@ -1,4 +1,4 @@
-"""``torsionchain errors`` and ``design --backlash`` with the nonlinear links of issue 14.
+"""``torsionchain errors`` and ``design --backlash`` with the nonlinear links (backlash, friction).
 
 References are independent of the solver: the lost motion of a slow reversal is the gap
 (geometry), the stop error of a stuck actuator is bounded by ``Mst`` over the series stiffness

@@ -1,4 +1,4 @@
-"""The plots, read back (issue #13.14): axes, scales, labels with units, the series drawn and
+"""The plots, read back: axes, scales, labels with units, the series drawn and
 where the legend sits.  Every plot function returns its figure; the PNG is read back too.
 
 References are independent of the plotting code: the mode shapes of the paper's three-mass

@@ -1,4 +1,4 @@
-"""The FMUs' ``extra/`` reference results, read as an FMI importer reads them (#13 items 1, 2, 3, 5).
+"""The FMUs' ``extra/`` reference results, read as an FMI importer reads them: one reading of the input, feedthrough outputs, the motor references, fmpy's default step.
 
 * Every FMU's ``<Model>_in.csv``, replayed in fmpy (a fresh process, :func:`torsionchain.hosts.run_fmpy`)
   at the DefaultExperiment's step, reproduces ``<Model>_out.csv`` for **every** output to 1e-9
@@ -88,7 +88,7 @@ def replays(shipped):
 
 
 def _outputs(md) -> list:
-    """The Real outputs (the mode outputs of issue #14 are Integers: the hosts compare Reals)."""
+    """The Real outputs (the link mode outputs are Integers: the hosts compare Reals)."""
     return [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
 
 
@@ -177,7 +177,7 @@ def _windows(n, starts, width=25):
 
 def test_dc_servo_reference_matches_solve_ivp(shipped):
     """L di/dt = u - R i - kt w0, u = Kp e + Ki z, z' = e, e = w_set(t) - w0 (w0 held per step)."""
-    from scipy.integrate import solve_ivp
+    from references import solve_ivp  # noqa: PLC0415 - checked: fails with the solver's message
 
     s = shipped["DCServoMotor"]
     p, inp, out = _params(s["md"]), s["inp"], s["out"]
@@ -205,7 +205,7 @@ def test_dc_servo_reference_matches_solve_ivp(shipped):
 
 def test_induction_reference_matches_solve_ivp(shipped):
     """T_e M' + M = M_st(w0), M_st = 2 M_k/(s/s_k + s_k/s), s = (w_sync - w0)/w_sync (w0 held)."""
-    from scipy.integrate import solve_ivp
+    from references import solve_ivp  # noqa: PLC0415 - checked: fails with the solver's message
 
     s = shipped["InductionMotor"]
     p, inp, out = _params(s["md"]), s["inp"], s["out"]

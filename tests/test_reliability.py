@@ -1,7 +1,7 @@
-"""Reliability of the FMUs GearTrainTorque and GearTrainFixedEnd (issues 7, 17): faults, misuse, long runs.
+"""Reliability of the FMUs GearTrainTorque and GearTrainFixedEnd: faults, misuse, long runs.
 
-This module is long because it is the one battery of FMU faults (issue 7) and hostile-master
-cases (issue 17, at the end), each driven from its own process; the jobs live in
+This module is long because it is the one battery of FMU faults and hostile-master
+cases (at the end), each driven from its own process; the jobs live in
 reliability_helpers.py.
 
 Every fault is driven from two hosts, for each FMU:
@@ -31,7 +31,7 @@ NaN / +-inf input mid-run              fmi2SetReal OK (warning logged), fmi2DoSt
                                        with the good input equals an undisturbed run bit for bit
 step 0, -0, < 0, NaN, inf              **Discard** (``communication step size must be > 0 and
                                        finite``), state unchanged
-step 1e6 .. 1e12 s (damped)            OK, the static (closed-form) deflection to 1e-9 (issue 17.6)
+step 1e6 .. 1e12 s (damped)            OK, the static (closed-form) deflection to 1e-9
 doStep before / in initialization      **Discard** (``fmi2ExitInitializationMode has not been
                                        called``); fmi2GetReal before initialization: OK, the
                                        initial outputs from the start values
@@ -175,7 +175,8 @@ def test_invalid_parameters_fmpy(fmpy_faults, key):
         assert any(f"invalid parameter: {name} = {value!r}" in m for m in errors), case["logs"]
         # the instance is not usable, but answers: a step is discarded, getReal gives NaN
         assert case["step"] == 2 and case["get"] == 0 and math.isnan(case["get_value"][0])
-        assert any("initialization failed" in m and f"{name} = {value!r}" in m for m in errors)
+        discards = [m for (_, st, cat, m) in case["logs"] if st == 2 and cat == "logStatusDiscard"]
+        assert any("initialization failed" in m and f"{name} = {value!r}" in m for m in discards)
         assert case["free"] == 0
     # the process is healthy: a new instance runs the whole grid
     rows = np.array(res["healthy_after"])
@@ -214,7 +215,7 @@ def test_nan_input_mid_run_fmpy(fmpy_faults, key):
         assert tr["step"] == 2, tr                       # ... the step is discarded
         assert tr["outputs"] == res["at_k"]              # state unchanged (good input set again)
         warn = [m for (_, st, _, m) in tr["logs"] if st == 1]
-        err = _errors(tr["logs"])
+        err = _errors(tr["logs"], 2)                    # the reason, logged with the status: fmi2Discard
         assert any(f"input {u} = {tr['value']!r} is not finite" in m for m in warn), tr["logs"]
         assert any(f"non-finite input ({u} = {tr['value']!r})" in m and "state unchanged" in m
                    for m in err), tr["logs"]
@@ -235,7 +236,7 @@ def test_nan_input_mid_run_c_host(chost, key):
     for n in names:
         det = res.detail(n)
         assert det["status"] == "fmi2Discard" and det["outputs_unchanged"] == "1", det
-        assert det["set_status"] == "fmi2OK" and det["worst_logged"] == "fmi2Error"
+        assert det["set_status"] == "fmi2OK" and det["worst_logged"] == "fmi2Discard"   # as returned
         assert f"non-finite input ({u} = " in det["first_error"] and "state unchanged" in det["first_error"]
     assert res.checks["nan_retry"][0] and "first_difference=-1" in res.checks["nan_retry"][1]
 
@@ -249,7 +250,7 @@ def test_bad_step_sizes_fmpy(fmpy_faults, key):
         assert tr["status"] == 2, tr
         assert tr["outputs"] == res["before"]
         assert any("communication step size must be > 0 and finite" in m and "state unchanged" in m
-                   for m in _errors(tr["logs"])), tr["logs"]
+                   for m in _errors(tr["logs"], 2)), tr["logs"]
     assert res["before"] == res["reference_before"]
     assert res["good_status"] == 0 and res["after_good"] == res["reference"]
 
@@ -261,7 +262,7 @@ def test_bad_step_sizes_c_host(chost, key):
     _all_pass(res)
     assert len(res.checks) == 6
     for n, (_, d) in res.checks.items():
-        assert "status=fmi2Discard" in d and "worst_logged=fmi2Error" in d, d
+        assert "status=fmi2Discard" in d and "worst_logged=fmi2Discard" in d, d
         assert "step size must be > 0 and finite" in d
 
 
@@ -292,7 +293,7 @@ def test_huge_step_is_finite_and_reaches_the_static_limit(fmus, chost, key):
         assert np.all(np.isfinite(out[n])), n
     for s in (1, 2, 3):
         for k in (1, 2):
-            # exact since issue 17.6 (the split long step; was 3e-5 off at h = 1e6 s)
+            # exact with the split long step (was 3e-5 off at h = 1e6 s)
             assert abs(out[f"theta{s}"][k] / theta_static[s - 1] - 1) < 1e-9, (s, k)
     if key == "torque":
         assert np.max(np.abs(out["w0"])) < 1e-6
@@ -312,16 +313,16 @@ def test_huge_step_is_finite_and_reaches_the_static_limit(fmus, chost, key):
 def test_lifecycle_misuse_fmpy(fmpy_faults, key):
     life = fmpy_faults(key)["lifecycle"]
     st, logs = life["dostep_before_init"]
-    assert st == 2 and any("fmi2ExitInitializationMode has not been called" in m for m in _errors(logs))
+    assert st == 2 and any("fmi2ExitInitializationMode has not been called" in m for m in _errors(logs, 2))
     st, vals = life["getreal_before_init"]
     assert st == 0 and np.all(np.isfinite(vals))               # initial outputs of the start values
     st, logs = life["dostep_in_initialization_mode"]
-    assert st == 2 and any("has not been called" in m for m in _errors(logs))
+    assert st == 2 and any("has not been called" in m for m in _errors(logs, 2))
     assert life["exit_after_refused_step"] == 0 and life["terminate"] == 0
     st, vals, last = life["getreal_after_terminate"]
     assert st == 0 and vals == last                            # defined: the last values
     st, logs = life["dostep_after_terminate"]
-    assert st == 2 and any("the instance is terminated" in m for m in _errors(logs))
+    assert st == 2 and any("the instance is terminated" in m for m in _errors(logs, 2))
     st, vals = life["getreal_after_refused_step"]
     assert st == 0 and vals == last
     assert life["terminate_twice"] == 0 and life["free"] == 0
@@ -683,7 +684,7 @@ def test_fuzz_four_mass_parameters_through_the_fmu_runtime(v):
     from torsionchain.fmu.model import FixedEndModel, TorqueModel
     from torsionchain.modal import modal_analysis
 
-    assume(RANGES["gear_ratio"][0] <= v["rb2"] / v["rb1"] <= RANGES["gear_ratio"][1])   # else refused (17.7)
+    assume(RANGES["gear_ratio"][0] <= v["rb2"] / v["rb1"] <= RANGES["gear_ratio"][1])   # else refused (outside params.RANGES)
     values = {x.name: float(x.start) for x in FixedEndModel.parameters() + FixedEndModel.INPUTS}
     values.update(v)
     chain, fx, x0 = FixedEndModel._build(values)
@@ -757,7 +758,7 @@ def test_exit_time_abort_is_measured(chost, fmus, tmp_path, record_property):
     print(f"\nexit-time aborts (return code: runs): {counts}")
 
 
-# ================================================================== issue 17: a hostile master
+# ================================================================== a hostile master
 # Every case runs in its own process (reliability_helpers.job_hostile) on the pythonfmu FMUs and,
 # where a C compiler builds them, on the native ones (conftest's native_fmu_dir):
 # the same test must pass for both.  What only pythonfmu 0.7.0's C++ wrapper can fix is an
@@ -808,11 +809,11 @@ def _texts(logs, min_status=3):
     return " | ".join(m for (_, st, _, m) in logs if st >= min_status)
 
 
-# ------------------------------------------------------------------ item 1
+# ------------------------------------------------------------------ one instance's failed deserialization, another freed
 @pytest.mark.parametrize("impl,key", _impls())
 @pytest.mark.parametrize("logging", [True, False], ids=["log", "nolog"])
 def test_failed_deserialization_belongs_to_its_instance(fmus, impl, key, logging):
-    """Issue 17.1: instance A is offered corrupted bytes; bystanders B (freed next) and C (steps on)
+    """Instance A is offered corrupted bytes; bystanders B (freed next) and C (steps on)
     must neither report A's error nor crash when freed (was: SIGSEGV, 5 of 5, also with logging
     off; the bystanders logged A's message as their own)."""
     r = _hostile("bystander", _fmu17(impl, key, fmus), outputs=OUT17, logging=logging)
@@ -824,11 +825,11 @@ def test_failed_deserialization_belongs_to_its_instance(fmus, impl, key, logging
     assert all(np.isfinite(r["C_out"]))
 
 
-# ------------------------------------------------------------------ item 3 (pythonfmu's C++ only)
+# ------------------------------------------------------------------ double frees and FMU state handles (pythonfmu's C++ only)
 @pytest.mark.parametrize("impl,key", _impls(
     "pythonfmu 0.7.0 frees the C++ instance twice: 'double free or corruption (fasttop)', SIGABRT"))
 def test_free_instance_twice_does_not_crash(fmus, impl, key):
-    """Issue 17.3: a second fmi2FreeInstance of the same instance is harmless; a new instance runs."""
+    """A second fmi2FreeInstance of the same instance is harmless; a new instance runs."""
     assert _hostile("free_twice", _fmu17(impl, key, fmus))["step_after"] == 0
 
 
@@ -836,7 +837,7 @@ def test_free_instance_twice_does_not_crash(fmus, impl, key):
     "pythonfmu 0.7.0's fmi2FreeFMUstate Py_XDECREFs the state but leaves the handle set (a second "
     "free would release another object)"))
 def test_free_fmu_state_sets_the_handle_to_null(fmus, impl, key):
-    """Issue 17.3: fmi2FreeFMUstate sets ``*FMUstate = NULL``; a second free of it is a no-op."""
+    """Fmi2FreeFMUstate sets ``*FMUstate = NULL``; a second free of it is a no-op."""
     r = _hostile("free_state", _fmu17(impl, key, fmus), outputs=OUT17, inputs=_INPUTS17[key])
     assert r["nulled"], r
     assert r["set_keep"] == 0 and r["restored"] == r["at0"]
@@ -845,7 +846,7 @@ def test_free_fmu_state_sets_the_handle_to_null(fmus, impl, key):
 @pytest.mark.parametrize("impl,key", _impls(
     "pythonfmu 0.7.0's fmi2GetFMUstate always allocates a new state (1.1 kB per call leaked)"))
 def test_get_fmu_state_updates_the_given_state(fmus, impl, key):
-    """Issue 17.3: fmi2GetFMUstate with a non-NULL handle updates that state in place."""
+    """Fmi2GetFMUstate with a non-NULL handle updates that state in place."""
     r = _hostile("getstate_update", _fmu17(impl, key, fmus), outputs=OUT17, inputs=_INPUTS17[key])
     assert r["status"] == 0 and r["same_handle"], r
     assert r["restored"] == r["after"]
@@ -855,25 +856,26 @@ def test_get_fmu_state_updates_the_given_state(fmus, impl, key):
 _INPUTS17 = {"torque": {"M0": 10.0, "Mc": -30.0}, "fixed": {"eps0": 10.0, "Mc": -30.0}}
 
 
-# ------------------------------------------------------------------ item 4 (measured)
+# ------------------------------------------------------------------ memory per fmi2Fatal (measured)
 @pytest.mark.slow
 @pytest.mark.parametrize("key", KEYS)
 def test_leak_per_fatal_is_measured(fmus, key, record_property):
-    """Issue 17.4: 500 fmi2Fatal -> fmi2Reset cycles (J0 = -1 at fmi2ExitInitializationMode).  Measured
-    (pythonfmu 0.7.0): 60 kB per Fatal for good (29.8 MB over 500) (the pinned instance, class and log list, see
-    fmu/slave.py); a sweep validates its parameters before instantiating (params.RANGES)."""
+    """500 fmi2Fatal -> fmi2Reset cycles (J0 = -1 at fmi2ExitInitializationMode).  Measured
+    (pythonfmu 0.7.0): 0.3-1.0 kB per Fatal (the pinned shell of the failed instance, see fmu/slave.py);
+    was 72.7 kB while the pinned instance kept its model and variables, so more than 10 kB fails;
+    a sweep validates its parameters before instantiating (params.RANGES)."""
     r = _hostile("fatal_leak", fmus[key], parameter="J0", value=-1.0, warmup=20, cycles=500)
     per = r["growth_kb"] / r["cycles"]
     record_property("kb_per_fatal", per)
     print(f"\n{key}: {per:.1f} kB per fmi2Fatal ({r['growth_kb']} kB over {r['cycles']})")
-    assert r["statuses"] == [4] and per < 200
+    assert r["statuses"] == [4] and per < 10
 
 
-# ------------------------------------------------------------------ item 6
+# ------------------------------------------------------------------ one huge communication step
 @pytest.mark.parametrize("impl,key", _impls())
 @pytest.mark.parametrize("h", [1e6, 1e9, 1e12])
 def test_huge_step_is_exact_or_refused(fmus, impl, key, h):
-    """Issue 17.6: one step of ``h`` toward the static deflection of the damped chain (b = 1e-3 c) is
+    """One step of ``h`` toward the static deflection of the damped chain (b = 1e-3 c) is
     exact (the static solution, springs in series, to 1e-9) or refused with fmi2Discard and a
     message; was 3e-5 off at 1e6, 3 % at 1e9, theta = 0 from 1e12 on, all fmi2OK."""
     params, inputs, _ = _static_case()
@@ -892,7 +894,7 @@ def test_huge_step_is_exact_or_refused(fmus, impl, key, h):
         assert r["statuses"] == [2] and _texts(r["logs"], 2), r["logs"]     # a message >= fmi2Discard
 
 
-# ------------------------------------------------------------------ item 7
+# ------------------------------------------------------------------ extreme parameters
 from reliability_helpers import mp_fixed_end_steps, reduced_four_mass, static_deflection  # noqa: E402
 from torsionchain.params import FOUR_MASS_RANGE, RANGES, ParameterError  # noqa: E402
 
@@ -942,7 +944,7 @@ def _model_steps(values, eps0, Mc, h, n):
 
 @pytest.mark.parametrize("edge", list(EDGES7))
 def test_parameter_range_edges_are_accurate(edge):
-    """Issue 17.7: at each edge of params.RANGES (alone, the others at the paper's values with
+    """At each edge of params.RANGES (alone, the others at the paper's values with
     damping) five 1 ms steps agree with a 60-digit reference (mpmath) to 1e-8 (measured <= 4.4e-10).
     Deformations relative to their peak, rates relative to max(peak rate, peak deformation / h)."""
     pytest.importorskip("mpmath")
@@ -959,7 +961,7 @@ def test_parameter_range_edges_are_accurate(edge):
 
 @pytest.mark.parametrize("case", list(REFUSED7))
 def test_parameters_outside_the_range_are_refused_by_the_core(case):
-    """Issue 17.7: outside params.RANGES the core refuses with the field named."""
+    """Outside params.RANGES the core refuses with the field named."""
     values, field = REFUSED7[case]
     with pytest.raises(ParameterError) as exc:
         GearTrain.four_mass(**dict(BASE7, **values))
@@ -968,7 +970,7 @@ def test_parameters_outside_the_range_are_refused_by_the_core(case):
 
 @pytest.mark.parametrize("impl,key", _impls())
 def test_parameters_outside_the_range_are_refused_by_the_fmu(fmus, impl, key):
-    """Issue 17.7: the FMU refuses them at fmi2ExitInitializationMode (pythonfmu: fmi2Fatal, its only
+    """The FMU refuses them at fmi2ExitInitializationMode (pythonfmu: fmi2Fatal, its only
     failure there; native: fmi2Error) with the field in the logged message (each case a process)."""
     f = _fmu17(impl, key, fmus)
     for case in ("J1=1e-30", "J=1e-30", "rb1=1e-9,rb2=1e9", "c12=1e30", "b01 x10"):
@@ -978,10 +980,10 @@ def test_parameters_outside_the_range_are_refused_by_the_fmu(fmus, impl, key):
         assert f"{field} = " in _texts(r["init_logs"]), (case, r["init_logs"])
 
 
-# ------------------------------------------------------------------ item 8
+# ------------------------------------------------------------------ a repeated or gapped currentCommunicationPoint
 @pytest.mark.parametrize("impl,key", _impls())
 def test_step_not_starting_at_the_fmu_time_is_refused(fmus, impl, key):
-    """Issue 17.8: a repeated, gapped or backwards currentCommunicationPoint is fmi2Discard, state
+    """A repeated, gapped or backwards currentCommunicationPoint is fmi2Discard, state
     unchanged, with a message; the right one then continues (was: fmi2OK, a repeated doStep(0, h)
     advanced the state twice)."""
     r = _hostile("time", _fmu17(impl, key, fmus), outputs=OUT17, inputs=_INPUTS17[key])
@@ -993,13 +995,13 @@ def test_step_not_starting_at_the_fmu_time_is_refused(fmus, impl, key):
     assert r["good"] == 0 and r["after2"] != r["after1"]
 
 
-# ------------------------------------------------------------------ item 9
+# ------------------------------------------------------------------ calling-sequence violations
 _SEQ = ("exit_without_enter", "enter_twice", "exit_twice", "set_fixed_after_init", "set_output")
 
 
 @pytest.mark.parametrize("impl,key", _impls())
 def test_calling_sequence_violation_status_agrees_with_the_log(fmus, impl, key):
-    """Issue 17.9: each violation is refused with a status >= fmi2Error and an error logged (pythonfmu
+    """Each violation is refused with a status >= fmi2Error and an error logged (pythonfmu
     can return no fmi2Error: fmi2Fatal, the instance is then unusable; native: fmi2Error); was
     fmi2OK with an error logged."""
     r = _hostile("sequence", _fmu17(impl, key, fmus), outputs=OUT17, parameter="J0")
@@ -1014,7 +1016,7 @@ def test_calling_sequence_violation_status_agrees_with_the_log(fmus, impl, key):
     "pythonfmu 0.7.0 (cppfmu) answers fmi2GetBooleanStatus(fmi2Terminated) with fmi2OK, true, after a "
     "recoverable Discard"))
 def test_terminated_status_is_false_after_a_discard(fmus, impl, key):
-    """Issue 17.9: after a recoverable Discard fmi2GetBooleanStatus(fmi2Terminated) says false, so a
+    """After a recoverable Discard fmi2GetBooleanStatus(fmi2Terminated) says false, so a
     master may retry; the retry works."""
     c = _hostile("sequence", _fmu17(impl, key, fmus), outputs=OUT17, parameter="J0")["terminated_after_discard"]
     assert c["discard"] == 2 and c["retry"] == 0
@@ -1024,7 +1026,7 @@ def test_terminated_status_is_false_after_a_discard(fmus, impl, key):
 @pytest.mark.parametrize("impl,key", _impls(
     "pythonfmu 0.7.0 never sees the GUID or the fmuType (the C++ shim instantiates anyway)"))
 def test_wrong_guid_or_fmu_type_is_refused_at_instantiate(fmus, impl, key):
-    """Issue 17.9: fmi2Instantiate with a wrong GUID, or fmuType ModelExchange for a Co-Simulation-only
+    """Fmi2Instantiate with a wrong GUID, or fmuType ModelExchange for a Co-Simulation-only
     FMU, returns NULL with a message."""
     r = _hostile("instantiate", _fmu17(impl, key, fmus))
     assert "guid" in r
@@ -1033,10 +1035,10 @@ def test_wrong_guid_or_fmu_type_is_refused_at_instantiate(fmus, impl, key):
         assert _texts(r[what]["logs"]), (what, r[what])
 
 
-# ------------------------------------------------------------------ item 12
+# ------------------------------------------------------------------ the step cache tolerance, numpy warnings
 @pytest.mark.parametrize("impl,key", _impls())
 def test_runtime_warnings_go_to_the_fmu_log(fmus, impl, key):
-    """Issue 17.12: an initial state that overflows in the step: no warning on the host's stderr;
+    """An initial state that overflows in the step: no warning on the host's stderr;
     a pythonfmu FMU logs numpy's RuntimeWarning (logStatusWarning) instead."""
     r = _hostile("warnings", _fmu17(impl, key, fmus), params={"theta1_start": 1e308}, outputs=OUT17)
     assert "Warning" not in r["stderr"], r["stderr"][-2000:]

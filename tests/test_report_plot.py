@@ -1,4 +1,4 @@
-"""The campaign's backends figure, read back (#13 item 14): not a solid band, every backend's
+"""The campaign's backends figure, read back: not a solid band, every backend's
 difference visible on a log scale, the zoom kept.  Built from a hand-made result, no campaign run."""
 import numpy as np
 

@@ -12,11 +12,10 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from scipy.integrate import solve_ivp
 
 from conftest import (chain_of, fixed_end_forcing, fixed_end_matrices, flexibility, reduced_chains,
                       state_matrix, three_mass_by_hand)
-from references import exact_static, holzer_compliance, holzer_response, two_dof_compliance_by_hand
+from references import exact_static, holzer_compliance, holzer_response, solve_ivp, two_dof_compliance_by_hand
 from torsionchain.chain import Chain
 from torsionchain.modal import modal_analysis
 from torsionchain.params import Damping, Load

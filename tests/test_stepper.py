@@ -14,11 +14,10 @@ import pytest
 import scipy.linalg as sla
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.integrate import solve_ivp
 
 from conftest import (chain_of, fixed_end_forcing, fixed_end_matrices, free_matrices, reduced_chains,
                       state_matrix)
-from references import augmented_step, exact_static
+from references import augmented_step, exact_static, solve_ivp
 from torsionchain.chain import Chain
 from torsionchain.linalg import expm
 from torsionchain.params import Load

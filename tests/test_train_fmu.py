@@ -1,4 +1,4 @@
-"""FMUs of the user's own gear train (issue 16): names, runtime models, built FMUs, bad trains.
+"""FMUs of the user's own gear train: names, runtime models, built FMUs, bad trains.
 
 References: the core's modal analysis (eigh of the reduced chain) for the frequencies, Duhamel's
 integral in closed form (:func:`torsionchain.response.transient_error`, eq 26) for the fixed-end
@@ -100,7 +100,7 @@ def test_default_names_and_the_four_mass_special_case():
     for variant, old in (("Torque", TorqueModel), ("FixedEnd", FixedEndModel)):
         mapped = [v.name.replace("_b", "").replace("_l", "").replace("rb_in12", "rb1").replace("rb_out12", "rb2")
                   for v in M[variant].variables()]
-        # same order: the same value references, up to the links of issue #14, last in both, whose
+        # same order: the same value references, up to the backlash and friction links, last in both, whose
         # names (and order) differ: backlash_l01/l12/l23, Mf_b3 .., contact_l01 .., stuck_b3 there
         n = len(old.LINK_PARAMETERS + old.LATE_OUTPUTS)
         assert mapped[:-n] == [v.name for v in old.variables()][:-n]
@@ -421,7 +421,7 @@ def test_fmu_state_get_set_serialize(train_fmus):
     assert res["bytes"] == res["bytes_again"]
 
 
-# ----------------------------------------------------------------------------- links (issue #14)
+# ----------------------------------------------------------------------------- links (backlash, friction)
 GAP = 2e-5                                          # [m] in every mesh
 
 

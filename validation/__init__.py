@@ -74,7 +74,7 @@ def run_campaign(quick: bool = False, out_dir=None, progress: bool = True, fmu_d
         raise ParameterError("out_dir", str(out), f"cannot create the report folder: {exc.strerror}") from None
     res = campaign.run(quick=quick, fmu_dir=fmu_dir, progress=progress)
     if not quick:
-        # backlash and friction (#14): Exudyn with the same links, ~90 s; left out of --quick
+        # backlash and friction: Exudyn with the same links, ~90 s; left out of --quick
         from .nonlinear_checks import nonlinear_checks  # noqa: PLC0415
 
         if progress:

@@ -1,4 +1,4 @@
-"""Exudyn model of the physical gear train with backlash and friction with stiction (issue #14).
+"""Exudyn model of the physical gear train with backlash and friction with stiction.
 
 An independent cross-check of :mod:`torsionchain.nonlinear`: the PHYSICAL four-mass train of
 :mod:`torsionchain.validation.exudyn_model` (four ``Node1D`` axes, the base radii in the mesh),

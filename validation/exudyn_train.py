@@ -1,4 +1,4 @@
-"""Independent Exudyn model of any gear train from its TOML file (issue 16).
+"""Independent Exudyn model of any gear train from its TOML file.
 
 The generalization of :mod:`.exudyn_model` (the paper's four masses) to ``N+1`` bodies and any
 sequence of shafts and meshes.  Nothing reduced enters: every body is a ``Node1D`` (its absolute

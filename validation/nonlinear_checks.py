@@ -1,4 +1,4 @@
-"""Named validation checks of the nonlinear links (issue #14): core (exact piecewise) vs Exudyn.
+"""Named validation checks of the nonlinear links: core (exact piecewise) vs Exudyn.
 
 Three load cases on the ``paper-physical`` train with stiffness-proportional damping
 (``lambda = 1e-4 s``), each run by :func:`torsionchain.nonlinear.simulate` and by the Exudyn

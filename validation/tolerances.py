@@ -1,4 +1,4 @@
-"""Tolerances from the backends' own accuracy (issue 18), shared by the campaigns.
+"""Tolerances from the backends' own accuracy, shared by the campaigns.
 
 * :func:`convergence_tolerance` -- a time-stepping backend (Exudyn, a held FMU input, a sampled
   quadrature) run at ``h`` and ``h/2``: for a method of order ``p`` the error at ``h/2`` is about

@@ -1,4 +1,4 @@
-"""Cross-validation campaign for the user's own train (issue 16): ``torsionchain validate --params FILE``.
+"""Cross-validation campaign for the user's own train: ``torsionchain validate --params FILE``.
 
 Closed form (the core on the reduced chain) vs the train's FMUs (built from the file, run by fmpy in
 fresh processes) vs Exudyn on the PHYSICAL, unreduced bodies (:mod:`.exudyn_train`):

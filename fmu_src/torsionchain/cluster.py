@@ -1,4 +1,4 @@
-"""The one way this package opens a Dask cluster: :func:`cluster_client` (issue 18).
+"""The one way this package opens a Dask cluster: :func:`cluster_client`.
 
 Used by the sweeps (:mod:`torsionchain.sweep`), the Monte Carlo tolerance studies
 (:mod:`torsionchain.tolerance`) and the population cross-validation

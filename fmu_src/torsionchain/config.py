@@ -32,7 +32,7 @@ Parameter file — exactly one of three tables:
 An optional ``[damping]`` table (``model = "viscous" | "proportional" | "positional"``,
 ``lambda``, ``psi``, ``nu``) sets the link dampings of either file; a scenario file holds
 ``[damping]``, ``[load]`` (``M30``, ``M31``, ``nu``), ``[motion]`` (``eps0``, ``tp``,
-``tT``, ``t_end``) and ``n1``.  Either file may hold the nonlinear links of issue 14 (optional;
+``tT``, ``t_end``) and ``n1``.  Either file may hold the nonlinear links, backlash and friction (optional;
 without them the chain is linear and every result as before):
 
 .. code-block:: toml
@@ -145,7 +145,7 @@ def _reduced_chain(t: dict, defaults: dict) -> Chain:
         raise _sub_error("chain", e) from None
 
 
-#: keys of a [train] file that name the bodies and links (issue 16); the reduced chain does not use them,
+#: keys of a [train] file that name the bodies and links (a user's own train); the reduced chain does not use them,
 #: :func:`torsionchain.fmu.train_config.read_train_file` checks them (unique FMI names, link topology)
 _TRAIN_NAME_KEYS = ("names", "body", "name", "description")
 _LINK_NAME_KEYS = ("name", "bodies")
@@ -205,7 +205,7 @@ def _train_chain(t: dict, defaults: dict) -> Chain:
 
 _CHAIN_TABLES = {"gear_train": _gear_train_chain, "chain": _reduced_chain, "train": _train_chain}
 
-#: the optional tables of the nonlinear links (issue 14): key -> default
+#: the optional tables of the nonlinear links (backlash, friction): key -> default
 _LINK_TABLES = {"backlash": {"mesh": 0.0, "shaft01": 0.0, "shaft23": 0.0},
                 "friction": {"Mf": 0.0, "bv": 0.0, "Mst": 0.0, "on": "actuator"}}
 

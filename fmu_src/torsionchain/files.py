@@ -1,9 +1,9 @@
 """Reading and writing files safely: bounded TOML, one-line values, atomic result files.
 
 * :func:`load_toml` reads a TOML file only after bounding it (:data:`MAX_TOML_BYTES`, nesting
-  :data:`MAX_TOML_DEPTH`, checked by a linear scan before ``tomllib`` sees it: its memory grows
-  with the square of a dotted key's depth and it recurses per nested array); a UTF-8 BOM is
-  accepted.  Errors are one :class:`~torsionchain.params.ParameterError` naming the file.
+  :data:`MAX_TOML_DEPTH`, checked by a linear scan before ``tomllib`` sees it, which stops as
+  soon as the bound is passed: ``tomllib``'s memory grows with the square of a dotted key's
+  depth and it recurses per nested array); a UTF-8 BOM is accepted.  Errors are one :class:`~torsionchain.params.ParameterError` naming the file.
 * :func:`short_repr` cuts a value for an error message (:data:`MAX_VALUE_CHARS`).
 * :func:`atomic_path` / :func:`atomic_write_bytes` / :func:`atomic_write_text` write a result
   file atomically with the usual mode (0666 less the umask; an existing file keeps its mode),
@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import os
+import re
 import secrets
 import stat
 import sys
@@ -81,16 +82,92 @@ def _escaped(text: str, j: int) -> bool:
     return n % 2 == 1
 
 
-def toml_depth(text: str) -> int:
-    """The deepest nesting in a TOML text: table-header parts + dotted-key parts + open arrays and
-    inline tables, found by a linear scan (strings and comments skipped) *before* parsing.
+_ESCAPE = re.compile(r"\\(u[0-9A-Fa-f]{4}|U[0-9A-Fa-f]{8}|.)", re.S)
+_SIMPLE_ESCAPES = {"b": "\b", "t": "\t", "n": "\n", "f": "\f", "r": "\r", '"': '"', "\\": "\\"}
 
-    Over-estimates rather than under-estimates on malformed text (the parser then reports it).
+
+def _key_part(raw: str) -> str:
+    """One part of a dotted key as the parser names it: bare, 'literal' or "basic" (escapes decoded)."""
+    raw = raw.strip(" \t")
+    if len(raw) >= 2 and raw[0] == raw[-1] == "'":
+        return raw[1:-1]
+    if len(raw) >= 2 and raw[0] == raw[-1] == '"':
+        def decode(m):
+            e = m.group(1)
+            if e[0] in "uU" and len(e) > 1:
+                try:
+                    return chr(int(e[1:], 16))
+                except ValueError:      # beyond U+10FFFF: the parser refuses it
+                    return m.group(0)
+            return _SIMPLE_ESCAPES.get(e, m.group(0))
+        return _ESCAPE.sub(decode, raw[1:-1])
+    return raw
+
+
+def _header(text: str, i: int, tables: dict, limit: int):
+    """Read the ``[table]`` or ``[[array of tables]]`` header at ``text[i]``.
+
+    Returns ``(level, end)``: the nesting level of the header's table (the document is 1; every
+    part adds a table, and an array of tables adds its array too, for a part that an earlier
+    ``[[...]]`` header made one) and the index of its closing ``]`` (or of the line's end).
+    ``tables`` is the trie of header parts seen so far (part -> [is array of tables, children]).
     """
-    depth = 0
-    header = top = 0          # parts of the current [table] header and of the top-level key
-    stack: list = []          # open containers in a value: "[" or "{"
-    entry: list = []          # key parts of the current entry of each open inline table
+    n = len(text)
+    aot = text.startswith("[[", i)
+    j = i + 2 if aot else i + 1
+    parts, start = [], j
+    while j < n and text[j] not in "]\n":
+        if text[j] in "\"'":
+            j = _skip_string(text, j)
+            continue
+        if text[j] == ".":
+            parts.append(text[start:j])
+            start = j + 1
+            if len(parts) > limit:      # deeper than the limit already: the rest is not needed
+                break
+        j += 1
+    else:
+        parts.append(text[start:j])
+    level, node = 1, tables
+    for k, raw in enumerate(parts):
+        entry = node.setdefault(_key_part(raw), [False, {}])
+        if aot and k == len(parts) - 1:
+            entry[0] = True
+        level += 2 if entry[0] else 1   # an array of tables: its array and its last table
+        node = entry[1]
+    return level, j
+
+
+def toml_depth(text: str, limit: int | None = None) -> int:
+    """The deepest nesting in a TOML text, found by a linear scan (strings and comments skipped)
+    *before* parsing.
+
+    The level counted is that of the parsed document: the document table is 1, every table
+    (header part, dotted-key part, inline table), array and array of tables adds one, so for a
+    valid file the result is the depth of the nested dicts and lists that ``tomllib`` returns
+    (a scalar adds nothing).  On malformed text it over-estimates rather than under-estimates
+    (the parser then reports the error).
+
+    Parameters
+    ----------
+    text : str
+        The TOML text.
+    limit : int, optional
+        Stop as soon as the depth exceeds ``limit`` and return a value above it (the exact depth
+        is not needed to refuse a file): a hostile file is refused after reading only as far as
+        its nesting exceeds the bound.
+
+    Returns
+    -------
+    int
+        The depth; with ``limit``, any value above ``limit`` means "deeper than ``limit``".
+    """
+    bound = len(text) + 2 if limit is None else limit
+    depth = base = 1          # the document; base: the level of the current [table]
+    tables: dict = {}         # header parts seen (for arrays of tables)
+    kinds: list = []          # open containers in a value: "[" or "{"
+    levels: list = []         # their levels
+    value_level = 0           # the level a container opened as the value of the last key has
     in_key, dots = True, 0
     i, n = 0, len(text)
     while i < n:
@@ -102,43 +179,38 @@ def toml_depth(text: str) -> int:
             j = text.find("\n", i)
             i = n if j < 0 else j
             continue
-        if ch == "\n" and not stack:
-            in_key, dots, top = True, 0, 0
+        level = 0
+        if ch == "\n" and not kinds:
+            in_key, dots = True, 0
         elif in_key:
             if ch == ".":
                 dots += 1
-            elif ch == "[" and not stack:          # a [table] or [[array]] header
-                dots = 0
-                j = i + 1
-                while j < n and text[j] not in "]\n":
-                    if text[j] in "\"'":
-                        j = _skip_string(text, j)
-                        continue
-                    dots += text[j] == "."
-                    j += 1
-                header, top, dots = dots + 1, 0, 0
-                i = j
+                level = (levels[-1] if kinds else base) + dots
+            elif ch == "[" and not kinds:          # a [table] or [[array]] header
+                base, i = _header(text, i, tables, bound)
+                level = base
             elif ch == "=":
-                if stack:
-                    entry[-1] = dots + 1
-                else:
-                    top = dots + 1
+                value_level = (levels[-1] if kinds else base) + dots + 1
                 in_key = False
-            elif ch == "}" and stack and stack[-1] == "{":   # an empty inline table
-                stack.pop()
-                entry.pop()
+            elif ch == "}" and kinds and kinds[-1] == "{":   # an empty inline table
+                kinds.pop()
+                levels.pop()
                 in_key = False
         elif ch in "[{":
-            stack.append(ch)
+            level = levels[-1] + 1 if kinds and kinds[-1] == "[" else value_level
+            kinds.append(ch)
+            levels.append(level)
             if ch == "{":
-                entry.append(0)
                 in_key, dots = True, 0
-        elif ch in "]}" and stack:
-            if stack.pop() == "{":
-                entry.pop()
-        elif ch == "," and stack and stack[-1] == "{":
+        elif ch in "]}" and kinds:
+            kinds.pop()
+            levels.pop()
+        elif ch == "," and kinds and kinds[-1] == "{":
             in_key, dots = True, 0
-        depth = max(depth, header + top + len(stack) + sum(entry) + (dots if in_key else 0))
+        if level > depth:
+            depth = level
+            if depth > bound:
+                return depth
         i += 1
     return depth
 
@@ -166,16 +238,41 @@ def load_toml(path) -> dict:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ParameterError("file", str(p), f"cannot read: not UTF-8 ({exc.reason} at byte {exc.start})") from None
-    depth = toml_depth(text)
-    if depth > MAX_TOML_DEPTH:
-        raise ParameterError("file", str(p), f"nested {depth} deep (tables, dotted keys, arrays); "
-                                             f"at most {MAX_TOML_DEPTH}")
+    if toml_depth(text, limit=MAX_TOML_DEPTH) > MAX_TOML_DEPTH:
+        raise ParameterError("file", str(p), f"nested more than {MAX_TOML_DEPTH} deep (tables, dotted keys, "
+                                             f"arrays); at most {MAX_TOML_DEPTH}")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError("file", str(p), f"malformed TOML: {str(exc)[:200]}") from None
+    except ValueError as exc:               # an integer beyond Python's int-conversion limit
+        raise _value_error(text, p, exc) from None
     except RecursionError:  # pragma: no cover - the depth bound comes first
         raise ParameterError("file", str(p), "nested too deep") from None
+
+
+_LONG_DIGITS = re.compile(r"(?<![\w.])[+-]?[0-9][0-9_]{%d,}" % 4300)
+_HEADER = re.compile(r"^[ \t]*\[+[ \t]*([^\]\n]*?)[ \t]*\]", re.M)
+_KEY = re.compile(r"[ \t]*([A-Za-z0-9_.\- \t\"']+?)[ \t]*=")
+
+
+def _value_error(text: str, path: Path, exc: ValueError) -> ParameterError:
+    """The :class:`ParameterError` of a value ``tomllib`` refused with a bare ``ValueError``:
+    an integer of more than 4300 digits (``sys.get_int_max_str_digits``), named by its key
+    (the table header above it and the key on its line) and its line."""
+    m = _LONG_DIGITS.search(text)
+    if m is None:                           # pragma: no cover - no other ValueError is known
+        return ParameterError("file", str(path), f"cannot read a value: {str(exc)[:200]}")
+    line = text.count("\n", 0, m.start()) + 1
+    start = text.rfind("\n", 0, m.start()) + 1
+    key = _KEY.match(text, start)
+    headers = [h for h in _HEADER.finditer(text, 0, start)]
+    parts = [headers[-1].group(1)] if headers else []
+    parts += [key.group(1).strip()] if key else []
+    digits = sum(ch.isdigit() for ch in m.group(0))
+    limit = sys.get_int_max_str_digits() if hasattr(sys, "get_int_max_str_digits") else 4300
+    return ParameterError(".".join(parts) or "file", m.group(0),
+                          f"an integer of {digits} digits ({path}, line {line}); at most {limit} digits are read")
 
 
 def _umask() -> int:

@@ -1,4 +1,4 @@
-"""Compiled kernel of the batch path (numba, optional): the exact recursion in lanes (#15).
+"""Compiled kernel of the batch path (numba, optional): the exact recursion in lanes.
 
 :func:`torsionchain.response.batch_response` steps ``x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}``
 (the exact discretization of :mod:`torsionchain.stepper`, zero- or first-order hold).  One

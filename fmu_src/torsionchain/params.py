@@ -24,13 +24,15 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from .errors import TorsionchainError
+
 #: the parameters of the paper's four-mass aggregate (Fig. 1), in the FMUs' order: inertias
 #: [kg m^2], shaft stiffnesses [N m/rad] and mesh stiffness [N/m], dampings, base radii [m]
 FOUR_MASS_KEYS = ("J0", "J1", "J2", "J3", "c01", "c12", "c23", "b01", "b12", "b23", "rb1", "rb2")
 #: the ones that may be zero (the dampings); the others must be > 0
 FOUR_MASS_DAMPING_KEYS = ("b01", "b12", "b23")
 
-#: The accepted range of each physical parameter [SI], inclusive (issue 17, item 7): inside it,
+#: The accepted range of each physical parameter [SI], inclusive: inside it,
 #: each field alone at either edge with the others at the paper's values (PAPER_PHYSICAL with
 #: b01 = 10, b12 = 2e4, b23 = 50) gives FMU steps of 1 ms accurate to 1e-8 against a 60-digit
 #: reference (mpmath; tests/test_reliability.py, measured <= 4.4e-10); outside it results were
@@ -69,7 +71,7 @@ __all__ = [
 ]
 
 
-class ParameterError(ValueError):
+class ParameterError(ValueError, TorsionchainError):
     """An invalid parameter.  The message names the field and the value."""
 
     def __init__(self, field: str, value, reason: str):

@@ -364,7 +364,7 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
       :data:`~torsionchain.kernels.MAX_STATES` states): the recursion in 16 SIMD lanes of
       256-sample blocks, compiled, no BLAS (:func:`batch_method` names the kernel used);
     * else :func:`torsionchain.stepper.propagate`: blocks of 16 steps as matrix products on one
-      BLAS thread (:func:`torsionchain.threads.single_blas_thread`: threads only cost, #15).
+      BLAS thread (:func:`torsionchain.threads.single_blas_thread`: threads only cost on these small blocks).
 
     Both add the subnormal guard (``1e-250`` of the inputs' scale, from the block sums) and
     refuse non-finite inputs, naming the field; they agree to ~1e-13 relative.
@@ -394,7 +394,7 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
 
 def _numpy_batch(A, Bu, h, hold, u, C, N, eps, M_N):
     """The numpy block products (:func:`torsionchain.stepper.propagate`) on one BLAS thread."""
-    with single_blas_thread():                     # small blocks: BLAS threads only cost (#15)
+    with single_blas_thread():                     # small blocks: BLAS threads only cost
         d = _cached_discretization(A, Bu[:, :u.shape[1]], h, hold)
         y = None
         if N > 2 * _BLOCK:
@@ -492,7 +492,7 @@ def duhamel(system, time, eps, M_N=None) -> TransientError:
     if M_N is not None:
         u[:, 1] = M_N
     pf = pole_form(system)
-    with single_blas_thread():                     # (N, modes) @ (modes, n) products (#15)
+    with single_blas_thread():                     # (N, modes) @ (modes, n) products: threads only cost
         keep, weight, q = _filter_poles(pf, t, u)
         th = _real_combine(pf.Cx, keep, weight, q)
         thd = _real_combine(pf.Cv, keep, weight, q)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import TorsionchainError
 from .linalg import expm
 from .timeresp import TimeResponse
 
@@ -291,7 +292,7 @@ def _auto_offset(g: np.ndarray, Gs: np.ndarray, m: int, rel: float):
     return None
 
 
-_SCAN_ROWS = 2048          # up to this many block starts, a scan beats another level (#15)
+_SCAN_ROWS = 2048          # up to this many block starts, a scan beats another level (measured)
 
 
 def _block_starts(inner: Discretization, g, x, g_off, inner_block: int, chunk: int) -> np.ndarray:
@@ -345,7 +346,7 @@ def _block_outputs(Y: np.ndarray, S: np.ndarray, U: np.ndarray, W: np.ndarray, c
 
 def _tall_matmul(a: np.ndarray, b: np.ndarray, rows: int = 4096) -> np.ndarray:
     """``a @ b`` for a tall, thin ``a``, in slices of ``rows`` rows (OpenBLAS takes about
-    twice as long for the whole product at once, measured at 12 500 and 50 000 rows, #15)."""
+    twice as long for the whole product at once, measured at 12 500 and 50 000 rows)."""
     out = np.empty((a.shape[0], b.shape[1]))
     for i in range(0, a.shape[0], rows):
         np.matmul(a[i:i + rows], b, out=out[i:i + rows])
@@ -371,7 +372,7 @@ def _plain_loop(d: Discretization, u, C, x, offset) -> np.ndarray:
     return xs if C is None else xs @ C.T
 
 
-class NonFiniteInput(ValueError):
+class NonFiniteInput(ValueError, TorsionchainError):
     """Raised by :func:`propagate` with ``auto_offset`` when the inputs (or their block sums) are not finite."""
 
 

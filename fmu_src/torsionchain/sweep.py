@@ -55,6 +55,7 @@ from .modal import modal_analysis
 from .params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_positive
 
 __all__ = ["SweepGrid", "parse_range", "closed_form_points", "run_sweep", "check_fmu", "check_table_path",
+           "check_sweep_size", "MAX_AXIS_VALUES", "MAX_GRID_POINTS", "MAX_FMU_POINTS", "MAX_FMU_STEPS",
            "write_table", "plot_sweep", "cluster_client", "plan_chunk", "FIXED_END_MODEL", "TABLE_SUFFIXES",
            "ONE_BLAS_THREAD"]
 
@@ -68,17 +69,38 @@ FIXED_END_MODEL = "GearTrainFixedEnd"
 #: table formats :func:`write_table` writes (Parquet needs pyarrow)
 TABLE_SUFFIXES = (".csv", ".parquet")
 
+#: values of one swept variable: 8 MB of float64; a design axis needs hundreds (the default tp: 400)
+MAX_AXIS_VALUES = 1_000_000
+#: points of a closed-form grid: built and written in chunks, so the memory stays bounded; at about
+#: 1.2e5 points/s per core (one BLAS thread) 1e8 points are 15 core-minutes and a CSV of about 15 GB
+MAX_GRID_POINTS = 100_000_000
+#: points of an FMU grid: its points and its table are held whole (72 bytes a point), and every
+#: point is at least one FMU reset and run
+MAX_FMU_POINTS = 1_000_000
+#: FMU steps over the whole FMU grid (as ``cosim`` bounds a run: 1e8 steps of tens of
+#: microseconds each are hours of work)
+MAX_FMU_STEPS = 100_000_000
+
 
 def parse_range(field: str, text: str) -> np.ndarray:
-    """``"a"`` → [a];  ``"a:b:n"`` → n points from a to b (linear);  ``"a,b,c"`` → a list."""
+    """``"a"`` → [a];  ``"a:b:n"`` → n points from a to b (linear);  ``"a,b,c"`` → a list.
+
+    At most :data:`MAX_AXIS_VALUES` values; the count is checked before any array is made."""
     try:
         if ":" in text:
             a, b, n = text.split(":")
             n = int(n)
             if n < 1:
                 raise ValueError
+            if n > MAX_AXIS_VALUES:
+                raise ParameterError(field, text, f"{n} values; at most {MAX_AXIS_VALUES} per variable")
             return np.linspace(float(a), float(b), n)
-        return np.array([float(x) for x in text.split(",")])
+        values = text.split(",")
+        if len(values) > MAX_AXIS_VALUES:
+            raise ParameterError(field, text, f"{len(values)} values; at most {MAX_AXIS_VALUES} per variable")
+        return np.array([float(x) for x in values])
+    except ParameterError:
+        raise
     except ValueError:
         raise ParameterError(field, text, "must be a number, a list a,b,c or a range start:stop:count") from None
 
@@ -91,12 +113,54 @@ class SweepGrid:
     psi: np.ndarray
 
     def __post_init__(self):
-        for name in ("c_scale", "J_scale", "tp"):
-            for v in np.atleast_1d(getattr(self, name)):
-                check_positive(name, float(v))
-        for v in np.atleast_1d(self.psi):
-            if not (np.isfinite(v) and v >= 0):
-                raise ParameterError("psi", float(v), "must be finite and >= 0")
+        for name in ("c_scale", "J_scale", "tp", "psi"):
+            v = np.atleast_1d(np.asarray(getattr(self, name), float))
+            bad = ~np.isfinite(v) | ((v < 0) if name == "psi" else (v <= 0))
+            if bad.any():                              # the first bad value, by the scalar checks' words
+                x = float(v[np.argmax(bad)])
+                if name == "psi":
+                    raise ParameterError("psi", x, "must be finite and >= 0")
+                check_positive(name, x)
+
+    def check_design(self, params: dict | None = None, speed: float = 30.0) -> None:
+        """Every point's design inside :data:`~torsionchain.params.RANGES`, checked on the grid's
+        extremes before any work (a point outside gives no accurate answer, or none).
+
+        ``params``: the four-mass parameters scaled (default ``PAPER_PHYSICAL``, which reduces to
+        the closed form's chain).  Each scaled stiffness and inertia is monotone in its scale, so
+        the extreme scales bound them; the dampings ``b = psi c / (2 pi k1)`` are checked at the
+        largest ``psi`` and the four corners of the scales; the run-up's acceleration
+        ``speed / tp`` must be finite.  Raises :class:`ParameterError` naming the grid's field.
+        """
+        from .params import FOUR_MASS_RANGE, RANGES  # noqa: PLC0415
+        from .presets import PAPER_PHYSICAL  # noqa: PLC0415
+
+        params = dict(PAPER_PHYSICAL if params is None else params)
+        for name, keys in (("c_scale", _STIFFNESS_KEYS), ("J_scale", _DRIVEN_INERTIA_KEYS)):
+            lo = max(RANGES[FOUR_MASS_RANGE[k]][0] / params[k] for k in keys)
+            hi = min(RANGES[FOUR_MASS_RANGE[k]][1] / params[k] for k in keys)
+            v = np.atleast_1d(np.asarray(getattr(self, name), float))
+            for x in (v.min(), v.max()):
+                if not lo <= x <= hi:
+                    raise ParameterError(name, float(x), f"outside [{lo:.3g}, {hi:.3g}]: the scaled "
+                                                         f"{', '.join(keys)} must stay inside params.RANGES")
+        tp = np.atleast_1d(np.asarray(self.tp, float))
+        with np.errstate(over="ignore"):
+            eps_ok, brake_ok = np.isfinite(speed / tp.min()), np.isfinite(2 * tp.max())
+        if not (eps_ok and brake_ok):
+            x = tp.min() if not eps_ok else tp.max()
+            raise ParameterError("tp", float(x), f"gives an infinite run-up acceleration or braking time "
+                                                 f"(speed = {speed!r} rad/s)")
+        psi = float(np.max(self.psi))
+        cs = np.atleast_1d(np.asarray(self.c_scale, float))
+        js = np.atleast_1d(np.asarray(self.J_scale, float))
+        for c in {float(cs.min()), float(cs.max())}:
+            for j in {float(js.min()), float(js.max())}:
+                try:
+                    _point_params(params, c, j, psi)
+                except ParameterError as e:
+                    raise ParameterError("psi", psi, f"gives {e.field} = {e.value!r} at c_scale = {c:g}, "
+                                                     f"J_scale = {j:g}: {e.reason}") from None
 
     @property
     def shape(self) -> tuple:
@@ -105,7 +169,7 @@ class SweepGrid:
 
     @property
     def size(self) -> int:
-        return int(np.prod(self.shape))
+        return math.prod(self.shape)          # a Python int: no int64 wrap-around for a huge grid
 
     def points_range(self, start: int, stop: int) -> np.ndarray:
         """Points ``start:stop`` of :meth:`points` (row-major over c, J, tp, psi), built alone, so a
@@ -197,7 +261,7 @@ def _point_params(params: dict, cs: float, js: float, psi: float) -> tuple:
     lam = psi / (2 * np.pi * k1)
     for b, c in zip(FOUR_MASS_DAMPING_KEYS, _STIFFNESS_KEYS):
         p[b] = lam * p[c]
-    GearTrain.four_mass(**p)      # the whole point within params.RANGES before any FMU sees it (#17.4)
+    GearTrain.four_mass(**p)      # the whole point within params.RANGES before any FMU sees it (a bad point never reaches fmi2Fatal)
     return p, k1
 
 
@@ -390,14 +454,19 @@ class _TableWriter:
             self._w.write(",".join(self.cols) + "\n")
         return self
 
+    #: rows turned into text at a time (a CSV row's Python floats and text are ~30 times its bytes)
+    CSV_BLOCK = 65_536
+
     def write(self, rows: np.ndarray) -> None:
         rows = np.asarray(rows, float)
         if self.parquet:
             import pyarrow as pa  # noqa: PLC0415
 
             self._w.write_table(pa.table({c: rows[:, i] for i, c in enumerate(self.cols)}, schema=self._schema))
-        elif rows.size:
-            self._w.write("\n".join(",".join(map(repr, r)) for r in rows.tolist()) + "\n")
+            return
+        for k in range(0, rows.shape[0], self.CSV_BLOCK):
+            block = rows[k:k + self.CSV_BLOCK].tolist()
+            self._w.write("\n".join(",".join(map(repr, r)) for r in block) + "\n")
 
     def __exit__(self, *exc):
         self._w.close()
@@ -438,7 +507,7 @@ def _tasks(client, grid, evaluator, base, speed, body, chunk, fmu_path, dt):
         chunk = chunk or plan_chunk(P, _cost_closed_form(grid, base.J, base.c, speed, body), threads)
         spans = [(i, min(i + chunk, P)) for i in range(0, P, chunk)]
         calls = [(_closed_form_range, grid, a, b, base.J, base.c, speed, body) for a, b in spans]
-        return calls, [np.arange(a, b) for a, b in spans], chunk, threads
+        return calls, [range(a, b) for a, b in spans], chunk, threads   # ranges: no index arrays held
     data = _ship_fmu(client, fmu_path)
     n_parts = min(P, TASKS_PER_THREAD * threads) if not chunk else max(1, math.ceil(P / chunk))
     pts = grid.points()
@@ -454,7 +523,7 @@ def _collect(client, calls, idx, P, ncols, writer, keep: bool, progress: _Progre
     from dask.distributed import as_completed  # noqa: PLC0415
 
     table = np.empty((P, ncols)) if keep else None
-    contiguous = all(i.size and i[-1] - i[0] == i.size - 1 for i in idx)
+    contiguous = all(len(i) and i[-1] - i[0] == len(i) - 1 for i in idx)
     pos, queue, ac = {}, iter(range(len(calls))), as_completed()
 
     def submit_next():
@@ -475,7 +544,8 @@ def _collect(client, calls, idx, P, ncols, writer, keep: bool, progress: _Progre
         done += 1
         pts_done += rows.shape[0]
         if keep or not contiguous:
-            table[idx[j]] = rows
+            i = idx[j]
+            table[slice(i.start, i.stop) if isinstance(i, range) else i] = rows
         if writer is not None and contiguous:
             ready[j] = rows
             while nxt in ready:
@@ -485,6 +555,34 @@ def _collect(client, calls, idx, P, ncols, writer, keep: bool, progress: _Progre
     if writer is not None and not contiguous:
         writer.write(table)
     return table
+
+
+def check_sweep_size(grid: SweepGrid, evaluator: str = "closed-form", dt: float = 1e-3, kept: bool = False) -> int:
+    """The grid's point count, refused (:class:`ParameterError` field ``grid``, or ``tp``) before
+    any work where it cannot fit: more than :data:`MAX_GRID_POINTS` points, or for the FMU
+    evaluator more than :data:`MAX_FMU_POINTS` points or :data:`MAX_FMU_STEPS` steps (each point
+    runs ``round(2 tp / dt)`` steps, so ``tp >= dt``); ``kept`` (no table file to stream to):
+    at most :data:`KEEP_MAX` points."""
+    shape = grid.shape
+    P = math.prod(shape)
+    dims = " x ".join(str(n) for n in shape)
+    limit, why = MAX_GRID_POINTS, "for the closed form"
+    if evaluator == "fmu":
+        limit, why = MAX_FMU_POINTS, "for the FMU evaluator (its table is held whole)"
+    if kept and KEEP_MAX < limit:
+        limit, why = KEEP_MAX, "without a table file to stream to (the table is held whole)"
+    if P > limit:
+        raise ParameterError("grid", P, f"points (c_scale x J_scale x tp x psi = {dims}); at most {limit:.0e} {why}")
+    if evaluator == "fmu":
+        check_positive("dt", dt)
+        tp = np.atleast_1d(np.asarray(grid.tp, float))
+        if tp.min() < dt:
+            raise ParameterError("tp", float(tp.min()), f"shorter than the FMU's step dt = {dt!r} s")
+        steps = float(np.rint(2 * tp / dt).sum()) * (P // tp.size)
+        if steps > MAX_FMU_STEPS:
+            raise ParameterError("grid", P, f"points take {steps:.3g} FMU steps of {dt:g} s (2 tp / dt each); "
+                                            f"at most {MAX_FMU_STEPS:.0e}")
+    return P
 
 
 def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n_workers: int = 2,
@@ -512,6 +610,9 @@ def run_sweep(grid: SweepGrid, evaluator: str = "closed-form", scheduler=None, n
         fmu_path = check_fmu(fmu_path, body).resolve()     # the client's path: workers run elsewhere
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ParameterError("chunk", chunk, "must be an integer >= 1")
+    check_positive("speed", speed)
+    check_sweep_size(grid, evaluator, dt, kept=out is None)
+    grid.check_design(speed=speed)
     writer = _TableWriter(out, []) if out is not None else None
     base = preset_chain("paper")
     P = grid.size

@@ -32,7 +32,7 @@ import numpy as np
 from .fmu_step import bench_fmu_step, build_null_fmu
 from .loaded import bench_loaded, cpu_burner
 from .memory import bench_memory
-from .nonlinear import bench_nonlinear_step
+from .nonlinear import bench_native_rattle, bench_nonlinear_step
 from .peers import DT, T_END, TARGET_ACC, bench_peers, fill_floor, setup_case
 from .ratios import paired_ratio, targets
 from .scaling import plot_scaling, scaling
@@ -104,6 +104,7 @@ def run(quick: bool = False, log=print, plot=None) -> dict:
     info["fmu_step"] = _part(bench_fmu_step, quick=quick, log=log)
     info["native_step"] = _part(_native_step, quick=quick, log=log)
     info["nonlinear_step"] = _part(bench_nonlinear_step, quick=quick, log=log)
+    info["native_rattle"] = _part(bench_native_rattle, quick=quick, log=log)
     info["targets"] = targets(info)
     return info
 
@@ -160,7 +161,7 @@ def first_call(samples: int = 200_001, log=print) -> dict:
 
 
 def _native_step(quick: bool = False, log=print) -> dict:
-    """The native FMU's step (issue #11): the C harness on the native, a null native and the
+    """The native FMU's step: the C harness on the native, a null native and the
     pythonfmu fixed-end FMU, and fmpy on the native and null FMUs, in one run
     (:func:`torsionchain.native.bench.bench_native`)."""
     from ..fmu.build import build_all  # noqa: PLC0415
@@ -318,6 +319,12 @@ def format_report(doc: dict) -> str:
                      f"{nl['event_s'] * 1e6:.0f} us with one ({nl['event_over_no_event']:.1f}x, spread "
                      f"{nl['event_over_no_event_spread'][0]:.1f}..{nl['event_over_no_event_spread'][1]:.1f}); "
                      f"linear exact step {nl['linear_s'] * 1e6:.1f} us")
+    for name, r in doc.get("native_rattle", {}).items():
+        if isinstance(r, dict) and "first_s" in r:
+            lines.append(f"native rattle ({name}): {r['first_s'] * 1e3:.1f} -> {r['last_s'] * 1e3:.1f} ms per simulated "
+                         f"second ({r['last_over_first']:.2f}x, spread {r['last_over_first_spread'][0]:.2f}.."
+                         f"{r['last_over_first_spread'][1]:.2f}), {r['realtime_factor']:.0f}x real time, "
+                         f"{r['per_event_s'] * 1e6:.1f} us per event")
     sw = doc.get("sweep", {})
     if "monte_carlo_samples_per_s_one_core" in sw:
         lines.append(f"monte carlo: {sw['monte_carlo_samples_per_s_one_core']:.3g} samples/s on one core; "

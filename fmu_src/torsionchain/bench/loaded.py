@@ -1,4 +1,4 @@
-"""The batch path on a loaded machine: default BLAS threads against one thread (#15).
+"""The batch path on a loaded machine: default BLAS threads against one thread.
 
 :func:`torsionchain.response.batch_response` limits its own BLAS pool
 (:func:`torsionchain.threads.single_blas_thread`); this check shows that the limit holds.  The

@@ -1,4 +1,4 @@
-"""The cost of a step with an event against one without (issue #14), for ``torsionchain bench``.
+"""The cost of a step with an event against one without, for ``torsionchain bench``.
 
 The paper-physical train with a 0.1 mm mesh gap, torque-free: the rotor and gear 1 turn at
 0.37 rad/s, gear 2 and the load are at rest, so the mesh crosses its gap and closes at
@@ -60,4 +60,89 @@ def bench_nonlinear_step(quick: bool = False, log=print) -> dict:
     log(f"nonlinear step (1 ms, backlash): {m['b_s'] * 1e6:.0f} us without an event, {m['a_s'] * 1e6:.0f} us with "
         f"one ({m['ratio']:.1f}x, spread {m['ratio_spread'][0]:.1f}..{m['ratio_spread'][1]:.1f}); the linear "
         f"exact step {linear_s * 1e6:.1f} us")
+    return out
+
+
+#: the rattling case of :func:`bench_native_rattle`: the paper-physical fixed-end train (undamped
+#: mesh) with a 10 um gap and stiction on the actuating element, driven by eps0 = +-200 rad/s^2
+#: reversing every 36 ms (a whole number of the 1-2-3 ms step cycle: both steppings see the same drive)
+RATTLE_LINKS = dict(backlash=1e-5, Mf=2.0, bv=0.1, Mst=3.0)
+RATTLE_DRIVE = (200.0, 0.036)
+RATTLE_T = 10.0
+
+
+def _links_bench(exe, d, guid, steps, params, drive_vr, amp, logging):
+    import subprocess  # noqa: PLC0415
+
+    cmd = [str(exe), str(d), "GearTrainFixedEnd", guid, repr(RATTLE_T), steps,
+           ",".join(f"{k}={v!r}" for k, v in params.items()), drive_vr, repr(amp), repr(RATTLE_DRIVE[1]),
+           str(int(logging))]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    if proc.returncode != 0 or "done" not in proc.stdout:
+        raise RuntimeError(f"links_bench failed ({proc.returncode}): {proc.stderr[-1000:]}")
+    rows = [ln.split() for ln in proc.stdout.splitlines() if ln.startswith("second")]
+    return np.array([float(r[3]) for r in rows]), np.array([int(r[5]) for r in rows]), \
+        np.array([int(r[7]) for r in rows])
+
+
+def bench_native_rattle(quick: bool = False, log=print) -> dict:
+    """The native ``GearTrainFixedEnd`` with the links over 10 s of rattling, second by second.
+
+    A plain C host (``native/c/links_bench.c``) steps the FMU (built here) at h = 1 ms and with h
+    cycling 1, 2, 3 ms, timing each ``fmi2DoStep`` with logging off; a run with logging on counts
+    the located events per second; the same FMU at rest (no drive: no event, the full search on
+    every interval) gives the cost of a step without events.  Returns, per stepping, the cost of
+    each simulated second (median of the repeats), ``last_over_first`` with its spread over the
+    repeats, ``realtime_factor`` (1 s over the dearest second), ``events_per_s`` and
+    ``per_event_s`` ((cost - cost at rest) / events).
+    """
+    import tempfile  # noqa: PLC0415
+    import zipfile  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+    from xml.etree.ElementTree import fromstring  # noqa: PLC0415
+
+    from ..native.build import NativeBuildError, build_one, c_source_dir, find_compiler, fmi_headers_dir  # noqa: PLC0415
+    from ..presets import PAPER_PHYSICAL  # noqa: PLC0415
+    import subprocess  # noqa: PLC0415
+
+    cc = find_compiler()
+    if cc is None:
+        raise NativeBuildError("no C compiler found")
+    repeats = 3 if quick else 5
+    out = {"case": dict(RATTLE_LINKS, eps0=RATTLE_DRIVE[0], reversal_s=RATTLE_DRIVE[1], t_end_s=RATTLE_T),
+           "repeats": repeats}
+    with tempfile.TemporaryDirectory(prefix="tc-rattle-") as tmp:
+        exe = Path(tmp) / "links_bench"
+        proc = subprocess.run([cc, "-O2", f"-I{fmi_headers_dir()}", "-o", str(exe),
+                               str(c_source_dir() / "links_bench.c"), "-ldl", "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise NativeBuildError(f"compiling links_bench failed:\n{proc.stderr}")
+        fmu = build_one("GearTrainFixedEnd", tmp, validate=False)
+        d = Path(tmp) / "fmu"
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(d)
+        root = fromstring((d / "modelDescription.xml").read_bytes())
+        vr = {sv.get("name"): sv.get("valueReference") for sv in root.find("ModelVariables")}
+        params = {vr[k]: v for k, v in dict(PAPER_PHYSICAL, **RATTLE_LINKS).items()}
+        args = (exe, d.resolve(), root.get("guid"))
+        for name, steps in (("h_1ms", "0.001"), ("h_cycling_1_2_3ms", "0.001,0.002,0.003")):
+            walls = [_links_bench(*args, steps, params, vr["eps0"], RATTLE_DRIVE[0], False)[0] for _ in range(repeats)]
+            rest = min(_links_bench(*args, steps, params, vr["eps0"], 0.0, False)[0].sum() for _ in range(2))
+            _, n_steps, events = _links_bench(*args, steps, params, vr["eps0"], RATTLE_DRIVE[0], True)
+            W = np.array(walls)
+            ratio = W[:, -1] / W[:, 0]
+            per_s = np.median(W, axis=0)
+            total = float(np.median(W.sum(axis=1)))
+            r = {"per_second_s": per_s.tolist(), "first_s": float(per_s[0]), "last_s": float(per_s[-1]),
+                 "last_over_first": float(np.median(ratio)), "last_over_first_spread": [float(ratio.min()),
+                                                                                        float(ratio.max())],
+                 "realtime_factor": float(1.0 / per_s.max()), "steps": int(n_steps.sum()),
+                 "per_1ms_step_s": float(per_s.max() / 1000.0), "events_per_s": events.tolist(),
+                 "rest_s": float(rest), "per_event_s": float(max(total - rest, 0.0) / max(events.sum(), 1))}
+            out[name] = r
+            log(f"native rattle ({name}): {r['first_s'] * 1e3:.1f} ms for the first simulated second, "
+                f"{r['last_s'] * 1e3:.1f} ms for the last ({r['last_over_first']:.2f}x, spread "
+                f"{ratio.min():.2f}..{ratio.max():.2f}), {r['realtime_factor']:.0f}x real time (dearest second), "
+                f"{int(events.sum() / RATTLE_T)} events/s, {r['per_event_s'] * 1e6:.1f} us per event "
+                f"(at rest {rest / RATTLE_T * 1e3:.1f} ms per simulated second)")
     return out

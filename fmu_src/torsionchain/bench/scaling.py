@@ -1,4 +1,4 @@
-"""How the cost of the batch path grows (#15): against the number of samples and of masses.
+"""How the cost of the batch path grows: against the number of samples and of masses.
 
 * Samples: :func:`torsionchain.response.batch_response` for the paper's chain (the run-up of
   :func:`.peers.setup_case`, dt = 1e-5 s) at 1e3 … 1e7 samples (quick: up to 1e5), next to

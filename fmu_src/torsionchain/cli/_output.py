@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import TorsionchainError
+
 __all__ = ["EXIT_BAD_INPUT", "CLIError", "Parser", "error_line", "jsonable", "print_json", "numbers",
            "progress", "check_output", "add_chain_options", "add_json_option", "add_plot_option",
            "chain_from_args", "print_defaults"]
@@ -22,7 +24,7 @@ __all__ = ["EXIT_BAD_INPUT", "CLIError", "Parser", "error_line", "jsonable", "pr
 EXIT_BAD_INPUT = 2
 
 
-class CLIError(Exception):
+class CLIError(TorsionchainError):
     """A user-facing error: printed without traceback, exit code 2."""
 
 
@@ -87,8 +89,13 @@ class Parser(argparse.ArgumentParser):
                 value, reason = parts(m)
                 field = m.groupdict().get("f") or field
                 break
+        from ..files import short_repr  # noqa: PLC0415
+
         field = field.split("/")[0].strip()
-        shown = "None" if value is None else repr(value)
+        if isinstance(value, str) and reason == "must be an integer" and value.lstrip("+-").isdigit() \
+                and hasattr(sys, "get_int_max_str_digits") and len(value.lstrip("+-")) > sys.get_int_max_str_digits():
+            reason = f"an integer of {len(value.lstrip('+-'))} digits; at most {sys.get_int_max_str_digits()} are read"
+        shown = "None" if value is None else short_repr(value)
         print(f"error: {field} = {shown}: {reason} (see: {self.prog} --help)", file=sys.stderr)
         self.exit(2)
 

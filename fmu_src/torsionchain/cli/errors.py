@@ -1,6 +1,6 @@
 """``torsionchain errors``: static (eq 19), steady-state (eqs 22-24) and transient (eqs 25-27)
 dynamic errors of the fixed-end system for a scenario; with ``[backlash]`` or ``[friction]`` in
-the scenario or parameter file also the errors of the nonlinear links (issue 14): lost motion and
+the scenario or parameter file also the errors of the nonlinear links: lost motion and
 impact at the reversal of the run-up and braking, stop error and stick time."""
 from __future__ import annotations
 

@@ -15,10 +15,15 @@ from pathlib import Path
 
 from ._output import add_chain_options, add_json_option, chain_from_args, check_output, print_json
 
-__all__ = ["register", "run", "DEFAULT_FMU"]
+__all__ = ["register", "run", "DEFAULT_FMU", "MAX_MONTE_CARLO"]
 
 #: where ``torsionchain build`` (default ``--out build``) puts the fixed-end FMU
 DEFAULT_FMU = Path("build") / "GearTrainFixedEnd.fmu"
+#: the most samples of a Monte Carlo study: every sample's parameters and metrics are held for the
+#: percentiles (about 16 float64 a sample, a few copies: ~0.5 GB at 1e6), and at about 5e3
+#: samples/s per core 1e6 samples are some 200 core-seconds; 1e6 samples put the 99.9th
+#: percentile on 1000 samples beyond it
+MAX_MONTE_CARLO = 1_000_000
 
 
 def register(subparsers) -> None:
@@ -73,6 +78,9 @@ def _monte_carlo(args) -> int:
     from ..sweep import write_table  # noqa: PLC0415
     from ..tolerance import monte_carlo, parse_vary, plot_monte_carlo  # noqa: PLC0415
 
+    if args.monte_carlo > MAX_MONTE_CARLO:
+        raise ParameterError("--monte-carlo", args.monte_carlo, f"samples; at most {MAX_MONTE_CARLO:.0e} "
+                                                                "(every sample is held for the percentiles)")
     if args.vary is None:
         raise ParameterError("--vary", None, "a Monte Carlo study needs tolerances, e.g. --vary c12=10%,J3=5%")
     chain = chain_from_args(args)

@@ -36,6 +36,11 @@ def register(subparsers) -> None:
     sp.set_defaults(func=run)
 
 
+#: the most trains of ``--population``: one Dask task and one result each, all submitted at once;
+#: at 1.4-1.8 s a train (measured, one core) 1e4 trains are some 5 core-hours
+MAX_POPULATION = 10_000
+
+
 def _population(args, validation) -> int:
     import json  # noqa: PLC0415
     from pathlib import Path  # noqa: PLC0415
@@ -49,6 +54,9 @@ def _population(args, validation) -> int:
         raise ParameterError("--params", args.params, "cannot be combined with --population")
     if args.workers < 1:
         raise ParameterError("--workers", args.workers, "must be >= 1")
+    if args.population > MAX_POPULATION:
+        raise ParameterError("--population", args.population, f"trains; at most {MAX_POPULATION:.0e} "
+                                                              "(one task and one result each)")
     out = Path(args.out) if args.out else validation.default_report_dir() / "population"
     try:
         out.mkdir(parents=True, exist_ok=True)

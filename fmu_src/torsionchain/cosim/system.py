@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import TorsionchainError
 from ..params import (FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_finite,
                       check_positive, reject_unknown)
 
@@ -47,7 +48,7 @@ _RUN_KEYS = ("stop_time", "step", "Mc", "tol", "max_iter", "coupling", "engine")
 _LINKS = (("b01", "c01"), ("b12", "c12"), ("b23", "c23"))
 
 
-class CosimError(RuntimeError):
+class CosimError(RuntimeError, TorsionchainError):
     """A co-simulation run failed (engine error, FMU error); carries the child's output."""
 
 
@@ -183,7 +184,7 @@ class CoupledSystem:
     Mc : float
         Drag torque on the actuating element [N.m] (own axis; negative brakes a forward motion).
     links : dict
-        Backlash and friction of the gear train (issue #14): the FMU parameters ``backlash`` [m],
+        Backlash and friction of the gear train: the FMU parameters ``backlash`` [m],
         ``backlash01``, ``backlash23`` [rad], ``Mf``, ``Mst`` [N.m], ``bv`` [N.m.s/rad] (missing: 0).
     stop_time, step : float
         [s]; the step divides the stop time.
@@ -350,7 +351,7 @@ def system_from_mapping(d: dict) -> tuple:
         step = 1e-4
         Mc = -20.0                   # drag torque on the actuating element [N.m]
         engine = "fmpy-jacobi"       # optional; --engine overrides
-        [backlash]                   # optional (issue #14): mesh [m], shaft01, shaft23 [rad]
+        [backlash]                   # optional: mesh [m], shaft01, shaft23 [rad]
         mesh = 1e-5
         [friction]                   # optional: on the actuating element, Mf, bv, Mst (>= Mf)
         Mst = 30.0

@@ -35,7 +35,8 @@ def __getattr__(name):
 
 
 def build_all(out_dir="build"):
-    """Build both FMUs into ``out_dir``; see :func:`torsionchain.fmu.build.build_all`."""
+    """Build the two gear-train FMUs, ``GearTrainTorque`` and ``GearTrainFixedEnd``, into ``out_dir``;
+    see :func:`torsionchain.fmu.build.build_all` (and ``build_all_with_motors`` for all four)."""
     from .build import build_all as _build_all  # noqa: PLC0415 (keep pythonfmu out of the import)
 
     return _build_all(out_dir)

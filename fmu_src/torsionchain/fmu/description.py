@@ -58,7 +58,7 @@ LICENSE = "MIT"
 _LOG_CATEGORIES = {
     "logStatusWarning": "Log messages with fmi2Warning status.",
     "logStatusDiscard": "Log messages with fmi2Discard status.",
-    "logStatusError": "Log messages with fmi2Error status (also the reason of a discarded step).",
+    "logStatusError": "Log messages with fmi2Error status.",
     "logStatusFatal": "Log messages with fmi2Fatal status.",
     "logInfo": "",
     "logAll": "Log all messages.",

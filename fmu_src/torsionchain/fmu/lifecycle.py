@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from ..errors import TorsionchainError
 from ..params import ParameterError, check_finite
 from .variables import TINY
 
@@ -35,7 +36,7 @@ _PHASES = ("instantiated", "initialization", "step", "error", "terminated")
 TIME_RTOL = 1e-9
 
 
-class StateError(ValueError):
+class StateError(ValueError, TorsionchainError):
     """A serialized or restored FMU state that does not belong to this model."""
 
 
@@ -267,6 +268,15 @@ class ModelBase(ABC):
         if not np.isfinite(x).all():
             msgs.append(("error", f"the step t={t!r}, h={h!r} gave a non-finite state; "
                                   "step discarded, state unchanged"))
+            return False, msgs
+        # a finite state whose outputs overflow (an input near the largest float64) is a wrong
+        # answer: refused like a non-finite state, never fmi2OK with inf or NaN outputs
+        with np.errstate(all="ignore"):
+            probe = self._output_values(self._live(), x)
+        bad = [n for n, v in probe.items() if isinstance(v, float) and not math.isfinite(v)]
+        if bad:
+            msgs.append(("error", f"the step t={t!r}, h={h!r} gave non-finite outputs ({', '.join(bad[:4])}): "
+                                  "an input too large for float64; step discarded, state unchanged"))
             return False, msgs
         self.x = x
         self.time = t + h

@@ -1,4 +1,4 @@
-"""Backlash and friction in the four-mass gear-train FMUs (issue #14; numpy and the core only, bundled).
+"""Backlash and friction in the four-mass gear-train FMUs (numpy and the core only, bundled).
 
 The FMUs ``GearTrainTorque`` and ``GearTrainFixedEnd`` take the links of
 :mod:`torsionchain.nonlinear` as six parameters, all 0 by default (:data:`LINK_PARAMETERS`), and
@@ -36,7 +36,7 @@ __all__ = ["LINK_PARAMETERS", "MODE_OUTPUTS", "LINK_NAMES", "LinkNames", "FOUR_M
            "links_from_values", "train_links", "MAX_SUBGRID"]
 
 #: bracketing intervals of the event search per stepper call: a step longer than this many
-#: intervals (``0.5 / w_max`` each) is taken in equal pieces
+#: intervals (``PiecewiseStepper.dt_sub`` each) is taken in equal pieces
 MAX_SUBGRID = 256
 #: pieces one communication step may take (as the native FMUs' ``TL_MAX_PIECES``): a longer step
 #: (4.6e3 s on the paper's chain) is refused, never left to run for hours

@@ -27,10 +27,10 @@ A step with ``h |lambda|_max > LONG_STEP_WH`` is taken in the split form of
 :meth:`_Model._long_step` (static deflection plus the decaying transient, the rigid-body motion
 in closed form): exact at any ``h`` for a damped chain, where the augmented exponential lost
 ~1e-12 h relative.  A step whose undecayed modes have a phase undetermined in float64 beyond
-:data:`PHASE_TOL` is refused (fmi2Discard, with a message): issue 17, item 6.
+:data:`PHASE_TOL` is refused (fmi2Discard, with a message), never answered wrong with fmi2OK.
 
-Backlash and friction (issue #14)
----------------------------------
+Backlash and friction
+---------------------
 With any link parameter nonzero (:mod:`.links`: the names, :class:`~torsionchain.fmu.links.LinkedChain`:
 the stepping) ``_advance`` takes the exact piecewise step of :mod:`torsionchain.nonlinear` and
 leaves the new mode pending until :meth:`ModelBase.step` accepts the state (``_commit``); the
@@ -63,7 +63,7 @@ __all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel",
 #: relative tolerance for reusing a cached discretization (masters' step sizes differ in the last bits)
 STEP_RTOL = 1e-10
 #: a step with ``h |lambda|_max`` above this (a thousand radians of the fastest mode) is taken in
-#: the split form :meth:`_Model._long_step`, exact at any ``h`` (issue 17, item 6)
+#: the split form :meth:`_Model._long_step`, exact at any ``h`` (one huge step toward the static deflection)
 LONG_STEP_WH = 1e3
 #: largest accepted float64 phase uncertainty ``|lambda| h eps exp(Re(lambda) h)`` of a mode: the
 #: master's ``h`` is itself known to one ulp, so a longer step of an undecayed mode is undetermined
@@ -383,7 +383,7 @@ class _Model(ModelBase):
                 f"{PHASE_TOL / (abs(lam[k]) * np.finfo(float).eps):.3g} s are); step discarded, state unchanged")
 
     def _long_step(self, u, h):
-        """A step exact at any ``h`` (issue 17, item 6): the deformation relaxes towards its static
+        """A step exact at any ``h``: the deformation relaxes towards its static
         value ``z_s = -A_dd^-1 B_d u``, ``z(h) = z_s + Phi (z - z_s)`` with ``Phi = exp(A_dd h)``;
         the rigid-body state (torque model) integrates ``w0' = g + a (z - z_s)`` in closed form with
         ``I1 = A_dd^-1 (Phi - I)``, ``I2 = A_dd^-1 (I1 - h I)``.  No term grows with ``h`` but the

@@ -36,6 +36,8 @@ How the tables are to be read (the same for all four; :data:`INPUT_READING`,
 """
 from __future__ import annotations
 
+import functools
+
 import math
 from xml.sax.saxutils import quoteattr
 
@@ -404,11 +406,20 @@ def manifest_xml(model: str) -> str:
 
 
 def reference_files(model: str) -> dict:
-    """``{zip path: bytes}``: ``model``'s ``extra/`` reference results with their manifest."""
+    """``{zip path: bytes}``: ``model``'s ``extra/`` reference results with their manifest.
+
+    Computed once per process and model, so the pythonfmu FMU and its native twin built in one
+    run carry the same bytes (two computations may round differently on another CPU or BLAS
+    kernel)."""
+    return dict(_reference_files_once(model))
+
+
+@functools.lru_cache(maxsize=8)
+def _reference_files_once(model: str) -> tuple:
     inputs, outputs = reference_experiment(model)
-    return {f"{LS_REF_DIR}/fmi-ls-manifest.xml": manifest_xml(model).encode(),
-            f"{LS_REF_DIR}/{model}_out.csv": csv_text(outputs).encode(),
-            f"{LS_REF_DIR}/{model}_in.csv": csv_text(inputs).encode()}
+    return ((f"{LS_REF_DIR}/fmi-ls-manifest.xml", manifest_xml(model).encode()),
+            (f"{LS_REF_DIR}/{model}_out.csv", csv_text(outputs).encode()),
+            (f"{LS_REF_DIR}/{model}_in.csv", csv_text(inputs).encode()))
 
 
 # ----------------------------------------------------------------------------- CSV

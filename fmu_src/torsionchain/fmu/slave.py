@@ -1,5 +1,9 @@
 """The one pythonfmu ``Fmi2Slave`` glue of every torsionchain FMU (bundled into each FMU).
 
+This module is long because every compensation for pythonfmu 0.7.0's C++ wrapper (the references
+it releases too often or never, the calls it attributes to no instance) sits next to the glue it
+concerns, so that one file says what the wrapper does to an instance.
+
 :class:`TorsionchainSlave` drives a runtime model (:mod:`torsionchain.fmu.model`,
 :mod:`torsionchain.fmu.motor_model`; a :class:`~torsionchain.fmu.lifecycle.ModelBase`) named by
 its ``MODEL`` class variable; the FMU's metadata (description, log categories, the whole
@@ -21,13 +25,23 @@ wrapper, ``PySlaveInstance.cpp`` / ``fmi2.cpp``):
 * *any* Python exception becomes ``fmi2Fatal`` -- there is no path to ``fmi2Error`` --
   and before that the wrapper DECREFs the instance, its class and its log list
   without clearing its pointers; it DECREFs them again in ``fmi2FreeInstance``.
-  Unguarded, that is a use-after-free (measured: segfaults in 5 of 20 runs).
+  Unguarded, that is a use-after-free (measured: segfaults in 5 of 20 runs).  After an
+  ``fmi2Reset`` the failed instance is out of its hands: :func:`_retire_previous` frees its
+  model and variables and keeps the pinned shell;
+* it never releases what it reads: the text of every logged message (given back by
+  :func:`_release_read` once the queue has been read) and each class it finds in the entry
+  module, which it runs again at every fmi2Instantiate (the entry modules then bind their class
+  name to the class made at import, :func:`entry_root`);
+* it answers fmi2GetRealStatus(fmi2LastSuccessfulTime), fmi2GetBooleanStatus(fmi2Terminated)
+  and fmi2Instantiate's GUID itself: after a Discard the last successful time is the refused
+  step's currentCommunicationPoint and fmi2Terminated is true for good, and the slave never
+  sees the GUID (``tests/test_fmu_status.py``: strict expected failures).
 
 Hence every entry point here catches everything.  Recoverable problems (a step
 size <= 0, a non-finite input, a non-finite result, a currentCommunicationPoint that is
 not the FMU's time, a step too long to be exact) are logged with status
-``fmi2Error`` and ``do_step`` returns False: ``fmi2Discard``, state unchanged, so a
-master may fix the input and retry.  Where only an exception can report a
+``fmi2Discard`` (category ``logStatusDiscard``) and ``do_step`` returns False: ``fmi2Discard``,
+state unchanged, so a master may fix the input and retry.  Where only an exception can report a
 failure (invalid parameters at ``fmi2ExitInitializationMode``, a corrupted
 serialized state, an invalid value reference), the message is logged first and
 the objects the wrapper will over-release are pinned (:data:`_PINNED`, a
@@ -48,6 +62,7 @@ printf format.
 """
 from __future__ import annotations
 
+import ctypes
 import sys
 import warnings
 import weakref
@@ -57,6 +72,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from .. import __version__
+from ..errors import TorsionchainError
 from ..params import ParameterError
 from .description import AUTHOR, LICENSE, MODELS, log_categories, model_description
 from .lifecycle import RUNTIME_ID, ModelBase, StateError
@@ -64,7 +80,7 @@ from .model import FixedEndModel, TorqueModel
 from .motor_model import DCServoModel, InductionModel
 
 __all__ = ["TorsionchainSlave", "GearTrainTorqueBase", "GearTrainFixedEndBase", "DCServoMotorBase",
-           "InductionMotorBase", "SLAVE_BASES", "FMUError"]
+           "InductionMotorBase", "SLAVE_BASES", "FMUError", "entry_root"]
 
 #: objects pythonfmu 0.7.0 releases once too often after an exception; kept alive on purpose
 _PINNED: list = []
@@ -72,7 +88,47 @@ _PINNED: list = []
 _LIVE = weakref.WeakSet()
 
 
-class FMUError(RuntimeError):
+def _refcount_calls():
+    """``(Py_IncRef, Py_DecRef)`` of the interpreter the FMU runs in (pythonfmu embeds CPython),
+    private prototypes (``ctypes.pythonapi``'s own are left as they are); ``(None, None)``
+    where there is no such API."""
+    try:
+        proto = ctypes.PYFUNCTYPE(None, ctypes.py_object)
+        return proto(("Py_IncRef", ctypes.pythonapi)), proto(("Py_DecRef", ctypes.pythonapi))
+    except (AttributeError, OSError, TypeError):
+        return None, None
+
+
+_INCREF, _DECREF = _refcount_calls()
+
+
+def _refcounts(texts) -> list:
+    """``sys.getrefcount`` of each of ``texts`` as seen in this loop."""
+    return [sys.getrefcount(t) for t in texts]
+
+
+#: what :func:`_refcounts` sees for a string that only its list holds
+_ALONE = _refcounts(["".join(("a message nobody else holds ", str(id(_LIVE))))])[0]
+
+
+def _release_read(sent: list) -> None:
+    """Give back the reference pythonfmu 0.7.0 keeps of every message text it has read.
+
+    Its ``clearLogBuffer`` takes each queued message's text with ``PyObject_GetAttr`` and never
+    releases it, so every logged message stayed in memory for good (with logging on or off:
+    the queue is read either way).  Once the wrapper has emptied the queue (``sent`` holds what
+    was queued since), a text with exactly one reference more than ``sent``'s own has only that
+    one: it is released.  A wrapper that does not keep it leaves the count as it is, and nothing
+    is released.
+    """
+    if _DECREF is not None:
+        for text, n in zip(sent, _refcounts(sent)):
+            if n == _ALONE + 1:
+                _DECREF(text)
+    sent.clear()
+
+
+class FMUError(RuntimeError, TorsionchainError):
     """Raised (after logging) where pythonfmu offers no other way to fail: fmi2Fatal."""
 
 
@@ -86,11 +142,13 @@ _CURRENT: list = [None]
 
 def _routes_warnings(method):
     """Mark an FMI entry point: Python warnings raised while it runs (numpy's RuntimeWarnings
-    included) go to the FMU's logger (logStatusWarning), not to the host's stderr (issue 17,
-    item 12).  The routing itself is :func:`_install_warning_route`, installed once; per call this
+    included) go to the FMU's logger (logStatusWarning), not to the host's stderr.
+    The routing itself is :func:`_install_warning_route`, installed once; per call this
     costs one assignment (``warnings.catch_warnings`` per call measured 9 us, as much as a step)."""
     def routed(self, *args):
         _CURRENT[0] = self
+        if self._sent and not self.log_queue:      # the wrapper has read what was queued
+            _release_read(self._sent)
         try:
             return method(self, *args)
         finally:
@@ -124,6 +182,10 @@ def _install_warning_route():
 _install_warning_route()
 
 
+#: log level -> (FMI status, log category) of the message
+_LEVELS = {"info": (Fmi2Status.ok, "logInfo"), "warning": (Fmi2Status.warning, "logStatusWarning"),
+           "discard": (Fmi2Status.discard, "logStatusDiscard"), "error": (Fmi2Status.error, "logStatusError")}
+
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
 _INITIAL = {"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated}
@@ -150,7 +212,10 @@ class TorsionchainSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self._sent = []                     # texts queued for the wrapper (see _release_read)
+        self._pins = 0                      # times pinned after a failure (see _pin)
         _pin_entry_module(type(self))
+        _retire_previous(type(self))
         self.model = self.MODEL()
         for v in self.model.variables():
             self._register(v)
@@ -176,13 +241,34 @@ class TorsionchainSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ logging / failing
     def _log(self, level: str, msg: str):
-        status = {"info": Fmi2Status.ok, "warning": Fmi2Status.warning,
-                  "error": Fmi2Status.error}[level]
-        category = {"info": "logInfo", "warning": "logStatusWarning", "error": "logStatusError"}[level]
-        self.log(_escape(f"{self.modelName} ({self.instance_name}): {msg}"), status, category)
+        status, category = _LEVELS[level]
+        text = _escape(f"{self.modelName} ({self.instance_name}): {msg}")
+        self.log(text, status, category)
+        self._sent.append(text)
 
     def _pin(self):
+        self._pins += 1
         _PINNED.append((self, type(self), self.log_queue))
+
+    def _retire(self):
+        """Free what a failed (pinned) instance holds once pythonfmu has replaced it (fmi2Reset).
+
+        By then the wrapper has released the instance and its log list once per pin (once per
+        failure, once more at the reset): the pins' references are spent, and the instance lived
+        on its own cycles (the variables' closures).  Each pin's reference is taken again (the
+        log list's once more: a failing re-instantiation releases it again), then the model and
+        the variables are let go; the empty shell and its list stay pinned.
+        """
+        if _INCREF is None:
+            return
+        queue = self.log_queue
+        for _ in range(self._pins):
+            _INCREF(self)
+            _INCREF(queue)
+        _INCREF(queue)
+        _release_read(self._sent)
+        _LIVE.discard(self)
+        self.__dict__.clear()
 
     def _fatal(self, msg: str):
         self._log("error", msg)
@@ -237,7 +323,8 @@ class TorsionchainSlave(Fmi2Slave):
         except Exception as e:  # noqa: BLE001
             ok, msgs = False, [("error", f"fmi2DoStep failed: {e!r}; step discarded")]
         for level, msg in msgs:
-            self._log(level, msg)
+            # the reason of a refused step is logged with the status the step returns (fmi2Discard)
+            self._log("discard" if level == "error" and not ok else level, msg)
         return bool(ok)
 
     @_routes_warnings
@@ -338,7 +425,7 @@ class TorsionchainSlave(Fmi2Slave):
         # pythonfmu calls these on the class it instantiated (pClass_) and releases the calling
         # instance after an exception.  Every instance has its own class (_fresh_entry_class), so
         # the caller is cls._owner: the message and the pins are its own, never a bystander's
-        # (issue 17, item 1: a bystander's queued message crashed its fmi2FreeInstance).
+        # (a bystander's queued message crashed its fmi2FreeInstance with SIGSEGV).
         owner = cls.__dict__.get("_owner")
         inst = owner() if owner is not None else None
         if inst is not None:
@@ -391,12 +478,33 @@ def _fresh_entry_class(cls):
 
 def _pin_entry_module(cls):
     """pythonfmu 0.7.0's findClass DECREFs the entry module's ``__dict__`` (a borrowed reference)
-    on every fmi2Instantiate; without this the second instance of an FMU in a process segfaults."""
-    import sys  # noqa: PLC0415
-
+    on every fmi2Instantiate; without this the second instance of an FMU in a process segfaults.
+    The compensating reference is taken with ``Py_IncRef`` (a list of pins grew by 8 bytes per
+    instance)."""
     mod = sys.modules.get(cls.__module__)
-    if mod is not None:
+    if mod is None:
+        return
+    if _INCREF is not None:
+        _INCREF(mod.__dict__)
+    else:
         _PINNED.append(mod.__dict__)
+
+
+def _retire_previous(cls):
+    """An ``fmi2Reset`` instantiates the instance's own class again (:func:`_fresh_entry_class`):
+    the previous instance of that class is then out of pythonfmu's hands.  If it failed (pinned),
+    what it holds is freed (was 71 kB kept per fmi2Fatal -> fmi2Reset)."""
+    owner = cls.__dict__.get("_owner")
+    prev = owner() if owner is not None else None
+    if prev is not None and prev.__dict__.get("_pins"):
+        prev._retire()
+
+
+def entry_root(cls) -> type:
+    """The entry class its module defined at import (:func:`_fresh_entry_class` puts a fresh
+    subclass of it in the module for each fmi2Instantiate).  The entry modules bind their class
+    name to it when pythonfmu runs them again."""
+    return cls.__dict__.get("_entry_root", cls)
 
 
 def _runtime_location() -> str:

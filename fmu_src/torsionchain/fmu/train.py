@@ -1,4 +1,4 @@
-"""FMU runtime models of the user's own gear train: any number of bodies, shafts and meshes (issue 16).
+"""FMU runtime models of the user's own gear train: any number of bodies, shafts and meshes.
 
 Bundled into the train FMUs (numpy and the core only).  A train (:class:`~torsionchain.params.GearTrain`,
 ``N+1`` bodies ``s = 0..N``, link ``s`` joins bodies ``s-1`` and ``s``) with names for its bodies and
@@ -36,7 +36,8 @@ with the bodies named ``0, 1, 2, 3``, the links ``01, 12, 23`` and the separator
 ``q0..q3``, ``w0..w3``, ``phi0..phi3``, ``theta1..3``, ``dtheta1..3``, ``T01 F12 T23``,
 ``err3``, ``err3_motor``, ``q0_start``, ``theta1_start`` ..., in the same order (so with the same
 value references as ``GearTrainTorque`` and ``GearTrainFixedEnd``, whose backlash and friction
-parameters and mode outputs of issue #14 come after all of these; a train FMU has no links yet).  Names are checked: each body and link
+parameters and mode outputs come after all of these; a train FMU's links, ``backlash_<link>``,
+``Mf_/bv_/Mst_<last body>``, ``contact_<link>``, ``stuck_<last body>``, come last too).  Names are checked: each body and link
 name an FMI identifier (``[A-Za-z][A-Za-z0-9_]*``, at most 40 characters), unique, and every
 generated variable name unique; a bad one raises :class:`~torsionchain.params.ParameterError`
 naming the field.

@@ -1,4 +1,4 @@
-"""The ``[train]`` parameter file with names (issue 16): read for the train FMUs and the Exudyn check.
+"""The ``[train]`` parameter file with names (a user's own train): read for the train FMUs and the Exudyn check.
 
 Extends :mod:`torsionchain.config`'s ``[train]`` table (which it reads with
 :func:`torsionchain.files.load_toml`) by optional names; a file without names is read exactly as

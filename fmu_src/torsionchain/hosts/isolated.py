@@ -12,6 +12,11 @@ through :func:`run_isolated`:
   waits up to ``timeout`` seconds; on a timeout, a signal or when it returns, the child's
   whole process group is killed (SIGTERM/SIGHUP to the parent: the children's groups are
   killed, then the parent ends by that signal, :class:`children_end_on_signals`);
+* a parent that dies without a chance to clean up (SIGKILL, a crash) takes its child's group
+  with it: the child asks the kernel for SIGKILL when its parent dies (Linux,
+  ``PR_SET_PDEATHSIG``; it ends at once if the parent is already gone), and a watcher process
+  in the child's group kills the whole group when the pipe only the parent holds open reaches
+  end-of-file (:func:`_watch_parent`), so grandchildren (Ecos proxies, nested runs) end too;
 * the child calls ``FUNCTION(spec, workdir)``, which returns a
   :class:`~torsionchain.timeresp.TimeResponse` or a JSON-able dict, writes it atomically
   and ends with ``os._exit`` after flushing (status 0; 1 with the traceback on stderr if the
@@ -35,6 +40,7 @@ from typing import Mapping
 
 import numpy as np
 
+from ..errors import TorsionchainError
 from ..timeresp import TimeResponse
 
 __all__ = ["IsolatedError", "run_isolated", "child_exit", "package_env", "safe_base", "safe_tempdir",
@@ -47,7 +53,7 @@ _CHILD_ENTRY = "import sys; from torsionchain.hosts.isolated import _child; _chi
 PACKAGE_PARENT = str(Path(__file__).resolve().parents[2])
 
 
-class IsolatedError(RuntimeError):
+class IsolatedError(RuntimeError, TorsionchainError):
     """The child process failed or timed out; carries its exit status and output."""
 
     def __init__(self, message: str, returncode: int | None = None, stdout: str = "", stderr: str = ""):
@@ -214,9 +220,18 @@ def _run(target: str, spec: Mapping, timeout: float, env, prefix: str, files):
             (Path(tmp) / name).write_bytes(data)
         # -c, not -m: hosts/__init__ imports this module, and runpy would warn about running it twice
         cmd = [sys.executable, "-c", _CHILD_ENTRY, target, str(spec_file), str(result_file)]
+        child_env = package_env(tmp, env)
+        watch_r, watch_w = os.pipe()       # the child's group ends when watch_w closes (we die)
+        child_env.update({_WATCH_FD: str(watch_r), _PARENT_PID: str(os.getpid())})
         t0 = _time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                env=package_env(tmp, env), cwd=tmp, start_new_session=True)
+        try:
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    env=child_env, cwd=tmp, start_new_session=True, pass_fds=(watch_r,))
+        except BaseException:
+            os.close(watch_w)
+            raise
+        finally:
+            os.close(watch_r)
         with _LIVE_LOCK:
             _LIVE.add(proc.pid)
         try:
@@ -230,6 +245,7 @@ def _run(target: str, spec: Mapping, timeout: float, env, prefix: str, files):
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
+            os.close(watch_w)
             with _LIVE_LOCK:
                 _LIVE.discard(proc.pid)
         wall = _time.perf_counter() - t0
@@ -285,9 +301,67 @@ def child_exit(code: int) -> None:
         os._exit(code)
 
 
+#: environment variables of a child: the read end of the watch pipe, the parent's pid
+_WATCH_FD, _PARENT_PID = "TORSIONCHAIN_WATCH_FD", "TORSIONCHAIN_PARENT_PID"
+_PR_SET_PDEATHSIG = 1     # linux/prctl.h
+
+
+def _set_parent_death_signal() -> None:
+    """Ask the kernel for SIGKILL when the parent thread that started us ends (Linux only).
+
+    The parent thread is the one in :func:`_run`, which waits until this process has ended,
+    so it never ends first while its process goes on.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes  # noqa: PLC0415
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):   # pragma: no cover - no prctl: the watcher alone
+        pass
+
+
+def _watch_parent() -> None:
+    """End with our parent: the parent-death signal for this process, and a watcher process for
+    our whole process group (grandchildren included).
+
+    The watcher (forked here, before any thread of ours does work) holds only the read end of
+    the pipe whose write end only the parent holds; at end-of-file (the parent closed it at the
+    end of the run, or died) it kills our process group, itself included.  The parent already
+    gone before the death signal was set (``getppid`` changed): we end at once.
+    """
+    fd, ppid = os.environ.pop(_WATCH_FD, None), os.environ.pop(_PARENT_PID, None)
+    if fd is None or ppid is None:
+        return                            # started by hand: nobody to watch
+    fd = int(fd)
+    _set_parent_death_signal()
+    if os.getppid() != int(ppid):
+        os._exit(1)                       # the parent died before the death signal was set
+    if os.fork() == 0:                    # the watcher
+        try:
+            null = os.open(os.devnull, os.O_RDWR)
+            for std in (0, 1, 2):         # never hold the parent's stdout/stderr pipes open
+                os.dup2(null, std)
+            os.closerange(3, fd)
+            os.closerange(fd + 1, 1 << 16)
+            while True:
+                try:
+                    if not os.read(fd, 4096):
+                        break
+                except InterruptedError:  # pragma: no cover
+                    continue
+            os.killpg(os.getpgrp(), signal.SIGKILL)
+        finally:
+            os._exit(0)
+    os.close(fd)
+
+
 def _child(argv) -> None:
     code = 1
     try:
+        _watch_parent()
         target, spec_file, result_file = argv
         module, _, func = target.partition(":")
         fn = getattr(importlib.import_module(module), func)

@@ -1,4 +1,4 @@
-"""A move on the chain with backlash and friction (issue #14): what survives of the design.
+"""A move on the chain with backlash and friction: what survives of the design.
 
 The linear design (:mod:`.ranking`) assumes the mesh never opens.  Here a move is run through
 the exact piecewise solver :func:`torsionchain.nonlinear.simulate`:

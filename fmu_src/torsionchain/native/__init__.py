@@ -5,7 +5,7 @@ Exchange in one binary, carries its C sources under ``sources/`` and a
 ``binaries/linux64/<model>.so`` compiled at build time, and has exactly the pythonfmu FMU's
 interface (names, value references, units, start values, ModelStructure, DefaultExperiment).
 
-The chain FMUs (four-mass and trains) have the backlash and friction links of issue #14
+The chain FMUs (four-mass and trains) have the backlash and friction links
 (``c/tc_links.c``: the exact piecewise stepping of :mod:`torsionchain.nonlinear` in C; in Model
 Exchange as event indicators); with every link parameter 0 they are the linear FMUs bit for bit.
 
@@ -13,7 +13,7 @@ Exchange as event indicators); with every link parameter 0 they are the linear F
 * :func:`find_compiler` -- the C compiler used (``$CC``, gcc, cc, clang), or None;
 * :func:`native_description` -- the native FMU's modelDescription.xml text and its sources;
 * :func:`build_native_train` -- the native builds of a user's train FMUs (``<Name>_Torque.fmu``,
-  ``<Name>_FixedEnd.fmu``, issue 16) from its TOML file; :func:`build_native_train_for_cli`;
+  ``<Name>_FixedEnd.fmu``) from its TOML file; :func:`build_native_train_for_cli`;
 * :func:`build_native_for_cli` -- ``(paths, note)`` for ``torsionchain build`` (a note, no error,
   without a compiler); :func:`native_fmu` -- ``build/native/<model>.fmu``;
 * :mod:`.bench` -- step costs in a C harness and through fmpy (``bench_native``);

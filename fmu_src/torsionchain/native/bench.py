@@ -57,7 +57,7 @@ def step_cost(fmu, inputs, outputs, n_steps: int = 200_000, step: float = 1e-3, 
     raise NativeBuildError(f"step_bench printed no timing: {proc.stdout[-500:]}")
 
 
-#: the issue #11 bench: the fixed-end FMU with its 4 inputs set and 12 outputs read per step
+#: the native FMUs' speed bench: the fixed-end FMU with its 4 inputs set and 12 outputs read per step
 BENCH_INPUTS = ("phi0", "w0", "eps0", "Mc")
 BENCH_OUTPUTS = ("theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3", "q1", "q2", "q3",
                  "T01", "F12", "M0")

@@ -5,9 +5,9 @@
 offers: the ModelExchange element, the Model Exchange states and derivatives as locals after the
 pythonfmu variables (value references go on from there), ``<SourceFiles>`` in both interfaces
 and, for the chain models, ``canInterpolateInputs="true"``; the four-mass chains with the link
-parameters of issue #14 declare their guards as ``numberOfEventIndicators`` (Model Exchange).  :func:`model_table` gives every
+parameters (backlash, friction) declare their guards as ``numberOfEventIndicators`` (Model Exchange).  :func:`model_table` gives every
 variable a role for the C code (tc_chain.h, motor_fmu.h); the C code knows no names and no number
-of bodies, so a chain of any length is a different table (issue #16: :mod:`.train` builds a user's
+of bodies, so a chain of any length is a different table (:mod:`.train` builds a user's
 train's table with :func:`table_rows`/:func:`add_derivatives` and describes it with :func:`describe`).
 The GUID is a hash of the sources and the table.
 """
@@ -46,7 +46,7 @@ def _chain_role(name: str, causality: str, kind: str, n_bodies: int) -> tuple:
 
     Inputs ``M0``, ``Mc``, ``phi0``, ``w0``, ``eps0``; parameters ``J<s>``, ``c<ab>``, ``b<ab>``
     (link index a), ``rb1``/``rb2`` (the mesh 1-2), ``theta<s>_start``, ``dtheta<s>_start``,
-    ``q0_start``, ``w0_start`` (index: the state entry); the links of issue #14 (four-mass only:
+    ``q0_start``, ``w0_start`` (index: the state entry); the backlash and friction links (four-mass only:
     :data:`torsionchain.fmu.links.LINK_PARAMETERS`) ``backlash`` (the mesh, link 1),
     ``backlash01``/``backlash23`` (links 0, 2), ``Mf``, ``bv``, ``Mst`` (the last body); outputs
     ``q/w/phi/theta/dtheta<s>``, ``T01``/``F12``/``T23`` (link index a), ``err3``, ``err3_motor``,
@@ -193,7 +193,7 @@ def link_names(names) -> dict:
 
 
 def _four_mass_ranges() -> dict:
-    """The core's accurate ranges (``params.RANGES``, issue #17 item 7) of the four-mass parameters:
+    """The core's accurate ranges (``params.RANGES``: where the results are accurate) of the four-mass parameters:
     ``{"ranges": {name: (kind, lo, hi)}, "ratio": (lo, hi)}`` (empty where the core has none)."""
     from .. import params  # noqa: PLC0415
 

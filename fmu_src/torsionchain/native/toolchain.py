@@ -14,6 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ..errors import TorsionchainError
+
 __all__ = ["NativeBuildError", "CFLAGS", "FMI_HEADERS", "find_compiler", "fmi_headers_dir", "c_source_dir",
            "platform_dir", "compile_binary"]
 
@@ -21,7 +23,7 @@ FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 CFLAGS = ("-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
 
 
-class NativeBuildError(RuntimeError):
+class NativeBuildError(RuntimeError, TorsionchainError):
     """A native FMU could not be built (no compiler, no FMI headers, a compile error)."""
 
 

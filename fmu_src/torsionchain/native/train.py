@@ -1,4 +1,4 @@
-"""Native (C) builds of the user's own train FMUs (issue 16): ``<Name>_Torque.fmu``, ``<Name>_FixedEnd.fmu``.
+"""Native (C) builds of the user's own train FMUs: ``<Name>_Torque.fmu``, ``<Name>_FixedEnd.fmu``.
 
 The same C code as ``GearTrainTorque``/``GearTrainFixedEnd`` (``chain_fmu.c``: the torque-driven free
 chain, eq 11, and the chain with prescribed rotor motion, eqs 13-14, stepped exactly); only the
@@ -39,7 +39,7 @@ def train_roles(spec, variant: str) -> dict:
 
     Index: the body ``s`` (``J_``, ``q_``, ``w_``, ``phi_``, ``theta_``, ``dtheta_``; the friction
     ``Mf_``/``bv_``/``Mst_`` and ``stuck_`` of the last body), the link ``s`` joining bodies ``s`` and
-    ``s+1`` (``c_``, ``b_``, ``rb_in_``, ``rb_out_``, ``T_``/``F_``; the links of issue #14,
+    ``s+1`` (``c_``, ``b_``, ``rb_in_``, ``rb_out_``, ``T_``/``F_``; the backlash and friction links,
     ``backlash_``, ``contact_``: :class:`torsionchain.fmu.links.LinkNames`), or the
     entry of the state vector a start value initializes (tc_chain.h: torque ``(phi_0, theta_1..,
     phi_0', theta_1'..)``, fixed end ``(theta_1.., theta_1'..)``).
@@ -75,7 +75,7 @@ def train_roles(spec, variant: str) -> dict:
             r[(f"rb_out_{l}", P)] = ("TC_R_P_RBOUT", s)
     r[(f"err_{b[-1]}", O)] = ("TC_R_O_ERR", 0)
     r[(f"err_{b[-1]}_motor", O)] = ("TC_R_O_ERRM", 0)
-    names = getattr(_model_class(spec, variant), "LINKS", None)    # the links of issue #14, if any
+    names = getattr(_model_class(spec, variant), "LINKS", None)    # the backlash and friction links, if any
     if names is not None:
         for s, (g, c) in enumerate(zip(names.gaps, names.contacts)):
             r[(g, P)] = ("TC_R_P_GAP", s)

@@ -1,4 +1,4 @@
-"""Backlash and friction with stiction in the chain, stepped exactly between events (issue #14).
+"""Backlash and friction with stiction in the chain, stepped exactly between events.
 
 * :mod:`.links` — :class:`Backlash`, :class:`Friction` (physical parameters, validated).
 * :mod:`.model` — :class:`NonlinearChain`: the chain's linear modes and their guards.

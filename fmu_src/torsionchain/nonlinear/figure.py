@@ -1,4 +1,4 @@
-"""The figure of issue #14: θ_s through a speed reversal with and without backlash.
+"""The backlash figure: θ_s through a speed reversal with and without backlash.
 
 :func:`plot_reversal` draws the actuator's deformation ``theta3`` (and the mesh deflection) of
 the run-up and braking with the linear chain (exact stepper) and with a mesh gap (exact

@@ -1,4 +1,4 @@
-"""Parameters of the two nonlinear links: :class:`Backlash` and :class:`Friction` (issue #14).
+"""Parameters of the two nonlinear links: :class:`Backlash` and :class:`Friction`.
 
 Both are physical (SI, on the bodies' own axes), frozen and validated on construction; bad input
 raises :class:`~torsionchain.params.ParameterError` naming the field.  With every value 0 the

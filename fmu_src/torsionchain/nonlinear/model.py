@@ -1,4 +1,4 @@
-"""The chain with backlash and friction as a set of linear modes (issue #14).
+"""The chain with backlash and friction as a set of linear modes.
 
 Coordinates (both systems): ``y = (phi_0, theta_1..theta_N)`` with ``theta_s = phi_s - phi_0``
 (eq 12) and their rates ``v``; the state is ``x = [y, v]``.  The fixed-end system (eqs 13-14)
@@ -129,6 +129,17 @@ class NonlinearChain:
         k[:-1] += ch.c
         k[1:] += ch.c
         return float(np.sqrt(np.max(k / ch.J)))
+
+    @property
+    def damping_rate(self) -> float:
+        """Highest uncoupled damping rate ``(b*_{s-1} + b*_s + bv*) / J*`` [1/s]: with heavy damping
+        the fastest decay of a mode, which can exceed :attr:`velocity_scale`."""
+        ch = self.chain
+        d = np.zeros(self.n)
+        d[:-1] += ch.b
+        d[1:] += ch.b
+        d[self.fbody] += self.bv
+        return float(np.max(d / ch.J))
 
     def input_names(self) -> tuple:
         return ("eps0", "M_N") if self.system == "fixed-end" else ("M0", "M_N")

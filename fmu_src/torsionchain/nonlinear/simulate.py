@@ -1,4 +1,4 @@
-"""Time-domain solver of the nonlinear chain for any input profile (issue #14).
+"""Time-domain solver of the nonlinear chain for any input profile.
 
 :func:`simulate` steps a :class:`~torsionchain.nonlinear.model.NonlinearChain` exactly with a
 :class:`~torsionchain.nonlinear.stepper.PiecewiseStepper` on the output grid, split at the knots

@@ -22,7 +22,7 @@
 	<LogCategories>
 		<Category name="logStatusWarning" description="Log messages with fmi2Warning status."/>
 		<Category name="logStatusDiscard" description="Log messages with fmi2Discard status."/>
-		<Category name="logStatusError" description="Log messages with fmi2Error status (also the reason of a discarded step)."/>
+		<Category name="logStatusError" description="Log messages with fmi2Error status."/>
 		<Category name="logStatusFatal" description="Log messages with fmi2Fatal status."/>
 		<Category name="logInfo" description="Informational messages: motor parameters at initialization, runtime package in use."/>
 		<Category name="logAll" description="Log all messages."/>

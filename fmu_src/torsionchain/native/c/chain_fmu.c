@@ -10,11 +10,15 @@
  * for inputs linear over it: x+ = Phi x + Gamma u0 + h Lambda du.
  *
  * Parameters are validated in the table's order with the core's messages ("J0 = -1: must be >
- * 0"); a step whose exponential needs more than TC_MAX_SQUARINGS squarings (steps far beyond
- * the chain's slowest time constant, where rounding in the squarings would dominate) is
- * refused with a message instead of returning an inaccurate state.
+ * 0").  A step whose augmented exponential would need more than TC_MAX_SQUARINGS squarings (where
+ * their rounding grows past the exact step's) takes the split long form of the Python runtime
+ * (fmu.model._Model._long_step): the particular solution in closed form, the deformation's
+ * homogeneous part by e^{A_dd h} (tc_expm_long: any h), the torque model's rigid motion
+ * integrated in closed form; exact at any step where every mode has decayed, and refused with a
+ * message where float64 leaves the modes that have not decayed undetermined beyond TC_PHASE_TOL
+ * (an undamped chain: h |lambda|_max eps > 1e-4, the Python runtime's limit).
  *
- * Backlash and friction (issue #14; tables with the link roles TC_R_P_GAP, TC_R_P_MF, ...: the
+ * Backlash and friction (tables with the link roles TC_R_P_GAP, TC_R_P_MF, ...: the
  * four-mass FMUs and the train FMUs): with every link parameter 0 the code above runs unchanged
  * (bit-identical results); otherwise a Co-Simulation step is tc_links.c's exact piecewise step
  * (the mode and the fixed-end rotor are N + 2 more state entries, so FMU states and their
@@ -36,15 +40,37 @@
 #include "tc_links.h"
 
 #ifndef TC_MAX_SQUARINGS
-#define TC_MAX_SQUARINGS 30   /* at 40, one 1e6 s step of the damped torque model was 4e-9 rad/s off (#17.6) */
+/* the augmented exponential's squarings above which a step takes the split long form: the
+   augmented form's error grows with 2^s (on the damped paper chains, against the modal closed
+   form: as the split form's, 5e-13, up to 12 squarings; 2e-11 at 14, 4e-9 at 15, 3e-7 at 20;
+   the split form 1e-12 and below at any step) */
+#define TC_MAX_SQUARINGS 12
 #endif
 #define NIN 2                       /* inputs of the state equation: drive (M0 or eps0), last-body torque */
+/* largest accepted float64 phase uncertainty h eps |A e^{A h}| of a long step's undecayed modes
+   (torsionchain.fmu.model.PHASE_TOL: h itself is known to one ulp) */
+#define TC_PHASE_TOL 1e-4
 
 typedef struct {
     double h;
     int squarings;
+    int split;                      /* 1: the split long form (Phi: Phi_d, r1, q1; Gam, Lam unused) */
     double *Phi, *Gam, *Lam;        /* n2 x n2, n2 x NIN, n2 x NIN (one block) */
 } disc;
+
+/* the split long step (torsionchain.fmu.model._Model._long_step): the deformation z (every state
+   of the fixed end; theta, theta' of the torque model) relaxes towards its particular solution,
+   the torque model's rigid state (phi0, w0) integrates w0' = a z + b u in closed form */
+typedef struct {
+    int nd, *D;                     /* deformation states and their indices in x */
+    int rigid;                      /* 1: x[0] = phi0, x[N] = w0 (torque model) */
+    double *As, *sc;                /* A_dd with the velocities scaled (z_s = sc z), the scales */
+    double *Ainv, *S0;              /* A_dd^-1, -A_dd^-1 B_d (nd x NIN): the static gain */
+    double *Add;                    /* A_dd itself */
+    double *a, *aA, *aAA;           /* w0' = a z + b u (the rigid row of A on z); a A_dd^-1; a A_dd^-2 */
+    double jtot;                    /* the chain's inertia on the motor axis */
+    double rho;                     /* the spectral radius of A_dd, max |lambda| */
+} long_form;
 
 typedef struct {
     int kind, N, n2;
@@ -60,11 +86,14 @@ typedef struct {
     int nx;                         /* state entries: n2, + 6 (mode, rotor) with link roles */
     tl_chain *links;                /* backlash, friction (NULL: every link parameter 0) */
     int first_link;                 /* the first nonzero link parameter's value reference */
+    long_form *lf;                  /* built at the first long step (NULL: none yet) */
+    double refused_h;               /* the last step refused by store (0: none), its message */
+    char refused_msg[TC_MSG];
 } chain;
 
 #define LMAX 260                    /* bodies of a chain with links (the native FMUs take 256) */
 
-/* a table with the link parameters (the four-mass FMUs of issue #14) */
+/* a table with the link parameters (the four-mass FMUs with backlash and friction) */
 static int has_link_roles(const tc_model_def *def)
 {
     int i;
@@ -91,6 +120,7 @@ static void free_chain(void *p)
     int k;
     if (!m) return;
     for (k = 0; k < m->n_cache; k++) free(m->cache[k].Phi);
+    free(m->lf);
     tl_free(m->links);
     free(m->work);
     free(m->piv);
@@ -283,23 +313,238 @@ static int chain_build(const tc_model_def *def, const double *v, void **out, dou
     return 0;
 }
 
+/* ------------------------------------------------------------------ the split long step */
+static double spectral_radius(int n, double *M, double *work);
+
+/* the deformation subsystem z' = A_dd z + B_d u of the chain, its inverse and static gain */
+static long_form *long_form_of(chain *m)
+{
+    int n2 = m->n2, nd = m->kind == TC_KIND_FIXED_END ? n2 : n2 - 2, h2 = nd / 2, i, j, k;
+    size_t nn = (size_t)nd * nd;
+    double w = 0.0;
+    long_form *L;
+    if (m->lf) return m->lf;
+    if (nd < 2 || nd > 512) return NULL;
+    L = (long_form *)calloc(1, sizeof(long_form) + sizeof(double) * (3 * nn + (size_t)nd * (NIN + 4)) +
+                               sizeof(int) * (size_t)nd);
+    if (!L) return NULL;
+    L->nd = nd;
+    L->rigid = m->kind != TC_KIND_FIXED_END;
+    L->As = (double *)(L + 1);
+    L->Ainv = L->As + nn;
+    L->S0 = L->Ainv + nn;
+    L->sc = L->S0 + (size_t)nd * NIN;
+    L->a = L->sc + nd;
+    L->aA = L->a + nd;
+    L->aAA = L->aA + nd;
+    L->Add = L->aAA + nd;
+    L->D = (int *)(L->Add + nn);               /* (after the doubles: aligned) */
+    for (i = 0; i < nd; i++) L->D[i] = !L->rigid ? i : (i < h2 ? 1 + i : m->N + 1 + (i - h2));
+    {
+        double *Add = L->Add;
+        for (i = 0; i < nd; i++)
+            for (j = 0; j < nd; j++) Add[(size_t)i * nd + j] = m->A[(size_t)L->D[i] * n2 + L->D[j]];
+        for (i = 0; i < h2; i++) w = fmax(w, fabs(Add[(size_t)(h2 + i) * nd + i]));
+        w = w > 0.0 ? sqrt(w) : 1.0;              /* tc_discretize's velocity scale */
+        if (!(isfinite(w) && w > 0.0)) w = 1.0;
+        for (i = 0; i < nd; i++) L->sc[i] = i < h2 ? 1.0 : 1.0 / w;
+        for (i = 0; i < nd; i++)
+            for (j = 0; j < nd; j++) L->As[(size_t)i * nd + j] = L->sc[i] * Add[(size_t)i * nd + j] / L->sc[j];
+        if (tc_inverse(nd, Add, L->Ainv, m->work, m->piv) != 0) { free(L); return NULL; }
+        memcpy(m->work, L->As, nn * sizeof(double));
+        L->rho = spectral_radius(nd, m->work, m->work + nn);
+        if (!isfinite(L->rho)) { free(L); return NULL; }
+    }
+    for (i = 0; i < nd; i++)
+        for (k = 0; k < NIN; k++) {
+            double s = 0.0;
+            for (j = 0; j < nd; j++) s += L->Ainv[(size_t)i * nd + j] * m->B[(size_t)L->D[j] * NIN + k];
+            L->S0[(size_t)i * NIN + k] = -s;
+        }
+    for (i = 0; i < m->N; i++) L->jtot += m->J[i];
+    if (L->rigid) {
+        for (j = 0; j < nd; j++) L->a[j] = m->A[(size_t)m->N * n2 + L->D[j]];
+        for (j = 0; j < nd; j++) {
+            double s = 0.0;
+            for (i = 0; i < nd; i++) s += L->a[i] * L->Ainv[(size_t)i * nd + j];
+            L->aA[j] = s;
+        }
+        for (j = 0; j < nd; j++) {
+            double s = 0.0;
+            for (i = 0; i < nd; i++) s += L->aA[i] * L->Ainv[(size_t)i * nd + j];
+            L->aAA[j] = s;
+        }
+    }
+    m->lf = L;
+    return L;
+}
+
+/* the spectral radius of M (n x n, destroyed) from the norm of its power M^256 (an upper bound,
+   within a factor cond^(1/256) of it: 0.5 % for an eigenvector condition of 3); work n^2 doubles */
+static double spectral_radius(int n, double *M, double *work)
+{
+    size_t nn = (size_t)n * n, e;
+    double lg = 0.0, norm = 0.0;
+    int i, j, k, p;
+    for (p = 0; p <= 8; p++) {              /* M <- (M / |M|)^2, lg: log |M^(2^p)| (1-norm) */
+        norm = 0.0;
+        for (j = 0; j < n; j++) {
+            double col = 0.0;
+            for (i = 0; i < n; i++) col += fabs(M[(size_t)i * n + j]);
+            norm = fmax(norm, col);
+        }
+        if (!(norm > 0.0) || !isfinite(norm)) return norm > 0.0 ? INFINITY : 0.0;
+        lg = 2.0 * lg + log(norm);
+        if (p == 8) break;
+        for (e = 0; e < nn; e++) M[e] /= norm;
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                double s = 0.0;
+                for (k = 0; k < n; k++) s += M[(size_t)i * n + k] * M[(size_t)k * n + j];
+                work[(size_t)i * n + j] = s;
+            }
+        memcpy(M, work, nn * sizeof(double));
+    }
+    return exp(lg / 256.0);
+}
+
+/* the cached part of a split step of h: Phi_d = e^{A_dd h} (nd x nd), r1 = a A_dd^-1 (Phi_d - I)
+   and q1 = a A_dd^-2 (Phi_d - I) (nd each); 0, or nonzero with a message (a step that leaves the
+   modes that have not decayed undetermined in float64 beyond TC_PHASE_TOL is refused) */
+static int store_long(chain *m, double h, double *Phi, int *squarings, char *msg, size_t n)
+{
+    long_form *L = long_form_of(m);
+    int nd, i, j, sq;
+    size_t nn;
+    double *E, *AE, *work, norm = 0.0, unc;
+    if (!L) { snprintf(msg, n, "the chain's deformation matrix is singular (or out of memory)"); return 1; }
+    nd = L->nd;
+    nn = (size_t)nd * nd;
+    if (!(E = (double *)malloc(sizeof(double) * 11 * nn))) { snprintf(msg, n, "out of memory"); return 1; }
+    AE = E + nn;
+    work = AE + nn;                      /* tc_expm_long: 9 nd^2 */
+    sq = tc_expm_long(nd, L->As, h, E, work, m->piv);
+    if (sq < 0) {                        /* (A_s and h are finite: the squarings overflowed) */
+        char hb[32];
+        free(E);
+        tc_format_double(hb, sizeof hb, h);
+        snprintf(msg, n, "communication step h = %s s is too long for this chain: the modes that have "
+                 "not decayed are undetermined in float64 (the exponential's squarings overflowed); "
+                 "take shorter steps", hb);
+        return 1;
+    }
+    /* what the squarings leave undetermined of the modes that have not decayed: 2^s rounding
+       steps of eps in each, 2^s ~ |lambda|_max h (the fastest mode's, decayed or not: measured
+       |lambda|_max h eps on the paper chain with only the fast modes damped), times what is left
+       of them, max e^{Re lambda h} (the spectral radius of e^{A h}); for an undamped chain the
+       float64 phase uncertainty |lambda| h eps of fmu.model._Model._phase_verdict */
+    memcpy(AE, E, nn * sizeof(double));
+    norm = L->rho * spectral_radius(nd, AE, work);
+    unc = h * 2.220446049250313e-16 * norm;
+    if (!(unc <= TC_PHASE_TOL)) {
+        char hb[32], lb[32];
+        tc_format_double(hb, sizeof hb, h);
+        snprintf(lb, sizeof lb, "%.3g", TC_PHASE_TOL / (2.220446049250313e-16 * norm));
+        snprintf(msg, n, "communication step h = %s s is too long for this chain: the modes that have "
+                 "not decayed are undetermined to %.3g in float64 (|lambda|max h eps max e^(Re lambda h); "
+                 "accepted: %g; steps up to about %s s are)", hb, unc, TC_PHASE_TOL, lb);
+        free(E);
+        return 1;
+    }
+    for (i = 0; i < nd; i++)
+        for (j = 0; j < nd; j++) Phi[(size_t)i * nd + j] = E[(size_t)i * nd + j] / L->sc[i] * L->sc[j];
+    if (L->rigid) {
+        double *r1 = Phi + nn, *q1 = r1 + nd;
+        for (j = 0; j < nd; j++) {
+            double s1 = -L->aA[j], s2 = -L->aAA[j];
+            for (i = 0; i < nd; i++) {
+                s1 += L->aA[i] * Phi[(size_t)i * nd + j];
+                s2 += L->aAA[i] * Phi[(size_t)i * nd + j];
+            }
+            r1[j] = s1;
+            q1[j] = s2;
+        }
+    }
+    free(E);
+    *squarings = sq;
+    return 0;
+}
+
+/* c * h^p / p! without forming h^p (0 when c is 0: no inf * 0 for a huge h) */
+static double hterm(double c, double h, int p)
+{
+    if (c == 0.0) return 0.0;
+    if (p == 1) return c * h;
+    if (p == 2) return c * h * h * 0.5;
+    return c * h * h * h / 6.0;
+}
+
+/* one split step: u = u0 + du t over the step; z(t) = p0 + p1 t + Phi(t) (z - p0) with
+   p1 = S0 du, p0 = A_dd^-1 p1 + S0 u0; w0' = a z + b u integrated once and twice (torque model),
+   where a z_p + b u, the rigid acceleration along the particular solution (theta'' = 0), is the
+   total torque over the total inertia (u[0] + u[1]) / J (not formed from a and b: a balanced
+   drive gives exactly 0, no drift over a long step) */
+static void long_step(const chain *m, const disc *d, const double *x, const double *u0, const double *du,
+                      double h, double *xnew)
+{
+    const long_form *L = m->lf;
+    int nd = L->nd, i, j;
+    double p0[512], p1[512], e[512];
+    const double *Phi = d->Phi;
+    for (i = 0; i < nd; i++) {
+        p1[i] = L->S0[(size_t)i * NIN] * du[0] + L->S0[(size_t)i * NIN + 1] * du[1];
+        p0[i] = L->S0[(size_t)i * NIN] * u0[0] + L->S0[(size_t)i * NIN + 1] * u0[1];
+    }
+    for (i = 0; i < nd; i++) {
+        double s = 0.0;
+        for (j = 0; j < nd; j++) s += L->Ainv[(size_t)i * nd + j] * p1[j];
+        p0[i] += s;
+    }
+    for (i = 0; i < nd; i++) e[i] = x[L->D[i]] - p0[i];
+    for (i = 0; i < nd; i++) {
+        double s = 0.0;
+        for (j = 0; j < nd; j++) s += Phi[(size_t)i * nd + j] * e[j];
+        xnew[L->D[i]] = p0[i] + hterm(p1[i], h, 1) + s;
+    }
+    if (L->rigid) {
+        const double *r1 = Phi + (size_t)nd * nd, *q1 = r1 + nd;
+        double c0 = (u0[0] + u0[1]) / L->jtot, c1 = (du[0] + du[1]) / L->jtot;
+        double r1e = 0.0, q1e = 0.0, aAe = 0.0, phi0 = x[0], w0 = x[m->N];
+        for (i = 0; i < nd; i++) {
+            r1e += r1[i] * e[i];
+            q1e += q1[i] * e[i];
+            aAe += L->aA[i] * e[i];
+        }
+        xnew[m->N] = w0 + hterm(c0, h, 1) + hterm(c1, h, 2) + r1e;
+        xnew[0] = phi0 + hterm(w0, h, 1) + hterm(c0, h, 2) + hterm(c1, h, 3) + q1e - hterm(aAe, h, 1);
+    }
+}
+
 /* ------------------------------------------------------------------ discretization cache */
 static int store(chain *m, double h, char *msg, size_t n)
 {
     int n2 = m->n2, sq;
     disc d;
     d.h = h;
+    d.split = 0;
     d.Phi = (double *)malloc(sizeof(double) * (size_t)(n2 * n2 + 2 * n2 * NIN));
     if (!d.Phi) { snprintf(msg, n, "out of memory"); return -1; }
     d.Gam = d.Phi + (size_t)n2 * n2;
     d.Lam = d.Gam + (size_t)n2 * NIN;
-    sq = tc_discretize(n2, NIN, m->A, m->B, h, d.Phi, d.Gam, d.Lam, m->work, m->piv);
-    if (sq < 0 || sq > TC_MAX_SQUARINGS) {
+    if (h == m->refused_h) {                     /* masters repeat their step sizes: refused once */
         free(d.Phi);
-        if (sq < 0) snprintf(msg, n, "the matrix exponential of the step failed (non-finite or singular)");
-        else snprintf(msg, n, "the step is too long for an accurate exact step (%d squarings of the "
-                      "exponential, at most %d); take shorter steps", sq, TC_MAX_SQUARINGS);
+        snprintf(msg, n, "%s", m->refused_msg);
         return -1;
+    }
+    sq = tc_discretize_max(n2, NIN, m->A, m->B, h, d.Phi, d.Gam, d.Lam, m->work, m->piv, TC_MAX_SQUARINGS);
+    if (sq < 0 || sq > TC_MAX_SQUARINGS) {       /* a long step: the split form */
+        d.split = 1;
+        if (store_long(m, h, d.Phi, &sq, msg, n) != 0) {
+            free(d.Phi);
+            m->refused_h = h;
+            snprintf(m->refused_msg, sizeof m->refused_msg, "%s", msg);
+            return -1;
+        }
     }
     d.squarings = sq;
     if (m->n_cache >= TC_MAX_CACHE) {       /* drop the oldest */
@@ -317,7 +562,8 @@ static const disc *lookup(chain *m, double h, char *msg, size_t n)
     if (m->last >= 0 && h == m->last_h) return &m->cache[m->last];
     for (k = 0; k < m->n_cache; k++) {
         double key = m->cache[k].h;
-        if (fabs(key - h) <= TC_STEP_RTOL * fmax(fabs(h), fabs(key))) {
+        /* a split step is reused for its own h only (its undecayed modes' phase is h's) */
+        if (m->cache[k].split ? key == h : fabs(key - h) <= TC_STEP_RTOL * fmax(fabs(h), fabs(key))) {
             m->last = k;
             m->last_h = h;
             return &m->cache[k];
@@ -389,7 +635,7 @@ static void input_vector(const chain *m, const double *values, double *u)
     u[1] = in_value(m, values, TC_R_IN_MLAST) / m->ratio[m->N - 1];
 }
 
-/* ------------------------------------------------------------------ links (issue #14) */
+/* ------------------------------------------------------------------ links: backlash, friction */
 /* the extra state entries with links: the mode (N: one per link, the friction), then the fixed
    end's rotor phi0, w0 */
 #define MODE(m) ((m)->n2)
@@ -420,10 +666,15 @@ static void from_link_state(const chain *m, const double *xl, const int *mode, d
     for (s = 0; s < N; s++) x[MODE(m) + s] = (double)mode[s];
 }
 
+/* the mode entries -1, 0, +1 as ints, compared as doubles (no cast: a deserialized entry may be
+   any double; chain_check_state refuses every other value) */
 static void mode_of(const chain *m, const double *x, int *mode)
 {
     int s;
-    for (s = 0; s < m->N; s++) mode[s] = (int)x[MODE(m) + s];
+    for (s = 0; s < m->N; s++) {
+        double v = x[MODE(m) + s];
+        mode[s] = v == -1.0 ? -1 : (v == 0.0 ? 0 : 1);
+    }
 }
 
 /* the link parameters; the mode (NonlinearChain.initial_mode) and the fixed-end rotor (the
@@ -582,7 +833,7 @@ static int chain_check_state(const tc_model_def *def, const void *p, const doubl
         double v = x[MODE(m) + s];
         ok &= v == -1.0 || v == 0.0 || v == 1.0;
     }
-    mode_of(m, x, mode);
+    if (ok) mode_of(m, x, mode);
     for (s = 0; ok && !m->links && s < m->N; s++) ok = mode[s] == 1;
     if (ok && m->links) ok = tl_mode_valid(m->links, mode);
     if (!ok) snprintf(msg, n, "bad link mode (entries %d..%d of the state) for these parameters", MODE(m),
@@ -611,6 +862,12 @@ static int chain_step(const tc_model_def *def, void *p, const double *values, co
     input_vector(m, dvalues, du);
     foh = du[0] != 0.0 || du[1] != 0.0;
     if (!(d = lookup(m, h, msg, n))) return 1;
+    if (d->split) {
+        if (!long_form_of(m)) { snprintf(msg, n, "out of memory"); return 1; }   /* (a restored cache) */
+        long_step(m, d, x, u, du, h, xnew);
+        for (i = n2; i < m->nx; i++) xnew[i] = x[i];
+        return 0;
+    }
     for (i = 0; i < n2; i++) {
         const double *phi = d->Phi + (size_t)i * n2, *g = d->Gam + (size_t)i * NIN;
         double s = 0.0;

@@ -8,7 +8,9 @@
  *   fmi2Error and touches nothing: live instances are kept in a registry (mutex-protected), so a
  *   second fmi2FreeInstance is a no-op, not a double free.  FMU states are kept per instance the
  *   same way; fmi2FreeFMUstate sets the handle to NULL; fmi2GetFMUstate with a handle it returned
- *   before updates that state in place.
+ *   before updates that state in place.  fmi2SetFMUstate also takes a live state of another
+ *   instance of this FMU (copied under the registry lock, then checked as a deserialized state
+ *   is); only its own instance can update, serialize or free it.
  * - A call in a phase where FMI 2.0 does not allow it returns fmi2Error with a message; the
  *   instance is unchanged.
  * - Invalid parameters give fmi2Error at fmi2ExitInitializationMode, with the message the model
@@ -592,12 +594,14 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     if (s && !owns_state(inst, s))
         return FAIL(inst, fmi2Error, "fmi2GetFMUstate: *FMUstate is not a state of this instance "
                     "(pass NULL for a new one)");
-    if (!s) {
-        if (!(s = state_alloc())) return FAIL(inst, fmi2Error, "fmi2GetFMUstate: out of memory");
+    if (!s && !(s = state_alloc())) return FAIL(inst, fmi2Error, "fmi2GetFMUstate: out of memory");
+    LOCK();                         /* another instance may be copying its states (fmi2SetFMUstate) */
+    if (!*FMUstate) {
         s->next = inst->states;
         inst->states = s;
     }
     snapshot(inst, s);
+    UNLOCK();
     *FMUstate = s;
     return fmi2OK;
 }
@@ -647,20 +651,50 @@ static int state_model(const tc_instance *inst, const tc_state *s, void **model,
     return 0;
 }
 
+/* a copy of s (a live state of another instance of this model) into a new, unlinked state;
+   NULL if s is not one.  Under the registry lock: the other instance cannot free s meanwhile. */
+static tc_state *copy_foreign_state(const tc_instance *inst, const tc_state *s)
+{
+    tc_state *copy = state_alloc();
+    reg_node *node;
+    int found = 0;
+    if (!copy) return NULL;
+    LOCK();
+    for (node = registry; node && !found; node = node->next)
+        if (node->inst != inst && node->inst->magic == TC_INSTANCE_MAGIC && owns_state(node->inst, s)) found = 1;
+    if (found) {
+        copy->type = s->type; copy->phase = s->phase; copy->last_step_status = s->last_step_status;
+        copy->n_extra = s->n_extra; copy->start_time = s->start_time; copy->time = s->time;
+        memcpy(copy->values, s->values, sizeof(double) * (2 * (size_t)TC_MODEL_DEF.n_vars +
+               (size_t)inst->n_state + (size_t)TC_MODEL_OPS.max_extra + 1));
+        memcpy(copy->init_error, s->init_error, sizeof copy->init_error);
+    }
+    UNLOCK();
+    if (!found) { free(copy); return NULL; }
+    return copy;
+}
+
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
-    tc_state *s = (tc_state *)FMUstate;
+    tc_state *s = (tc_state *)FMUstate, *foreign = NULL;
     void *model = NULL;
     char msg[TC_MSG] = "";
     size_t nv = (size_t)TC_MODEL_DEF.n_vars;
     ENTER("fmi2SetFMUstate", ANY);
-    if (!s || !owns_state(inst, s))
-        return FAIL(inst, fmi2Error, "fmi2SetFMUstate: not a live state of this instance; refused");
-    if (state_model(inst, s, &model, msg, sizeof msg) != 0)
+    /* a state of another instance of this model (the same binary, so the same GUID and sizes) is
+       taken as a deserialized one would be: copied, checked, its model built from its parameters */
+    if (s && !owns_state(inst, s) && !(s = foreign = copy_foreign_state(inst, s)))
+        return FAIL(inst, fmi2Error, "fmi2SetFMUstate: not a live state of an instance of this FMU; refused");
+    if (!s)
+        return FAIL(inst, fmi2Error, "fmi2SetFMUstate: the state is NULL; refused");
+    if (state_model(inst, s, &model, msg, sizeof msg) != 0) {
+        free(foreign);
         return FAIL(inst, fmi2Error, "fmi2SetFMUstate refused: %s", msg);
+    }
     if (model && TC_MODEL_OPS.restore_extra(&TC_MODEL_DEF, model, inst->model, s->extra, s->n_extra,
                                             msg, sizeof msg) != 0) {
         TC_MODEL_OPS.free_model(model);
+        free(foreign);
         return FAIL(inst, fmi2Error, "fmi2SetFMUstate refused: %s", msg);
     }
     if (inst->model) TC_MODEL_OPS.free_model(inst->model);
@@ -673,6 +707,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     memcpy(inst->dvalues, s->dvalues, nv * sizeof(double));
     memcpy(inst->x, s->x, (size_t)inst->n_state * sizeof(double));
     memcpy(inst->init_error, s->init_error, sizeof inst->init_error);
+    free(foreign);
     return fmi2OK;
 }
 
@@ -681,16 +716,19 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     tc_state **pp;
     ENTER("fmi2FreeFMUstate", ANY);
     if (!FMUstate || !*FMUstate) return fmi2OK;
+    LOCK();                         /* another instance may be copying its states (fmi2SetFMUstate) */
     for (pp = &inst->states; *pp; pp = &(*pp)->next) {
         if (*pp == (tc_state *)*FMUstate) {
             tc_state *s = *pp;
             *pp = s->next;
             s->magic = 0;
             free(s);
+            UNLOCK();
             *FMUstate = NULL;
             return fmi2OK;
         }
     }
+    UNLOCK();
     return FAIL(inst, fmi2Error, "fmi2FreeFMUstate: not a live state of this instance (freed twice?); refused");
 }
 
@@ -824,16 +862,20 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         tc_state *next = old->next;
         size_t total = sizeof(double) * (2 * (size_t)TC_MODEL_DEF.n_vars + (size_t)inst->n_state +
                                          (size_t)TC_MODEL_OPS.max_extra + 1);
+        LOCK();
         old->type = s->type; old->phase = s->phase; old->last_step_status = s->last_step_status;
         old->n_extra = s->n_extra; old->start_time = s->start_time; old->time = s->time;
         memcpy(old->values, s->values, total);
         memcpy(old->init_error, s->init_error, sizeof old->init_error);
         old->next = next;
+        UNLOCK();
         free(s);
         return fmi2OK;
     }
+    LOCK();
     s->next = inst->states;
     inst->states = s;
+    UNLOCK();
     *FMUstate = s;
     return fmi2OK;
 }
@@ -881,6 +923,29 @@ static fmi2Status discard(tc_instance *inst, const char *fmt, const char *a, dou
     return FAIL(inst, fmi2Discard, "fmi2DoStep(t=%s, h=%s) discarded, state unchanged: %s%s", tb, hb, fmt, a);
 }
 
+/* The first Real output that is not finite at t + h from the candidate state xnew (the inputs
+   moved on by their first-order hold), or -1. */
+static int nonfinite_output(const tc_instance *inst, const double *xnew, double t, double h)
+{
+    const double *v = inst->values;
+    double *moved = NULL;
+    int i, bad = -1, foh = 0;
+    for (i = 0; i < TC_MODEL_DEF.n_vars; i++)
+        foh |= TC_MODEL_DEF.vars[i].causality == TC_INPUT && inst->dvalues[i] != 0.0;
+    if (foh) {            /* only a first-order hold moves the inputs: copy them then, not every step */
+        if (!(moved = (double *)malloc(sizeof(double) * (size_t)TC_MODEL_DEF.n_vars))) return -1;
+        for (i = 0; i < TC_MODEL_DEF.n_vars; i++)
+            moved[i] = inst->values[i] + (TC_MODEL_DEF.vars[i].causality == TC_INPUT ? h * inst->dvalues[i] : 0.0);
+        v = moved;
+    }
+    for (i = 0; i < TC_MODEL_DEF.n_vars && bad < 0; i++)
+        if (TC_MODEL_DEF.vars[i].causality == TC_OUTPUT && !TC_MODEL_DEF.vars[i].integer &&
+            !isfinite(TC_MODEL_OPS.output(&TC_MODEL_DEF, inst->model, v, xnew, t + h, i)))
+            bad = i;
+    free(moved);
+    return bad;
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     char msg[TC_MSG];
@@ -913,6 +978,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
             free(xnew);
             return discard(inst, "the step gave a non-finite state", "", t, h);
         }
+    if ((i = nonfinite_output(inst, xnew, t, h)) >= 0) {
+        /* a finite state whose outputs overflow (inputs near DBL_MAX): a wrong answer, never OK */
+        free(xnew);
+        return discard(inst, "the step's outputs overflow (an input too large for float64): ",
+                       TC_MODEL_DEF.vars[i].name, t, h);
+    }
     memcpy(inst->x, xnew, sizeof(double) * (size_t)inst->n_state);
     free(xnew);
     for (i = 0; i < TC_MODEL_DEF.n_vars; i++)   /* a first-order hold: the inputs move on linearly */

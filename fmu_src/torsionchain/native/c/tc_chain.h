@@ -10,7 +10,7 @@
  *   TC_KIND_TORQUE     y = (phi_0, theta_1..theta_{N-1}, phi_0', theta_1'..)      (eq 11 with
  *                      theta_s = phi_s - phi_0, as torsionchain.fmu.model.TorqueModel)
  * The Model Exchange interface exposes theta, theta' (fixed end) and q_s, w_s (torque model).
- * A table with link roles (TC_R_P_GAP ...: issue #14) has N + 2 more state entries after these:
+ * A table with link roles (TC_R_P_GAP ...: backlash and friction) has N + 2 more state entries after these:
  * the mode (one entry per link, then the friction's) and, for the fixed end, the rotor's phi0, w0
  * integrated from eps0 (tc_links.h); the mode all +1 and the rotor unused when every link
  * parameter is 0.
@@ -35,7 +35,7 @@ enum {
     TC_R_P_RBIN,
     TC_R_P_RBOUT,
     TC_R_P_X0,
-    TC_R_P_GAP,         /* total gap of link `index` (issue #14): mesh [m], shaft [rad] */
+    TC_R_P_GAP,         /* total gap of link `index`: mesh [m], shaft [rad] */
     TC_R_P_MF,          /* Coulomb friction on body `index` (the last), physical [N.m] */
     TC_R_P_BV,          /* viscous friction on body `index` [N.m.s/rad] */
     TC_R_P_MST,         /* stiction (break-away) torque on body `index` [N.m] */

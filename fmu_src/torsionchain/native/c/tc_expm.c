@@ -108,11 +108,13 @@ static void pade(int n, int m, const double *A, double *U, double *V, double *w)
     }
 }
 
-int tc_expm(int n, const double *A, double *E, double *work, int *piv)
+/* the Pade degree (*m) and the squarings tc_expm takes for A; -1: A is not finite */
+static int squarings_of(int n, const double *A, int *m)
 {
     size_t nn = (size_t)n * n, e;
-    double norm1 = 0.0, *U = work, *V = work + nn, *As = work + 2 * nn, *w = work + 3 * nn;
-    int i, j, k, s = 0, m = 13;
+    double norm1 = 0.0;
+    int i, j, k, s = 0;
+    *m = 13;
     for (e = 0; e < nn; e++)
         if (!isfinite(A[e])) return -1;
     for (j = 0; j < n; j++) {
@@ -121,12 +123,20 @@ int tc_expm(int n, const double *A, double *E, double *work, int *piv)
         if (col > norm1) norm1 = col;
     }
     for (k = 0; k < 4; k++)
-        if (norm1 <= THETA[k]) { m = DEGREES[k]; break; }
-    if (m == 13 && norm1 > 0.0) {
+        if (norm1 <= THETA[k]) { *m = DEGREES[k]; break; }
+    if (*m == 13 && norm1 > 0.0) {
         s = (int)ceil(log2(norm1 / THETA[4]));
         if (s < 0) s = 0;
     }
-    if (s > 1000) return -1;
+    return s;
+}
+
+int tc_expm(int n, const double *A, double *E, double *work, int *piv)
+{
+    size_t nn = (size_t)n * n, e;
+    double *U = work, *V = work + nn, *As = work + 2 * nn, *w = work + 3 * nn;
+    int k, m, s = squarings_of(n, A, &m);
+    if (s < 0 || s > 1000) return -1;
     for (e = 0; e < nn; e++) As[e] = A[e] / ldexp(1.0, s);
     pade(n, m, As, U, V, w);
     for (e = 0; e < nn; e++) {
@@ -151,7 +161,14 @@ int tc_discretize_work(int n2, int m)
 int tc_discretize(int n2, int m, const double *A, const double *B, double h,
                   double *Phi, double *Gam, double *Lam, double *work, int *piv)
 {
-    int n = n2 / 2, N = n2 + 2 * m, i, j, sq;
+    int sq = tc_discretize_max(n2, m, A, B, h, Phi, Gam, Lam, work, piv, 1000);
+    return sq > 1000 ? -1 : sq;
+}
+
+int tc_discretize_max(int n2, int m, const double *A, const double *B, double h,
+                      double *Phi, double *Gam, double *Lam, double *work, int *piv, int max_squarings)
+{
+    int n = n2 / 2, N = n2 + 2 * m, i, j, sq, degree;
     double w = 0.0, *big = work, *E = work + (size_t)N * N, *ew = work + 2 * (size_t)N * N;
     double s[512];
     if (n2 > 512) return -1;
@@ -168,6 +185,8 @@ int tc_discretize(int n2, int m, const double *A, const double *B, double h,
         for (j = 0; j < m; j++) big[(size_t)i * N + n2 + j] = s[i] * B[(size_t)i * m + j] * h;
     }
     for (j = 0; j < m; j++) big[(size_t)(n2 + j) * N + n2 + m + j] = 1.0;
+    sq = squarings_of(N, big, &degree);
+    if (sq > max_squarings) return sq;          /* Phi, Gam, Lam not computed */
     sq = tc_expm(N, big, E, ew, piv);
     if (sq < 0) return -1;
     for (i = 0; i < n2; i++) {
@@ -178,4 +197,42 @@ int tc_discretize(int n2, int m, const double *A, const double *B, double h,
         }
     }
     return sq;
+}
+
+int tc_expm_long(int n, const double *A, double h, double *E, double *work, int *piv)
+{
+    size_t nn = (size_t)n * n, e;
+    double norm1 = 0.0, *As = work + 8 * nn;      /* tc_expm takes the first 8 n^2 of work */
+    int i, j, k, s;
+    if (!(isfinite(h) && h > 0.0)) return -1;
+    for (j = 0; j < n; j++) {
+        double col = 0.0;
+        for (i = 0; i < n; i++) col += fabs(A[(size_t)i * n + j]);
+        if (!isfinite(col)) return -1;
+        if (col > norm1) norm1 = col;
+    }
+    for (j = 0; j < 2200 && norm1 * ldexp(h, -j) > 1073741824.0; j++) {}   /* 2^30; h / 2^j exact */
+    for (e = 0; e < nn; e++) As[e] = A[e] * ldexp(h, -j);
+    s = tc_expm(n, As, E, work, piv);
+    if (s < 0) return -1;
+    for (k = 0; k < j; k++, s++) {
+        int zero = 1;
+        for (e = 0; e < nn && zero; e++) zero = E[e] == 0.0;
+        if (zero) break;
+        matmul(n, E, E, work);
+        memcpy(E, work, nn * sizeof(double));
+    }
+    for (e = 0; e < nn; e++)
+        if (!isfinite(E[e])) return -1;
+    return s;
+}
+
+int tc_inverse(int n, const double *A, double *X, double *work, int *piv)
+{
+    size_t nn = (size_t)n * n;
+    int i;
+    memcpy(work, A, nn * sizeof(double));
+    memset(X, 0, nn * sizeof(double));
+    for (i = 0; i < n; i++) X[(size_t)i * n + i] = 1.0;
+    return solve(n, work, X, piv);
 }

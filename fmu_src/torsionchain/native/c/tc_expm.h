@@ -25,4 +25,19 @@ int tc_discretize_work(int n2, int m);
 int tc_discretize(int n2, int m, const double *A, const double *B, double h,
                   double *Phi, double *Gam, double *Lam, double *work, int *piv);
 
+/* tc_discretize, but only if the exponential takes at most max_squarings squarings: a larger
+   count is returned with Phi, Gam, Lam untouched (the caller takes another method) */
+int tc_discretize_max(int n2, int m, const double *A, const double *B, double h,
+                      double *Phi, double *Gam, double *Lam, double *work, int *piv, int max_squarings);
+
+/* e^{A h} into E (n x n) for any finite h > 0, also where A h itself would overflow or need more
+   squarings than tc_expm takes: e^{A h / 2^j} by tc_expm, j the least power of two that keeps
+   its 1-norm at most 2^30, then squared j times (stopping once E is all zero: every mode has
+   decayed below the smallest double).  work needs 9 n^2 doubles, piv n ints.  Returns the
+   number of squarings in all, or -1 for a non-finite or singular case (or a non-finite E). */
+int tc_expm_long(int n, const double *A, double h, double *E, double *work, int *piv);
+
+/* the inverse of A (n x n) into X; work needs n^2 doubles, piv n ints; 0, or -1 if singular */
+int tc_inverse(int n, const double *A, double *X, double *work, int *piv);
+
 #endif

@@ -16,13 +16,19 @@
 
 #define DECIDE 99                   /* guard target decided at the event (friction at zero speed) */
 #define MODE_CACHE 64               /* mode systems kept (PiecewiseStepper: all; speed only) */
-#define GRID_CACHE 8                /* (mode, H) sub-grids kept (PiecewiseStepper: 32; speed only) */
-#define GRID_BYTES 64e6             /* ... within this memory */
+#define TAIL_CACHE 8                /* e^{Z r} of the last, shorter grid interval kept per (mode, r) */
 #define MAX_EVENTS 200              /* PiecewiseStepper max_events */
 #define MAX_RATE 1e5                /* ... max_rate [1/s] */
 #define XTOL 1e-14                  /* ... xtol [s] */
-#define SUB_FACTOR 0.5              /* ... sub_factor */
-#define MAX_K 100000                /* sub-grid intervals of one piece (a piece has <= 257) */
+#define SUB_FACTOR 1.0              /* ... sub_factor */
+#define MAX_K 100000                /* grid intervals of one piece (a piece has <= 257) */
+#define TAYLOR_ORDER 12             /* PiecewiseStepper: Taylor rows of a guard, at least ... */
+#define MAX_ORDER 48                /* ... and at most */
+#define TAIL_RTOL 1e-13             /* ... the remainder's share of the guard's scale where they stop */
+#define MAX_DEPTH 48                /* bisection depth below a grid interval */
+#define MAX_NODES 4096              /* bisection nodes of one search (then only their ends are checked) */
+#define FIRST_ROWS 8                /* Taylor rows tried first on an interval (speed only: the bound of
+                                       the rest from the norm; the full rows where it does not clear) */
 
 typedef struct {
     int element, nf, is_max, target;
@@ -34,14 +40,19 @@ typedef struct {
     double *Z;                      /* nz x nz */
     int ng;
     guard *g;
+    /* the event search (stepper._ModeData): e^{Z dt}, the nf guard forms (guard q: forms
+       g0[q] .. g0[q] + g[q].nf - 1), their Taylor rows G[f][i] = f Z^i dt^i / i! (i <= order), the
+       remainder constants, the weights W (0: a component no dynamics depends on); a form equal to
+       an earlier one up to sign and offset shares its rows i >= 1 (base, sgn) */
+    int ready, nf, order, *g0, *base;
+    double *E0, *G, *tailc, *tail8, *W, *sgn;
+    const double **form, **aform;
 } msys;
 
 typedef struct {
-    int *mode, K;
-    double H, dt;
-    double *P;                      /* K x nz x nz: e^{Z dt}^1..K, then e^{Z H} */
-    double *EH;
-} grid;
+    int *mode;
+    double r, *E;
+} tailE;
 
 struct tl_chain {
     int fixed, nb, nl, n2, nz;
@@ -51,11 +62,8 @@ struct tl_chain {
     double w, dt_sub, piece, *sc;
     msys **modes;
     int n_modes;
-    grid *grids;
-    int n_grid, grid_cap;
-    grid scratch;
-    double *zs;
-    int zs_cap;
+    tailE tails[TAIL_CACHE];
+    int n_tails;
     double *work, *bufA, *bufE, *bufE1;
     int *piv;
     tl_event *ev;
@@ -266,6 +274,12 @@ static int same_mode(const tl_chain *ch, const int *a, const int *b)
     return !memcmp(a, b, sizeof(int) * (size_t)(ch->nl + 1));
 }
 
+static void free_msys(msys *ms)
+{
+    if (ms) free(ms->E0);
+    free(ms);
+}
+
 /* NonlinearChain.mode_system / _build: T^-1 A T, T^-1 B on [y, v] (T = kron(I2, P)), cached */
 static msys *mode_system(tl_chain *ch, const int *mode)
 {
@@ -312,7 +326,7 @@ static msys *mode_system(tl_chain *ch, const int *mode)
     memcpy(ms->mode, mode, sizeof(int) * (size_t)(ch->nl + 1));
     guards(ch, mode, ms);
     if (ch->n_modes >= MODE_CACHE) {          /* the oldest out (never the one in use: see callers) */
-        free(ch->modes[0]);
+        free_msys(ch->modes[0]);
         memmove(ch->modes, ch->modes + 1, sizeof(msys *) * (MODE_CACHE - 1));
         ch->n_modes--;
     }
@@ -325,19 +339,16 @@ tl_chain *tl_new(int fixed_end, int n, const double *J, const double *c, const d
                  const double *d, const double *gaps, double Mf, double bv, double Mst)
 {
     tl_chain *ch = (tl_chain *)calloc(1, sizeof *ch);
-    double wmax = 0.0, *kk;
+    double wmax = 0.0, drate = 0.0, *kk;
     int i, nz = 2 * n + 6;
-    size_t gbytes = sizeof(double) * (size_t)(TL_MAX_SUBGRID + 2) * (size_t)nz * nz;
     if (!ch) return NULL;
     ch->fixed = fixed_end; ch->nb = n; ch->nl = n - 1; ch->n2 = 2 * n; ch->nz = nz;
     ch->J = (double *)calloc((size_t)(6 * n + nz + 4 * nz * nz + 16), sizeof(double));
     ch->gap = (int *)calloc((size_t)n + 1, sizeof(int));
     ch->piv = (int *)calloc((size_t)nz + 1, sizeof(int));
     ch->modes = (msys **)calloc(MODE_CACHE, sizeof(msys *));
-    ch->grid_cap = (int)fmax(1.0, fmin((double)GRID_CACHE, GRID_BYTES / (double)gbytes));
-    ch->grids = (grid *)calloc((size_t)ch->grid_cap, sizeof(grid));
     ch->work = (double *)calloc((size_t)(8 * nz * nz + 8), sizeof(double));
-    if (!ch->J || !ch->gap || !ch->piv || !ch->modes || !ch->grids || !ch->work) { tl_free(ch); return NULL; }
+    if (!ch->J || !ch->gap || !ch->piv || !ch->modes || !ch->work) { tl_free(ch); return NULL; }
     ch->c = ch->J + n; ch->b = ch->c + n; ch->ratio = ch->b + n; ch->d = ch->ratio + n; ch->g = ch->d + n;
     ch->sc = ch->g + n; ch->bufA = ch->sc + nz; ch->bufE = ch->bufA + nz * nz; ch->bufE1 = ch->bufE + nz * nz;
     kk = ch->bufE1 + nz * nz;                 /* n scratch entries */
@@ -360,30 +371,26 @@ tl_chain *tl_new(int fixed_end, int n, const double *J, const double *c, const d
     for (i = 1; i < n; i++) kk[i] += c[i - 1];
     for (i = 0; i < n; i++) if (kk[i] / J[i] > wmax) wmax = kk[i] / J[i];
     ch->w = sqrt(wmax);
-    ch->dt_sub = SUB_FACTOR / ch->w;
+    /* NonlinearChain.damping_rate: (b_{s-1} + b_s + bv on the last body) / J; the grid interval
+       over the faster of w and a quarter of it (PiecewiseStepper.dt_sub) */
+    for (i = 0; i < n; i++) kk[i] = 0.0;
+    for (i = 0; i < n - 1; i++) kk[i] += b[i];
+    for (i = 1; i < n; i++) kk[i] += b[i - 1];
+    kk[n - 1] += ch->bv;
+    for (i = 0; i < n; i++) if (kk[i] / J[i] > drate) drate = kk[i] / J[i];
+    ch->dt_sub = SUB_FACTOR / fmax(ch->w, 0.25 * drate);
     ch->piece = TL_MAX_SUBGRID * ch->dt_sub;
     for (i = 0; i < nz; i++) ch->sc[i] = (i >= n && i < 2 * n) ? 1.0 / ch->w : 1.0;
     return ch;
-}
-
-static void free_grid(grid *g)
-{
-    free(g->P);
-    free(g->mode);
-    g->P = NULL;
-    g->mode = NULL;
 }
 
 void tl_free(tl_chain *ch)
 {
     int i;
     if (!ch) return;
-    for (i = 0; i < ch->n_modes; i++) free(ch->modes[i]);
-    for (i = 0; i < ch->n_grid; i++) free_grid(&ch->grids[i]);
-    free_grid(&ch->scratch);
+    for (i = 0; i < ch->n_modes; i++) free_msys(ch->modes[i]);
+    for (i = 0; i < ch->n_tails; i++) { free(ch->tails[i].E); free(ch->tails[i].mode); }
     free(ch->modes);
-    free(ch->grids);
-    free(ch->zs);
     free(ch->ev);
     free(ch->J);
     free(ch->gap);
@@ -417,63 +424,133 @@ static int sexpm(tl_chain *ch, const double *Z, double tau, double *E)
     return 0;
 }
 
-static int fill_grid(tl_chain *ch, grid *gr, const double *Z, double H)
-{
-    int nz = ch->nz, K = (int)fmax(1.0, ceil(H / ch->dt_sub - 1e-9)), k, i, j, l;
-    size_t nn = (size_t)nz * nz;
-    double *P, *E1 = ch->bufE1;
-    if (!(K <= MAX_K)) return -1;
-    if (gr->K < K || !gr->P) {
-        free(gr->P);
-        gr->P = (double *)malloc(sizeof(double) * ((size_t)K + 1) * nn);
-        gr->K = 0;
-        if (!gr->P) return -1;
-    }
-    if (!gr->mode && !(gr->mode = (int *)malloc(sizeof(int) * (size_t)(ch->nl + 1)))) return -1;
-    P = gr->P;
-    if (sexpm(ch, Z, H / K, E1) != 0) return -1;
-    memcpy(P, E1, sizeof(double) * nn);
-    for (k = 1; k < K; k++) {
-        const double *prev = P + (size_t)(k - 1) * nn;
-        double *cur = P + (size_t)k * nn;
-        for (i = 0; i < nz; i++)
-            for (j = 0; j < nz; j++) {
-                double acc = 0.0;
-                for (l = 0; l < nz; l++) acc += E1[i * nz + l] * prev[l * nz + j];
-                cur[i * nz + j] = acc;
-            }
-    }
-    gr->EH = P + (size_t)K * nn;
-    if (sexpm(ch, Z, H, gr->EH) != 0) return -1;
-    gr->K = K;
-    gr->H = H;
-    gr->dt = H / K;
-    return 0;
-}
-
-/* PiecewiseStepper._grid: full pieces cached per (mode, H), first in first out */
-static grid *get_grid(tl_chain *ch, const int *mode, const double *Z, double H, int cache)
+/* PiecewiseStepper._tail_expm: e^{Z r} of the last, shorter grid interval, kept per (mode, r) */
+static const double *tail_expm(tl_chain *ch, const msys *ms, double r)
 {
     int i;
-    grid g;
-    if (!cache) {
-        if (fill_grid(ch, &ch->scratch, Z, H) != 0) return NULL;
-        return &ch->scratch;
+    tailE t;
+    size_t nn = (size_t)ch->nz * ch->nz;
+    for (i = 0; i < ch->n_tails; i++)
+        if (ch->tails[i].r == r && same_mode(ch, ch->tails[i].mode, ms->mode)) return ch->tails[i].E;
+    t.r = r;
+    t.E = (double *)malloc(sizeof(double) * nn);
+    t.mode = (int *)malloc(sizeof(int) * (size_t)(ch->nl + 1));
+    if (!t.E || !t.mode || sexpm(ch, ms->Z, r, t.E) != 0) { free(t.E); free(t.mode); return NULL; }
+    memcpy(t.mode, ms->mode, sizeof(int) * (size_t)(ch->nl + 1));
+    if (ch->n_tails >= TAIL_CACHE) {
+        free(ch->tails[0].E);
+        free(ch->tails[0].mode);
+        memmove(ch->tails, ch->tails + 1, sizeof(tailE) * (TAIL_CACHE - 1));
+        ch->n_tails--;
     }
-    for (i = 0; i < ch->n_grid; i++)
-        if (ch->grids[i].H == H && same_mode(ch, ch->grids[i].mode, mode)) return &ch->grids[i];
-    memset(&g, 0, sizeof g);
-    if (fill_grid(ch, &g, Z, H) != 0) { free_grid(&g); return NULL; }
-    memcpy(g.mode, mode, sizeof(int) * (size_t)(ch->nl + 1));
-    if (ch->n_grid >= ch->grid_cap) {
-        free_grid(&ch->grids[0]);
-        memmove(ch->grids, ch->grids + 1, sizeof(grid) * (size_t)(ch->grid_cap - 1));
-        ch->n_grid--;
-    }
-    ch->grids[ch->n_grid] = g;
-    return &ch->grids[ch->n_grid++];
+    ch->tails[ch->n_tails] = t;
+    return ch->tails[ch->n_tails++].E;
 }
 
+/* stepper._ModeData._weights: 1 for the angles, 1/w for the velocities, the inputs (u0, M_N, 1)
+   by their effect and their rates one w below; mask 0 for a component no unmasked row depends on */
+static void weights(const tl_chain *ch, const double *Z, double *W, int *mask)
+{
+    int nz = ch->nz, n2 = ch->n2, i, r, changed = 1;
+    for (i = 0; i < nz; i++) { W[i] = (i >= ch->nb && i < n2) ? 1.0 / ch->w : 1.0; mask[i] = 1; }
+    while (changed) {
+        changed = 0;
+        for (i = 0; i < nz; i++) {
+            int live = 0;
+            if (!mask[i]) continue;
+            for (r = 0; r < nz && !live; r++) live = mask[r] && Z[(size_t)r * nz + i] != 0.0;
+            if (!live) { mask[i] = 0; changed = 1; }
+        }
+    }
+    for (i = 0; i < 3; i++) {
+        double mx = 0.0;
+        for (r = 0; r < n2; r++) mx = fmax(mx, fabs(Z[(size_t)r * nz + n2 + i]) * W[r]);
+        W[n2 + i] = mx > 0.0 ? mx / ch->w : 1.0;
+        W[n2 + 3 + i] = W[n2 + i] / ch->w;
+    }
+}
+
+/* stepper._ModeData: e^{Z dt}, the forms, their Taylor rows to the order the remainder needs */
+static int build_search(tl_chain *ch, msys *ms)
+{
+    int nz = ch->nz, q, f, i, j, r, nf = 0, Q, mask[nz];
+    double W[nz], mu = 0.0, dt = ch->dt_sub, *rows, *row, *nxt, scale[4 * ch->nb + 8], tailc[4 * ch->nb + 8];
+    size_t bytes;
+    char *p;
+    for (q = 0; q < ms->ng; q++) nf += ms->g[q].nf;
+    bytes = sizeof(double) * ((size_t)nz * nz + (size_t)nf * (MAX_ORDER + 1) * nz + 3 * (size_t)nf + nz)
+            + sizeof(int) * ((size_t)ms->ng + nf + 2) + sizeof(double *) * 2 * ((size_t)nf + 1);
+    if (!(p = (char *)malloc(bytes))) return -1;
+    ms->E0 = (double *)p; p += sizeof(double) * (size_t)nz * nz;
+    rows = ms->G = (double *)p; p += sizeof(double) * (size_t)nf * (MAX_ORDER + 1) * nz;
+    ms->tailc = (double *)p; p += sizeof(double) * (size_t)nf;
+    ms->tail8 = (double *)p; p += sizeof(double) * (size_t)nf;
+    ms->sgn = (double *)p; p += sizeof(double) * (size_t)nf;
+    ms->W = (double *)p; p += sizeof(double) * (size_t)nz;
+    ms->form = (const double **)p; p += sizeof(double *) * ((size_t)nf + 1);
+    ms->aform = (const double **)p; p += sizeof(double *) * ((size_t)nf + 1);
+    ms->g0 = (int *)p; p += sizeof(int) * ((size_t)ms->ng + 1);
+    ms->base = (int *)p;
+    ms->nf = nf;
+    if (sexpm(ch, ms->Z, dt, ms->E0) != 0) return -1;
+    for (q = 0, f = 0; q < ms->ng; q++) {
+        ms->g0[q] = f;
+        for (j = 0; j < ms->g[q].nf; j++, f++) {
+            ms->form[f] = ms->g[q].f + (size_t)j * nz;
+            ms->aform[f] = ms->g[q].af + (size_t)j * nz;
+        }
+    }
+    for (f = 0; f < nf; f++) {               /* equal up to sign and the offset (entry n2 + 2) */
+        ms->base[f] = f; ms->sgn[f] = 1.0;
+        for (j = 0; j < f && ms->base[f] == f; j++) {
+            int same = 1, opp = 1;
+            if (ms->base[j] != j) continue;
+            for (i = 0; i < nz; i++) {
+                if (i == ch->n2 + 2) continue;
+                same &= ms->form[f][i] == ms->form[j][i];
+                opp &= ms->form[f][i] == -ms->form[j][i];
+            }
+            if (same || opp) { ms->base[f] = j; ms->sgn[f] = same ? 1.0 : -1.0; }
+        }
+    }
+    weights(ch, ms->Z, W, mask);
+    for (i = 0; i < nz; i++) {                /* log-norm (infinity) of W Z W^-1 on the mask */
+        double acc = 0.0;
+        if (!mask[i]) continue;
+        for (j = 0; j < nz; j++)
+            if (mask[j]) acc += (i == j ? ms->Z[(size_t)i * nz + j] : fabs(W[i] * ms->Z[(size_t)i * nz + j] / W[j]));
+        mu = fmax(mu, acc);
+    }
+    for (i = 0; i < nz; i++) ms->W[i] = mask[i] ? W[i] : 0.0;
+    for (f = 0; f < nf; f++) {
+        scale[f] = 0.0;
+        for (i = 0; i < ch->n2; i++) if (mask[i]) scale[f] += fabs(ms->form[f][i]) / W[i];
+        memcpy(rows + (size_t)f * (MAX_ORDER + 1) * nz, ms->form[f], sizeof(double) * (size_t)nz);
+    }
+    for (Q = 1;; Q++) {                       /* rows[i] = f Z^i dt^i / i!, i = 0..Q */
+        int done = Q >= TAYLOR_ORDER;
+        for (f = 0; f < nf; f++) {
+            double lead = 0.0;
+            row = rows + ((size_t)f * (MAX_ORDER + 1) + Q - 1) * nz;
+            nxt = row + nz;
+            for (j = 0; j < nz; j++) {
+                double acc = 0.0;
+                for (r = 0; r < nz; r++) acc += row[r] * ms->Z[(size_t)r * nz + j];
+                nxt[j] = acc * (dt / Q);
+            }
+            for (j = 0; j < nz; j++) if (mask[j]) lead += fabs(nxt[j]) / W[j];
+            tailc[f] = (double)Q * (Q - 1) * (Q - 2) / 6.0 * lead * exp(mu * dt);
+            if (Q == FIRST_ROWS) ms->tail8[f] = tailc[f];
+            done &= tailc[f] <= TAIL_RTOL * scale[f];
+        }
+        if (Q >= MAX_ORDER || done) break;
+    }
+    ms->order = Q - 1;
+    if (Q <= FIRST_ROWS) for (f = 0; f < nf; f++) ms->tail8[f] = tailc[f];
+    for (f = 0; f < nf; f++) ms->tailc[f] = tailc[f];
+    ms->ready = 1;
+    return 0;
+}
 /* ------------------------------------------------------------------ guards (stepper.py) */
 static void values(int nz, const guard *g, const double *z, double *v)
 {
@@ -526,85 +603,221 @@ static int immediate(int nz, const guard *g, const double *Z, const double *z, d
     return out(g, w, tol);
 }
 
-/* PiecewiseStepper._locate: the root of the guard on e^{Z s} z0, s in (a, b] */
-static int locate(tl_chain *ch, const double *Z, const guard *g, const double *z0, double a, double b,
-                  const double *za, const double *zb, double *sig_out, double *zs)
+/* numpy.polynomial.polynomial.polyval of sum a[i] s^i (Horner), and of its j-th derivative / j! */
+static double polyval(int n, const double *a, double s)
 {
-    int it, nz = ch->nz;
-    double fa = value(nz, g, za), fb = value(nz, g, zb), sig, *E = ch->bufE, v[2] = {0.0, 0.0}, Zz[nz];
-    fa = 0.0 < fa ? 0.0 : fa;
-    memcpy(zs, zb, sizeof(double) * (size_t)nz);
-    sig = fb > fa ? b - fb * (b - a) / (fb - fa) : 0.5 * (a + b);
-    for (it = 0; it < 100; it++) {
-        double f, d, nxt;
-        int j = 0;
-        sig = a > sig ? a : sig;
-        sig = b < sig ? b : sig;
-        if (sexpm(ch, Z, sig, E) != 0) return -1;
-        matvec(nz, E, z0, zs);
-        values(nz, g, zs, v);
-        if (g->nf == 2 && (g->is_max ? v[1] > v[0] : v[1] < v[0])) j = 1;
-        f = v[j];
-        matvec(nz, Z, zs, Zz);
-        d = dot(nz, g->f + j * nz, Zz);
-        if (f > 0) b = sig;
-        else a = sig;
-        if (f == 0.0 || b - a <= XTOL) { *sig_out = sig; return 0; }
-        nxt = d != 0.0 ? sig - f / d : NAN;
-        if (fabs(nxt - sig) <= 0.25 * XTOL) {
-            if (sexpm(ch, Z, nxt, E) != 0) return -1;
-            matvec(nz, E, z0, zs);
-            *sig_out = nxt;
-            return 0;
-        }
-        sig = (a < nxt && nxt < b) ? nxt : 0.5 * (a + b);
+    double acc = 0.0;
+    int i;
+    for (i = n - 1; i >= 0; i--) acc = acc * s + a[i];
+    return acc;
+}
+
+static double polyder_val(int n, const double *a, int j, double s)
+{
+    double acc = 0.0;
+    int i;
+    for (i = n - 1; i >= j; i--) {
+        double c = j == 1 ? (double)i * a[i] : (double)i * (i - 1) * a[i] / 2.0;
+        acc = acc * s + c;
     }
-    *sig_out = sig;
+    return acc;
+}
+
+/* stepper._qmax: max over 0 <= s <= L of c1 s + c2 s^2 */
+static double qmax(double c1, double c2, double L)
+{
+    double end = c1 * L + c2 * L * L, top = 0.0;
+    if (end < 0.0) end = 0.0;
+    if (c2 < 0.0) {
+        double s = -c1 / (2.0 * c2);
+        if (s > 0.0 && s < L) top = 0.5 * c1 * s;
+    }
+    return end > top ? end : top;
+}
+
+/* PiecewiseStepper._cleared: every form (max) or one form (min) bounded at or below its tol */
+static int cleared(const guard *g, const double *U, const double *tol)
+{
+    int j, all = 1, any = 0;
+    for (j = 0; j < g->nf; j++) {
+        int ok = U[j] <= tol[j];
+        all &= ok;
+        any |= ok;
+    }
+    return g->is_max ? all : any;
+}
+
+/* PiecewiseStepper._root: root of the increasing series sum a_i s^i in [lo, hi] */
+static double root(const tl_chain *ch, int n, const double *a, double lo, double hi)
+{
+    double tol = 0.25 * XTOL / ch->dt_sub, s = hi;
+    int it;
+    if (polyval(n, a, lo) >= 0.0) return lo;
+    for (it = 0; it < 100; it++) {
+        double f = polyval(n, a, s), d, nxt;
+        if (f > 0.0) hi = s;
+        else if (f < 0.0) lo = s;
+        else return s;
+        d = polyder_val(n, a, 1, s);
+        nxt = d > 0.0 ? s - f / d : NAN;
+        if (!(lo < nxt && nxt < hi)) nxt = 0.5 * (lo + hi);
+        if (fabs(nxt - s) <= tol || hi - lo <= tol) return nxt;
+        s = nxt;
+    }
+    return s;
+}
+
+/* PiecewiseStepper._search: first s in (0, L] (grid units) where guard g is out, for its forms'
+   Taylor rows a (stride MAX_ORDER + 1, n terms) and |g'''|/6 <= M; -1 if none */
+static double search(const tl_chain *ch, const guard *g, int n, const double *a, const double *M,
+                     const double *tol, double L)
+{
+    double lo_s[MAX_DEPTH + 2], hi_s[MAX_DEPTH + 2], lmin = 0.25 * XTOL / ch->dt_sub;
+    int dep[MAX_DEPTH + 2], top = 0, nodes = 0, nf = g->nf, j;
+    lo_s[0] = 0.0; hi_s[0] = L; dep[0] = 0; top = 1;
+    while (top > 0) {
+        double lo, hi, w, c1[2], c2[2], U[2], vb[2];
+        int depth, inc[2], dec[2], all_mono = 1, all_inc = 1, out_b, any_cross = 0, all_cross = 1;
+        top--;
+        lo = lo_s[top]; hi = hi_s[top]; depth = dep[top];
+        w = hi - lo;
+        nodes++;
+        for (j = 0; j < nf; j++) {
+            const double *aj = a + (size_t)j * (MAX_ORDER + 1);
+            c1[j] = polyder_val(n, aj, 1, lo);
+            c2[j] = polyder_val(n, aj, 2, lo);
+            U[j] = polyval(n, aj, lo) + qmax(c1[j], c2[j], w) + M[j] * w * w * w;
+        }
+        if (cleared(g, U, tol)) continue;
+        for (j = 0; j < nf; j++) {
+            vb[j] = polyval(n, a + (size_t)j * (MAX_ORDER + 1), hi);
+            inc[j] = c1[j] > 0.0 && c1[j] + 2.0 * c2[j] * w - 3.0 * M[j] * w * w > 0.0;
+            dec[j] = c1[j] < 0.0 && c1[j] + 2.0 * c2[j] * w + 3.0 * M[j] * w * w < 0.0;
+            all_mono &= inc[j] || dec[j];
+            all_inc &= inc[j];
+        }
+        if (all_mono && (g->is_max || all_inc)) {
+            double best = -1.0;
+            for (j = 0; j < nf; j++) {
+                int cross = inc[j] && vb[j] > tol[j];
+                any_cross |= cross;
+                all_cross &= cross;
+            }
+            if (!g->is_max && !all_cross) continue;
+            if (g->is_max && !any_cross) continue;
+            for (j = 0; j < nf; j++) {
+                double r;
+                if (!(inc[j] && vb[j] > tol[j])) continue;
+                r = root(ch, n, a + (size_t)j * (MAX_ORDER + 1), lo, hi);
+                if (best < 0.0 || (g->is_max ? r < best : r > best)) best = r;
+            }
+            return best;
+        }
+        out_b = out(g, vb, tol);
+        if (w <= lmin || depth >= MAX_DEPTH || nodes >= MAX_NODES) {
+            if (out_b) return hi;
+            continue;
+        }
+        lo_s[top] = 0.5 * (lo + hi); hi_s[top] = hi; dep[top] = depth + 1; top++;
+        lo_s[top] = lo; hi_s[top] = 0.5 * (lo + hi); dep[top] = depth + 1; top++;
+    }
+    return -1.0;
+}
+
+/* the Taylor rows a (nf x (MAX_ORDER + 1)) of every form at z, and the bound M of |g'''|/6 and U
+   over an interval of L grid units (PiecewiseStepper._bounds) */
+static void taylor(const tl_chain *ch, const msys *ms, const double *z, double L, int first, double *a, double *M,
+                   double *U)
+{
+    int nz = ch->nz, f, i, n = ms->order + 1;
+    const double *tail = ms->tailc;
+    if (first && n > FIRST_ROWS) { n = FIRST_ROWS; tail = ms->tail8; }
+    double wz = 0.0;
+    for (i = 0; i < nz; i++) {
+        double v = fabs(z[i]) * ms->W[i];
+        if (v > wz) wz = v;
+    }
+    for (f = 0; f < ms->nf; f++) {
+        double *af = a + (size_t)f * (MAX_ORDER + 1), m3 = 0.0;
+        const double *G = ms->G + (size_t)f * (MAX_ORDER + 1) * nz;
+        int b = ms->base[f];
+        if (b == f) {
+            for (i = 0; i < n; i++) af[i] = dot(nz, G + (size_t)i * nz, z);
+        } else {
+            const double *ab = a + (size_t)b * (MAX_ORDER + 1);
+            af[0] = dot(nz, G, z);
+            for (i = 1; i < n; i++) af[i] = ms->sgn[f] * ab[i];
+        }
+        for (i = 3; i < n; i++) m3 += (double)i * (i - 1) * (i - 2) / 6.0 * fabs(af[i]);
+        M[f] = m3 + tail[f] * wz;
+        U[f] = af[0] + qmax(af[1], af[2], L) + M[f] * L * L * L;
+    }
+}
+
+/* PiecewiseStepper._first_event and _advance: 1 (tau, guard, z at the event), 0 none (z_end:
+   e^{Z H} z as the grid walked it), -1 failure */
+static int first_event(tl_chain *ch, msys *ms, const double *z, double H, double *tau, int *gi, double *ze,
+                       double *z_end)
+{
+    int q, k, K, nz = ch->nz, nf, f;
+    double dt = ch->dt_sub, r, zk[nz], zn[nz];
+    if (!ms->ready && build_search(ch, ms) != 0) return -1;
+    nf = ms->nf;
+    {
+        double tol[nf + 1], a[(size_t)(nf + 1) * (MAX_ORDER + 1)], M[nf + 1], U[nf + 1];
+        for (f = 0; f < nf; f++) {
+            double acc = 0.0;
+            for (k = 0; k < nz; k++) acc += ms->aform[f][k] * fabs(z[k]);
+            tol[f] = acc + 1e-300;
+        }
+        for (q = 0; q < ms->ng; q++)
+            if (immediate(nz, &ms->g[q], ms->Z, z, dt, tol + ms->g0[q])) {
+                *tau = 0.0; *gi = q;
+                memcpy(ze, z, sizeof(double) * (size_t)nz);
+                return 1;
+            }
+        if (!(H / dt < (double)MAX_K)) return -1;
+        K = (int)floor(H / dt);
+        r = fmax(H - K * dt, 0.0);
+        memcpy(zk, z, sizeof(double) * (size_t)nz);
+        for (k = 0; k <= K; k++) {
+            double L = k < K ? 1.0 : r / dt, best = -1.0;
+            int bq = -1;
+            if (k == K && r <= 0.0) break;
+            if (nf) {                         /* the first rows, then all where they do not clear */
+                int all = 1;
+                taylor(ch, ms, zk, L, 1, a, M, U);
+                for (q = 0; q < ms->ng && all; q++) all = cleared(&ms->g[q], U + ms->g0[q], tol + ms->g0[q]);
+                if (!all && ms->order + 1 > FIRST_ROWS) taylor(ch, ms, zk, L, 0, a, M, U);
+            }
+            for (q = 0; q < ms->ng; q++) {
+                int o = ms->g0[q];
+                double s;
+                if (cleared(&ms->g[q], U + o, tol + o)) continue;
+                s = search(ch, &ms->g[q], ms->order + 1, a + (size_t)o * (MAX_ORDER + 1), M + o, tol + o, L);
+                if (s >= 0.0 && (bq < 0 || s < best)) { best = s; bq = q; }
+            }
+            if (bq >= 0) {
+                if (sexpm(ch, ms->Z, best * dt, ch->bufE) != 0) return -1;
+                matvec(nz, ch->bufE, zk, ze);
+                *tau = (k + best) * dt; *gi = bq;
+                return 1;
+            }
+            if (k < K) {
+                matvec(nz, ms->E0, zk, zn);
+                memcpy(zk, zn, sizeof(double) * (size_t)nz);
+            }
+        }
+        if (r > 0.0) {
+            const double *E = tail_expm(ch, ms, r);
+            if (!E) return -1;
+            matvec(nz, E, zk, z_end);
+        } else {
+            memcpy(z_end, zk, sizeof(double) * (size_t)nz);
+        }
+    }
     return 0;
 }
-
-/* PiecewiseStepper._first_event: 1 (tau, guard, z at the event), 0 none, -1 failure */
-static int first_event(tl_chain *ch, const int *mode, const msys *ms, const double *z, double H, int cache,
-                       double *tau, int *gi, double *ze)
-{
-    int q, k, K, best_k = -1, nz = ch->nz;
-    double tol[2 * ch->nl + 2][2], v[2] = {0.0, 0.0}, zz[nz];
-    const grid *gr;
-    if (ms->ng == 0) return 0;
-    if (!(gr = get_grid(ch, mode, ms->Z, H, cache))) return -1;
-    for (q = 0; q < ms->ng; q++) tols(nz, &ms->g[q], z, tol[q]);
-    for (q = 0; q < ms->ng; q++)
-        if (immediate(nz, &ms->g[q], ms->Z, z, gr->dt, tol[q])) {
-            *tau = 0.0; *gi = q;
-            memcpy(ze, z, sizeof(double) * (size_t)nz);
-            return 1;
-        }
-    K = gr->K;
-    if (ch->zs_cap < K) {
-        free(ch->zs);
-        if (!(ch->zs = (double *)malloc(sizeof(double) * (size_t)K * nz))) { ch->zs_cap = 0; return -1; }
-        ch->zs_cap = K;
-    }
-    for (k = 0; k < K; k++) matvec(nz, gr->P + (size_t)k * nz * nz, z, ch->zs + (size_t)k * nz);
-    for (q = 0; q < ms->ng; q++) {
-        const guard *g = &ms->g[q];
-        double t;
-        for (k = 0; k < K; k++) {
-            values(nz, g, ch->zs + (size_t)k * nz, v);
-            if (out(g, v, tol[q])) break;
-        }
-        if (k == K || (best_k >= 0 && k > best_k)) continue;
-        if (locate(ch, ms->Z, g, z, k * gr->dt, (k + 1) * gr->dt, k == 0 ? z : ch->zs + (size_t)(k - 1) * nz,
-                   ch->zs + (size_t)k * nz, &t, zz) != 0)
-            return -1;
-        if (best_k < 0 || t < *tau) {
-            best_k = k; *tau = t; *gi = q;
-            memcpy(ze, zz, sizeof(double) * (size_t)nz);
-        }
-    }
-    return best_k >= 0;
-}
-
 /* ------------------------------------------------------------------ transitions, steps */
 static void project(const tl_chain *ch, double *x, const int *mode)
 {
@@ -673,27 +886,24 @@ static int step1(tl_chain *ch, double *x, int *mode, const double *u0, const dou
     for (;;) {
         double H = h - t, u[2], tau = 0.0, val = 0.0;
         int found = 0, gi = 0, el, before, has;
-        const msys *ms = mode_system(ch, mode);
+        msys *ms = mode_system(ch, mode);
         if (!ms) return fail(msg, n, "out of memory");
         u[0] = u0[0] + du[0] * t;
         u[1] = u0[1] + du[1] * t;
         augment(ch, x, u, du, z);
-        if (!frozen && H > 0.0) found = first_event(ch, mode, ms, z, H, t == 0.0, &tau, &gi, ze);
+        if (H <= 0.0) return 0;
+        if (frozen) {
+            if (sexpm(ch, ms->Z, H, ch->bufE) != 0) return fail(msg, n, bad);
+            matvec(nz, ch->bufE, z, zn);
+            memcpy(x, zn, sizeof(double) * (size_t)ch->n2);
+            project(ch, x, mode);
+            return 0;
+        }
+        found = first_event(ch, ms, z, H, &tau, &gi, ze, zn);
         if (found < 0) return fail(msg, n, bad);
         if (!found) {
-            if (H > 0.0) {
-                const double *EH = ch->bufE;
-                if (ms->ng && !frozen && t == 0.0) {
-                    const grid *gr = get_grid(ch, mode, ms->Z, H, 1);
-                    if (!gr) return fail(msg, n, bad);
-                    EH = gr->EH;
-                } else if (sexpm(ch, ms->Z, H, ch->bufE) != 0) {
-                    return fail(msg, n, bad);
-                }
-                matvec(nz, EH, z, zn);
-                memcpy(x, zn, sizeof(double) * (size_t)ch->n2);
-                project(ch, x, mode);
-            }
+            memcpy(x, zn, sizeof(double) * (size_t)ch->n2);
+            project(ch, x, mode);
             return 0;
         }
         el = ms->g[gi].element;

@@ -1,5 +1,5 @@
 /*
- * tc_links.h -- backlash in the links and friction with stiction on the last body (issue #14), for
+ * tc_links.h -- backlash in the links and friction with stiction on the last body, for
  * the chain FMUs of chain_fmu.c (the four-mass FMUs and the train FMUs of any length).
  *
  * The C port of torsionchain.nonlinear (model.NonlinearChain, stepper.PiecewiseStepper) and of
@@ -8,7 +8,7 @@
  * mode of N entries (one per link: +1 contact forward / 0 gap / -1 contact backward; the friction:
  * +1/-1 sliding, 0 stuck), in each mode a linear system stepped exactly with the exponential of the
  * augmented matrix Z on z = [x, u, 1, u', 0] (velocities scaled by the highest uncoupled
- * frequency), the guards of the mode bracketed on a sub-grid of 0.5 / w_max and located by a
+ * frequency), the guards of the mode bounded on a grid of 1 / w_max (Taylor polynomial and remainder, no event missed) and located by a
  * safeguarded Newton iteration on the exact expression to 1e-14 s, several events per step,
  * chattering capped at min(200, 8 + ceil(1e5 h)) events per piece (the mode then held, a "chatter"
  * event reported).  A communication step is taken in equal pieces of at most TL_MAX_SUBGRID
