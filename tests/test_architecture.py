@@ -23,7 +23,7 @@ RANK = {
     "__init__": 0, "timeresp": 0, "linalg": 0, "params": 0, "threads": 0, "kernels": 0, "files": 0.5,
     "chain": 1, "profiles": 1,
     "presets": 2, "modal": 2, "stepper": 2, "motor": 2,
-    "response": 3, "nonlinear": 3, "config": 3.5,
+    "response": 3, "nonlinear": 3, "servo": 3.2, "config": 3.5,
     "plots": 4, "paper": 4.5,
     "cluster": 4.9, "hosts": 5,
     "fmu": 6, "native": 6.5,
