@@ -27,7 +27,9 @@
  * - Serialized states: "TCNFMUS1", format version, total length, a hash of the GUID, the counts,
  *   the numbers, and a 64-bit FNV-1a checksum of all bytes before it; anything that does not
  *   match, or holds a state no run can reach (non-finite state, invalid parameters), is refused.
- *   Numbers are stored in the byte order of the machine that wrote them.
+ *   Every number is stored little-endian with a fixed width (int32, uint32, uint64, IEEE 754
+ *   binary64), whatever the machine: the bytes are the same on Linux, Windows and aarch64, so a
+ *   state serialized on one platform deserializes on another.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -38,18 +40,25 @@
 
 #include "fmi2_common.h"
 
-#if !defined(_WIN32)
+/* the registry lock: a POSIX mutex, or on Windows a slim reader/writer lock (static init,
+   Vista and later; used exclusively, as the mutex) */
+#if defined(_WIN32)
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+static SRWLOCK registry_lock = SRWLOCK_INIT;
+#define LOCK() AcquireSRWLockExclusive(&registry_lock)
+#define UNLOCK() ReleaseSRWLockExclusive(&registry_lock)
+#else
 #include <pthread.h>
 static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
 #define LOCK() pthread_mutex_lock(&registry_lock)
 #define UNLOCK() pthread_mutex_unlock(&registry_lock)
-#else
-#define LOCK() ((void)0)
-#define UNLOCK() ((void)0)
 #endif
 
-#define TC_INSTANCE_MAGIC 0x7463696e73746e31UL
-#define TC_STATE_MAGIC 0x74637374617465UL
+/* 64-bit tags of live instances and states: uint64_t, since unsigned long has 32 bits on
+   Windows (LLP64) */
+#define TC_INSTANCE_MAGIC UINT64_C(0x7463696e73746e31)
+#define TC_STATE_MAGIC UINT64_C(0x74637374617465)
 #define TC_SER_MAGIC "TCNFMUS1"
 #define TC_SER_VERSION 1u
 
@@ -61,7 +70,7 @@ static const char *const PHASE_NAMES[TC_N_PHASES] = {
     "initialization failed"};
 
 typedef struct tc_state {
-    unsigned long magic;
+    uint64_t magic;
     struct tc_state *next;
     fmi2Type type;
     int phase, last_step_status, n_extra;
@@ -766,14 +775,59 @@ static unsigned char *put(unsigned char *p, const void *src, size_t n)
     return p + n;
 }
 
+/* fixed-width little-endian numbers, independent of the machine's byte order */
+static unsigned char *put_u32(unsigned char *p, uint32_t v)
+{
+    int k;
+    for (k = 0; k < 4; k++) p[k] = (unsigned char)(v >> (8 * k));
+    return p + 4;
+}
+
+static unsigned char *put_u64(unsigned char *p, uint64_t v)
+{
+    int k;
+    for (k = 0; k < 8; k++) p[k] = (unsigned char)(v >> (8 * k));
+    return p + 8;
+}
+
+static unsigned char *put_doubles(unsigned char *p, const double *v, size_t n)
+{
+    size_t i;
+    uint64_t bits;
+    for (i = 0; i < n; i++) { memcpy(&bits, &v[i], 8); p = put_u64(p, bits); }
+    return p;
+}
+
+static uint32_t get_u32(const unsigned char *p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static uint64_t get_u64(const unsigned char *p)
+{
+    return (uint64_t)get_u32(p) | (uint64_t)get_u32(p + 4) << 32;
+}
+
+static size_t get_doubles(double *v, const unsigned char *p, size_t n)
+{
+    size_t i;
+    uint64_t bits;
+    for (i = 0; i < n; i++) { bits = get_u64(p + 8 * i); memcpy(&v[i], &bits, 8); }
+    return 8 * n;
+}
+
+static uint64_t guid_hash(void)
+{
+    return fnv1a((const unsigned char *)TC_MODEL_DEF.guid, strlen(TC_MODEL_DEF.guid));
+}
+
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
 {
     const tc_state *s = (const tc_state *)FMUstate;
     unsigned char *p = (unsigned char *)serializedState;
     size_t need, nv = (size_t)TC_MODEL_DEF.n_vars;
-    uint32_t u;
     int32_t ints[SER_INTS];
-    uint64_t h;
+    int k;
     ENTER("fmi2SerializeFMUstate", ANY);
     if (!s || !owns_state(inst, s) || !serializedState)
         return FAIL(inst, fmi2Error, "fmi2SerializeFMUstate: not a live state of this instance");
@@ -782,53 +836,46 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
         return FAIL(inst, fmi2Error, "fmi2SerializeFMUstate: buffer of %lu bytes, need %lu",
                     (unsigned long)size, (unsigned long)need);
     p = put(p, TC_SER_MAGIC, 8);
-    u = TC_SER_VERSION; p = put(p, &u, 4);
-    u = (uint32_t)need; p = put(p, &u, 4);
-    h = fnv1a((const unsigned char *)TC_MODEL_DEF.guid, strlen(TC_MODEL_DEF.guid)); p = put(p, &h, 8);
+    p = put_u32(p, TC_SER_VERSION);
+    p = put_u32(p, (uint32_t)need);
+    p = put_u64(p, guid_hash());
     ints[0] = (int32_t)s->type; ints[1] = s->phase; ints[2] = (int32_t)nv; ints[3] = inst->n_state;
     ints[4] = s->n_extra; ints[5] = s->last_step_status; ints[6] = (int32_t)strlen(s->init_error);
-    p = put(p, ints, sizeof ints);
-    p = put(p, &s->start_time, 8);
-    p = put(p, &s->time, 8);
-    p = put(p, s->values, nv * 8);
-    p = put(p, s->dvalues, nv * 8);
-    p = put(p, s->x, (size_t)inst->n_state * 8);
-    p = put(p, s->extra, (size_t)s->n_extra * 8);
+    for (k = 0; k < SER_INTS; k++) p = put_u32(p, (uint32_t)ints[k]);
+    p = put_doubles(p, &s->start_time, 1);
+    p = put_doubles(p, &s->time, 1);
+    p = put_doubles(p, s->values, nv);
+    p = put_doubles(p, s->dvalues, nv);
+    p = put_doubles(p, s->x, (size_t)inst->n_state);
+    p = put_doubles(p, s->extra, (size_t)s->n_extra);
     p = put(p, s->init_error, (size_t)ints[6]);
-    h = fnv1a((const unsigned char *)serializedState, (size_t)(p - (unsigned char *)serializedState));
-    put(p, &h, 8);
+    put_u64(p, fnv1a((const unsigned char *)serializedState, (size_t)(p - (unsigned char *)serializedState)));
     return fmi2OK;
 }
 
 static const char *parse_serialized(const tc_instance *inst, const unsigned char *b, size_t size, tc_state *s)
 {
-    uint32_t u;
-    uint64_t h;
     int32_t ints[SER_INTS];
-    size_t nv = (size_t)TC_MODEL_DEF.n_vars, off = SER_HEAD + sizeof ints, need;
-    if (size < SER_HEAD + sizeof ints + 8 || memcmp(b, TC_SER_MAGIC, 8) != 0) return "not a serialized state of this FMU (bad header)";
-    memcpy(&u, b + 8, 4);
-    if (u != TC_SER_VERSION) return "unknown serialization format version";
-    memcpy(&u, b + 12, 4);
-    if ((size_t)u != size) return "length does not match (truncated or padded bytes)";
-    memcpy(&h, b + size - 8, 8);
-    if (h != fnv1a(b, size - 8)) return "corrupted (checksum mismatch)";
-    memcpy(&h, b + 16, 8);
-    if (h != fnv1a((const unsigned char *)TC_MODEL_DEF.guid, strlen(TC_MODEL_DEF.guid)))
-        return "state of another FMU or build (GUID differs)";
-    memcpy(ints, b + SER_HEAD, sizeof ints);
+    int k;
+    size_t nv = (size_t)TC_MODEL_DEF.n_vars, off = SER_HEAD + 4 * SER_INTS, need;
+    if (size < off + 8 || memcmp(b, TC_SER_MAGIC, 8) != 0) return "not a serialized state of this FMU (bad header)";
+    if (get_u32(b + 8) != TC_SER_VERSION) return "unknown serialization format version";
+    if ((size_t)get_u32(b + 12) != size) return "length does not match (truncated or padded bytes)";
+    if (get_u64(b + size - 8) != fnv1a(b, size - 8)) return "corrupted (checksum mismatch)";
+    if (get_u64(b + 16) != guid_hash()) return "state of another FMU or build (GUID differs)";
+    for (k = 0; k < SER_INTS; k++) ints[k] = (int32_t)get_u32(b + SER_HEAD + 4 * k);
     if ((size_t)ints[2] != nv || ints[3] != inst->n_state) return "state sizes do not match this model";
     if (ints[4] < 0 || ints[4] > TC_MODEL_OPS.max_extra || ints[6] < 0 || ints[6] >= TC_MSG) return "bad counts";
     need = off + 8 * (2 + 2 * nv + (size_t)ints[3] + (size_t)ints[4]) + (size_t)ints[6] + 8;
     if (need != size) return "length does not match the counts";
     s->type = (fmi2Type)ints[0]; s->phase = ints[1]; s->n_extra = ints[4]; s->last_step_status = ints[5];
     if (s->last_step_status < fmi2OK || s->last_step_status > fmi2Pending) return "bad step status";
-    memcpy(&s->start_time, b + off, 8); off += 8;
-    memcpy(&s->time, b + off, 8); off += 8;
-    memcpy(s->values, b + off, nv * 8); off += nv * 8;
-    memcpy(s->dvalues, b + off, nv * 8); off += nv * 8;
-    memcpy(s->x, b + off, (size_t)ints[3] * 8); off += (size_t)ints[3] * 8;
-    memcpy(s->extra, b + off, (size_t)ints[4] * 8); off += (size_t)ints[4] * 8;
+    off += get_doubles(&s->start_time, b + off, 1);
+    off += get_doubles(&s->time, b + off, 1);
+    off += get_doubles(s->values, b + off, nv);
+    off += get_doubles(s->dvalues, b + off, nv);
+    off += get_doubles(s->x, b + off, (size_t)ints[3]);
+    off += get_doubles(s->extra, b + off, (size_t)ints[4]);
     memset(s->init_error, 0, sizeof s->init_error);
     memcpy(s->init_error, b + off, (size_t)ints[6]);
     return NULL;

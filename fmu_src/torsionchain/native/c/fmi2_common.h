@@ -14,6 +14,7 @@
 #define TC_FMI2_COMMON_H
 
 #include <stddef.h>
+#include <stdint.h>
 #include "fmi2Functions.h"
 
 #ifdef __cplusplus
@@ -62,7 +63,7 @@ enum { TC_INSTANTIATED = 0, TC_INITIALIZATION, TC_STEP, TC_EVENT, TC_CONTINUOUS,
 struct tc_state;
 
 typedef struct tc_instance {
-    unsigned long magic;
+    uint64_t magic;            /* TC_INSTANCE_MAGIC while live (64 bits on LP64 and LLP64 alike) */
     char *name;
     fmi2Type type;
     fmi2CallbackFunctions cb;
