@@ -138,13 +138,24 @@ def discretize_zoh(A, B, Ts: float):
     stiffness entries are ``c / J`` ~ 1e8 beside the identity block."""
     A = np.asarray(A, float)
     B = np.asarray(B, float).reshape(A.shape[0], -1)
+    key = (A.shape, A.tobytes(), B.shape, B.tobytes(), float(Ts))
+    hit = _ZOH_CACHE.get(key)
+    if hit is not None:
+        return hit[0].copy(), hit[1].copy()
     n, m = B.shape
     big = np.zeros((n + m, n + m))
     big[:n, :n] = A * Ts
     big[:n, n:] = B * Ts
     bal, (scale, _) = sla.matrix_balance(big, permute=False, separate=True)
     E = sla.expm(bal) * scale[:, None] / scale[None, :]
+    if len(_ZOH_CACHE) >= 32:
+        _ZOH_CACHE.pop(next(iter(_ZOH_CACHE)))
+    _ZOH_CACHE[key] = (E[:n, :n].copy(), E[:n, n:].copy())
     return E[:n, :n], E[:n, n:]
+
+
+#: discretizations by (A, B, Ts): a gain scan discretizes the same plant again and again
+_ZOH_CACHE: dict = {}
 
 
 def _controller_terms(servo: ServoParams, chain: Chain):
