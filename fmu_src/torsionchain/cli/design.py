@@ -32,6 +32,9 @@ def register(subparsers) -> None:
                          "(verification key 'backlash'; without --verify only this check runs)")
     add_json_option(sp)
     add_plot_option(sp)
+    from .servo import add_design_options  # noqa: PLC0415
+
+    add_design_options(sp)
     sp.set_defaults(func=run)
 
 
@@ -115,6 +118,10 @@ def run(args) -> int:
     from ..motion import design, design_dict, plot_design  # noqa: PLC0415
     from ..params import ParameterError, check_nonnegative, check_positive  # noqa: PLC0415
 
+    if args.servo is not None:
+        from .servo import run_design  # noqa: PLC0415
+
+        return run_design(args)
     check_output("--plot", args.plot)
     chain = chain_from_args(args)
     body = args.body

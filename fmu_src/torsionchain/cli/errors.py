@@ -21,6 +21,8 @@ def register(subparsers) -> None:
                     help="scenario file (TOML): [load], [damping], [motion], n1, and optionally [backlash], "
                          "[friction]; a missing key takes the paper's value (0 for the links), and the "
                          "values used are printed (default: the paper's scenario)")
+    sp.add_argument("--servo", metavar="FILE", help="the servo axis of FILE ([servo] and the chain, optionally "
+                                                    "[load], [motion]): closed-loop poles, margins and errors")
     sp.set_defaults(func=run)
 
 
@@ -182,6 +184,11 @@ def _print_nonlinear(d: dict) -> None:
 
 def run(args) -> int:
     from ..config import read_links, read_scenario  # noqa: PLC0415
+
+    if args.servo is not None:
+        from .servo import run_errors  # noqa: PLC0415
+
+        return run_errors(args)
 
     check_output("--plot", args.plot)
     chain = chain_from_args(args)
