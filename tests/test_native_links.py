@@ -18,7 +18,9 @@ from xml.etree.ElementTree import fromstring, tostring
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
+from torsionchain.chain import Chain
 from torsionchain.hosts.isolated import run_isolated
 
 native = pytest.importorskip("torsionchain.native")
@@ -536,3 +538,149 @@ def test_links_valgrind_clean(native_dir, tmp_path):
             assert r.returncode != 99 and "Invalid read" not in r.stderr and "Invalid write" not in r.stderr, \
                 r.stderr[-3000:]
             assert "uninitialised" not in r.stderr, r.stderr[-3000:]
+
+
+# ------------------------------------------------------------------ the flow without a fresh exponential
+FLOW_HARNESS = r"""
+#include <stdio.h>
+#include "tc_links.h"
+/* per line: fixed n J[n] c[n-1] b[n-1] gaps[n-1] Mf bv Mst mode[n] x[2n] u[2] du[2] tau
+   -> "dt", then the fast and the exact flow (rc, x) */
+int main(void)
+{
+    int fixed, n, i, f, mode[16];
+    while (scanf("%d %d", &fixed, &n) == 2) {
+        double J[16], c[16], b[16], g[16], one[16], Mf, bv, Mst, x[32], y[32], u[2], du[2], tau;
+        tl_chain *ch;
+        for (i = 0; i < n; i++) { if (scanf("%lf", &J[i]) != 1) return 1; one[i] = 1.0; }
+        for (i = 0; i < n - 1; i++) if (scanf("%lf", &c[i]) != 1) return 1;
+        for (i = 0; i < n - 1; i++) if (scanf("%lf", &b[i]) != 1) return 1;
+        for (i = 0; i < n - 1; i++) if (scanf("%lf", &g[i]) != 1) return 1;
+        if (scanf("%lf %lf %lf", &Mf, &bv, &Mst) != 3) return 1;
+        for (i = 0; i < n; i++) if (scanf("%d", &mode[i]) != 1) return 1;
+        for (i = 0; i < 2 * n; i++) if (scanf("%lf", &x[i]) != 1) return 1;
+        if (scanf("%lf %lf %lf %lf %lf", &u[0], &u[1], &du[0], &du[1], &tau) != 5) return 1;
+        ch = tl_new(fixed, n, J, c, b, one, one, g, Mf, bv, Mst);
+        if (!ch || !tl_mode_valid(ch, mode)) return 2;
+        printf("%.17g\n", tl_grid_interval(ch));
+        for (f = 1; f >= 0; f--) {
+            for (i = 0; i < 2 * n; i++) y[i] = x[i];
+            printf("%d", tl_flow(ch, mode, y, u, du, tau, f));
+            for (i = 0; i < 2 * n; i++) printf(" %.17g", y[i]);
+            printf("\n");
+        }
+        tl_free(ch);
+    }
+    return 0;
+}
+"""
+U = 2.0 ** -53
+
+
+@pytest.fixture(scope="module")
+def flow_exe(tmp_path_factory) -> Path:
+    from torsionchain.native.build import c_source_dir
+
+    d = tmp_path_factory.mktemp("flow")
+    (d / "flow.c").write_text(FLOW_HARNESS)
+    src = c_source_dir()
+    exe = d / "flow"
+    proc = subprocess.run([native.find_compiler(), "-O2", "-Wall", "-Wextra", "-Werror", f"-I{src}", "-o", str(exe),
+                           str(d / "flow.c"), str(src / "tc_links.c"), str(src / "tc_expm.c"), "-lm"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return exe
+
+
+@st.composite
+def flow_cases(draw):
+    """A random chain (2-5 bodies, stiffness and inertia over decades, damping 0 or up to 1e-3 c,
+    gaps and friction or none), a mode it can be in, a state of order 1 in the scaled coordinates
+    (angles, velocities over w, inputs: the constant entry of z is 1) with a large rotor angle
+    (phi0 grows while the rotor turns), and tau: part of one grid interval (``grid`` 0) or
+    ``grid`` whole intervals and a part."""
+    n = draw(st.integers(2, 5))
+    logs = lambda lo, hi, k: [10.0 ** draw(st.floats(lo, hi)) for _ in range(k)]  # noqa: E731
+    J, c = logs(-3, 1, n), logs(4, 9, n - 1)
+    b = [draw(st.sampled_from([0.0, 1.0])) * 10.0 ** draw(st.floats(-7, -3)) * ci for ci in c]
+    gaps = [draw(st.sampled_from([0.0, 1.0])) * 10.0 ** draw(st.floats(-6, -3)) for _ in c]
+    Mf = draw(st.sampled_from([0.0, 2.0]))
+    bv, Mst = draw(st.floats(0.0, 1.0)), Mf * draw(st.floats(1.0, 2.0))
+    mode = [draw(st.sampled_from([-1, 0, 1])) if g > 0 else 1 for g in gaps]
+    mode.append(draw(st.sampled_from([-1, 0, 1])) if Mf > 0 else 1)
+    w = float(np.sqrt(max(((c[i - 1] if i else 0.0) + (c[i] if i < n - 1 else 0.0)) / J[i] for i in range(n))))
+    q = draw(st.lists(st.floats(-1.0, 1.0), min_size=2 * n + 4, max_size=2 * n + 4))
+    x = [draw(st.floats(-100.0, 100.0))] + q[1:n] + [v * w for v in q[n:2 * n]]
+    u, du = q[2 * n:2 * n + 2], q[2 * n + 2:]
+    grid = draw(st.sampled_from([0, 0, 1, 7, 30]))
+    return dict(fixed=draw(st.sampled_from([0, 1])), n=n, J=J, c=c, b=b, gaps=gaps, Mf=Mf, bv=bv, Mst=Mst,
+                mode=mode, x=x, u=u, du=du, grid=grid, frac=draw(st.floats(0.0, 1.0)))
+
+
+def _flow_run(exe, case, tau):
+    k = case
+    line = " ".join(map(repr, [k["fixed"], k["n"], *k["J"], *k["c"], *k["b"], *k["gaps"], k["Mf"], k["bv"], k["Mst"],
+                               *k["mode"], *k["x"], *k["u"], *k["du"], tau]))
+    proc = subprocess.run([str(exe)], input=line + "\n", capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    rows = [ln.split() for ln in proc.stdout.splitlines()]
+    assert rows[1][0] == "0" and rows[2][0] == "0", proc.stdout
+    return float(rows[0][0]), np.array(rows[1][1:], float), np.array(rows[2][1:], float)
+
+
+def _taylor_bound(theta, nz):
+    """The a-priori error of the partial-interval Taylor flow relative to ||S z||_inf (tc_links.c
+    flow_taylor, derived there): p pieces of norm a <= 2, m + 1 terms each with the truncation
+    a^{m+1}/(m+1)!/(1 - a/(m+2)) <= u, the Horner rounding m (nz + 2) u e^a, grown by e^theta."""
+    p = max(1, int(np.ceil(theta / 2.0)))
+    a, m, term = theta / p, 0, 1.0
+    while True:
+        term *= a / (m + 1)
+        if term <= U * (1.0 - a / (m + 2)):
+            break
+        m += 1
+    return p * (1.0 + m * (nz + 2) * np.exp(a)) * U * np.exp(theta)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=flow_cases())
+def test_the_flow_without_a_fresh_exponential_is_the_exponential(flow_exe, case):
+    """The steps' propagation inside a grid interval (the Taylor sum of the mode's own matrix: at an
+    event, and for the rest of a step after one) against one fresh exponential e^{Z tau} (tc_expm,
+    Pade scaling and squaring), to the a-priori bound of both: twice the Taylor bound, times the
+    growth of the grid walk (``max ||e^{Z dt k}||`` over its intervals, in the scaled norm, from
+    scipy's exponential) for ``grid`` whole intervals before the part, each product adding
+    ``(nz + 2) u`` of its state."""
+    from scipy.linalg import expm
+
+    from torsionchain.nonlinear import Friction, LinkGaps, NonlinearChain, PiecewiseStepper
+
+    k = case
+    model = NonlinearChain(Chain.reduced(k["J"], k["c"], k["b"]), LinkGaps(k["gaps"]),
+                           Friction(k["Mf"], k["bv"], k["Mst"]), system="fixed-end" if k["fixed"] else "free")
+    dt = PiecewiseStepper(model).dt_sub
+    Z = model.mode_system(tuple(k["mode"])).Z.copy()
+    Z[:, 0] = 0.0                               # no link acts on phi0 itself (tc_links.c mode_system)
+    n, nz = k["n"], Z.shape[0]
+    s = np.ones(nz)
+    s[n:2 * n] = 1.0 / model.velocity_scale
+    P = s[:, None] * Z / s[None, :] * dt
+    theta = float(np.max(np.sum(np.abs(P), axis=1)))
+    assume(theta <= 16.0)                       # flow_taylor's own range (beyond: the exponential itself)
+    tau = (k["grid"] + k["frac"]) * dt
+    dt_c, fast, exact = _flow_run(flow_exe, case, tau)
+    assert dt_c == pytest.approx(dt, rel=1e-14)   # the same grid (one formula in C and Python)
+    E0 = expm(P)
+    growth, Ek = 1.0, np.eye(nz)
+    for _ in range(k["grid"]):
+        Ek = E0 @ Ek
+        growth = max(growth, float(np.max(np.sum(np.abs(Ek), axis=1))))
+    y0 = np.concatenate([k["x"], k["u"], [1.0], k["du"], [0.0]]) * s
+    bound = 2.0 * (growth * _taylor_bound(k["frac"] * theta, nz)
+                   + k["grid"] * growth ** 2 * (nz + 2 + theta * np.exp(theta)) * U)
+    dy = np.abs(fast - exact) * s[:2 * n]
+    # phi0 acts on nothing: the rest is bounded relative to the rest of the state, phi0 to all of it
+    err = float(np.max(dy[1:]) / np.max(np.abs(y0[1:])))
+    err0 = float(dy[0] / np.max(np.abs(y0)))
+    assert err <= bound and err0 <= bound, (err, err0, bound, theta, k["grid"])
+

@@ -72,6 +72,8 @@ RATTLE_T = 10.0
 
 
 def _links_bench(exe, d, guid, steps, params, drive_vr, amp, logging):
+    """One run of ``links_bench``: per simulated second the wall time, the CPU time, the steps and
+    the events (counted with logging on)."""
     import subprocess  # noqa: PLC0415
 
     cmd = [str(exe), str(d), "GearTrainFixedEnd", guid, repr(RATTLE_T), steps,
@@ -81,20 +83,43 @@ def _links_bench(exe, d, guid, steps, params, drive_vr, amp, logging):
     if proc.returncode != 0 or "done" not in proc.stdout:
         raise RuntimeError(f"links_bench failed ({proc.returncode}): {proc.stderr[-1000:]}")
     rows = [ln.split() for ln in proc.stdout.splitlines() if ln.startswith("second")]
-    return np.array([float(r[3]) for r in rows]), np.array([int(r[5]) for r in rows]), \
-        np.array([int(r[7]) for r in rows])
+    return (np.array([float(r[3]) for r in rows]), np.array([float(r[5]) for r in rows]),
+            np.array([int(r[7]) for r in rows]), np.array([int(r[9]) for r in rows]))
+
+
+def _rattle_summary(walls, cpus, rest_wall, rest_cpu, n_steps, events) -> dict:
+    """Per stepping: the median cost of each simulated second over the repeats (wall and CPU),
+    last over first per repeat (median, spread), the real-time factor of the dearest second, the
+    cost per located event ((cost - cost at rest) / events)."""
+    out = {}
+    for key, W, rest in (("", np.array(walls), rest_wall), ("_cpu", np.array(cpus), rest_cpu)):
+        ratio = W[:, -1] / W[:, 0]
+        per_s = np.median(W, axis=0)
+        total = float(np.median(W.sum(axis=1)))
+        rf = 1.0 / W.max(axis=1)
+        out.update({f"per_second{key}_s": per_s.tolist(), f"first{key}_s": float(per_s[0]),
+                    f"last{key}_s": float(per_s[-1]), f"last_over_first{key}": float(np.median(ratio)),
+                    f"last_over_first{key}_spread": [float(ratio.min()), float(ratio.max())],
+                    f"realtime_factor{key}": float(np.median(rf)),
+                    f"realtime_factor{key}_spread": [float(rf.min()), float(rf.max())],
+                    f"per_1ms_step{key}_s": float(per_s.max() / 1000.0), f"rest{key}_s": float(rest),
+                    f"per_event{key}_s": float(max(total - rest, 0.0) / max(events.sum(), 1))})
+    out.update({"steps": int(n_steps.sum()), "events_per_s": events.tolist()})
+    return out
 
 
 def bench_native_rattle(quick: bool = False, log=print) -> dict:
     """The native ``GearTrainFixedEnd`` with the links over 10 s of rattling, second by second.
 
     A plain C host (``native/c/links_bench.c``) steps the FMU (built here) at h = 1 ms and with h
-    cycling 1, 2, 3 ms, timing each ``fmi2DoStep`` with logging off; a run with logging on counts
-    the located events per second; the same FMU at rest (no drive: no event, the full search on
-    every interval) gives the cost of a step without events.  Returns, per stepping, the cost of
-    each simulated second (median of the repeats), ``last_over_first`` with its spread over the
-    repeats, ``realtime_factor`` (1 s over the dearest second), ``events_per_s`` and
-    ``per_event_s`` ((cost - cost at rest) / events).
+    cycling 1, 2, 3 ms, timing each ``fmi2DoStep`` (wall and thread CPU time) with logging off, the
+    two steppings in alternating rounds (each sees the same load); a run with logging on counts the
+    located events per second; the same FMU at rest (no drive: no event, the full search on every
+    interval) gives the cost of a step without events.  Returns, per stepping
+    (:func:`_rattle_summary`), the cost of each simulated second (median of the repeats),
+    ``last_over_first`` with its spread over the repeats, ``realtime_factor`` (1 s over the dearest
+    second, median and spread over the repeats), ``events_per_s`` and ``per_event_s``; each also
+    from the CPU time (``..._cpu``: on a shared machine the wall time counts the other processes).
     """
     import tempfile  # noqa: PLC0415
     import zipfile  # noqa: PLC0415
@@ -111,6 +136,7 @@ def bench_native_rattle(quick: bool = False, log=print) -> dict:
     repeats = 3 if quick else 5
     out = {"case": dict(RATTLE_LINKS, eps0=RATTLE_DRIVE[0], reversal_s=RATTLE_DRIVE[1], t_end_s=RATTLE_T),
            "repeats": repeats}
+    steppings = (("h_1ms", "0.001"), ("h_cycling_1_2_3ms", "0.001,0.002,0.003"))
     with tempfile.TemporaryDirectory(prefix="tc-rattle-") as tmp:
         exe = Path(tmp) / "links_bench"
         proc = subprocess.run([cc, "-O2", f"-I{fmi_headers_dir()}", "-o", str(exe),
@@ -125,24 +151,24 @@ def bench_native_rattle(quick: bool = False, log=print) -> dict:
         vr = {sv.get("name"): sv.get("valueReference") for sv in root.find("ModelVariables")}
         params = {vr[k]: v for k, v in dict(PAPER_PHYSICAL, **RATTLE_LINKS).items()}
         args = (exe, d.resolve(), root.get("guid"))
-        for name, steps in (("h_1ms", "0.001"), ("h_cycling_1_2_3ms", "0.001,0.002,0.003")):
-            walls = [_links_bench(*args, steps, params, vr["eps0"], RATTLE_DRIVE[0], False)[0] for _ in range(repeats)]
-            rest = min(_links_bench(*args, steps, params, vr["eps0"], 0.0, False)[0].sum() for _ in range(2))
-            _, n_steps, events = _links_bench(*args, steps, params, vr["eps0"], RATTLE_DRIVE[0], True)
-            W = np.array(walls)
-            ratio = W[:, -1] / W[:, 0]
-            per_s = np.median(W, axis=0)
-            total = float(np.median(W.sum(axis=1)))
-            r = {"per_second_s": per_s.tolist(), "first_s": float(per_s[0]), "last_s": float(per_s[-1]),
-                 "last_over_first": float(np.median(ratio)), "last_over_first_spread": [float(ratio.min()),
-                                                                                        float(ratio.max())],
-                 "realtime_factor": float(1.0 / per_s.max()), "steps": int(n_steps.sum()),
-                 "per_1ms_step_s": float(per_s.max() / 1000.0), "events_per_s": events.tolist(),
-                 "rest_s": float(rest), "per_event_s": float(max(total - rest, 0.0) / max(events.sum(), 1))}
+        runs = {name: [] for name, _ in steppings}
+        for _ in range(repeats):                            # alternating rounds
+            for name, steps in steppings:
+                runs[name].append(_links_bench(*args, steps, params, vr["eps0"], RATTLE_DRIVE[0], False))
+        for name, steps in steppings:
+            rests = [_links_bench(*args, steps, params, vr["eps0"], 0.0, False) for _ in range(2)]
+            _, _, n_steps, events = _links_bench(*args, steps, params, vr["eps0"], RATTLE_DRIVE[0], True)
+            r = _rattle_summary([w for w, _, _, _ in runs[name]], [c for _, c, _, _ in runs[name]],
+                                min(w.sum() for w, _, _, _ in rests), min(c.sum() for _, c, _, _ in rests),
+                                n_steps, events)
             out[name] = r
-            log(f"native rattle ({name}): {r['first_s'] * 1e3:.1f} ms for the first simulated second, "
-                f"{r['last_s'] * 1e3:.1f} ms for the last ({r['last_over_first']:.2f}x, spread "
-                f"{ratio.min():.2f}..{ratio.max():.2f}), {r['realtime_factor']:.0f}x real time (dearest second), "
-                f"{int(events.sum() / RATTLE_T)} events/s, {r['per_event_s'] * 1e6:.1f} us per event "
-                f"(at rest {rest / RATTLE_T * 1e3:.1f} ms per simulated second)")
+            for key, what in (("", "wall"), ("_cpu", "CPU")):
+                lo, hi = r[f"last_over_first{key}_spread"]
+                rlo, rhi = r[f"realtime_factor{key}_spread"]
+                log(f"native rattle ({name}, {what}): {r[f'first{key}_s'] * 1e3:.1f} ms for the first simulated "
+                    f"second, {r[f'last{key}_s'] * 1e3:.1f} ms for the last ({r[f'last_over_first{key}']:.2f}x, "
+                    f"spread {lo:.2f}..{hi:.2f}), {r[f'realtime_factor{key}']:.0f}x real time (dearest second, "
+                    f"spread {rlo:.0f}..{rhi:.0f}), {int(events.sum() / RATTLE_T)} events/s, "
+                    f"{r[f'per_event{key}_s'] * 1e6:.1f} us per event (at rest "
+                    f"{r[f'rest{key}_s'] / RATTLE_T * 1e3:.1f} ms per simulated second)")
     return out

@@ -7,7 +7,9 @@
  *   PARAMS: comma-separated VR=VALUE start values; DRIVE_VR: the input set before each step to
  *   +AMP or -AMP, the sign reversing every PERIOD s; LOGGING 1: logging on, the logged events
  *   counted (not timed: the timing runs use 0).
- * Prints one line per simulated second: "second K wall_s W steps N events E", then "done".
+ * Prints one line per simulated second: "second K wall_s W cpu_s C steps N events E" (W the wall
+ * time and C this thread's CPU time spent in fmi2DoStep: on a shared machine C leaves out the time
+ * other processes held the core), then "done".
  * Ends with _exit (as step_bench.c).  Build: cc -O2 -o links_bench links_bench.c -ldl
  */
 #define _POSIX_C_SOURCE 200809L
@@ -31,10 +33,10 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status st,
     else if (strstr(msg, "): t = ") && !strstr(msg, "chattering")) n_events++;
 }
 
-static double now(void)
+static double clock_s(clockid_t id)
 {
     struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
+    clock_gettime(id, &t);
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
@@ -44,7 +46,7 @@ int main(int argc, char **argv)
 {
     char path[4096], uri[4200], *copy, *tok, *save = NULL;
     void *lib;
-    double steps[16], t = 0.0, t_end, amp, period, sec_wall = 0.0;
+    double steps[16], t = 0.0, t_end, amp, period, sec_wall = 0.0, sec_cpu = 0.0;
     int n_steps = 0, k = 0, logging, second = 0;
     long sec_steps = 0, sec_events = 0;
     fmi2ValueReference drive;
@@ -88,19 +90,22 @@ int main(int argc, char **argv)
             fprintf(stderr, "initialization failed\n"); _exit(2);
         }
         while (t < t_end - 1e-12) {
-            double h = steps[k++ % n_steps], u = fmod(floor(t / period + 1e-9), 2.0) == 0.0 ? amp : -amp, t0;
+            double h = steps[k++ % n_steps], u = fmod(floor(t / period + 1e-9), 2.0) == 0.0 ? amp : -amp, t0, c0;
             long ev0 = n_events;
             if (fmi2SetReal(c, &drive, 1, &u) > fmi2Warning) _exit(2);
-            t0 = now();
+            t0 = clock_s(CLOCK_MONOTONIC);
+            c0 = clock_s(CLOCK_THREAD_CPUTIME_ID);
             if (fmi2DoStep(c, t, h, fmi2True) > fmi2Warning) { fprintf(stderr, "step failed at t = %g\n", t); _exit(2); }
-            sec_wall += now() - t0;
+            sec_cpu += clock_s(CLOCK_THREAD_CPUTIME_ID) - c0;
+            sec_wall += clock_s(CLOCK_MONOTONIC) - t0;
             sec_steps++;
             sec_events += n_events - ev0;
             t += h;
             if (floor(t + 1e-9) > second || t >= t_end - 1e-12) {
-                printf("second %d wall_s %.9g steps %ld events %ld\n", second, sec_wall, sec_steps, sec_events);
+                printf("second %d wall_s %.9g cpu_s %.9g steps %ld events %ld\n", second, sec_wall, sec_cpu, sec_steps,
+                       sec_events);
                 second = (int)floor(t + 1e-9);
-                sec_wall = 0.0;
+                sec_wall = sec_cpu = 0.0;
                 sec_steps = sec_events = 0;
             }
         }

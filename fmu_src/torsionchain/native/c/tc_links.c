@@ -16,7 +16,11 @@
 
 #define DECIDE 99                   /* guard target decided at the event (friction at zero speed) */
 #define MODE_CACHE 64               /* mode systems kept (PiecewiseStepper: all; speed only) */
-#define TAIL_CACHE 8                /* e^{Z r} of the last, shorter grid interval kept per (mode, r) */
+#define TAIL_CACHE 4                /* e^{Z r} of the last, shorter grid interval kept per mode and r (one
+                                       per step size a master cycles through) */
+#define FLOW_SPLIT 2.0              /* the partial-interval flow: each Taylor piece of norm at most this */
+#define FLOW_PIECES 8               /* ... and at most this many pieces (more: a fresh exponential) */
+#define FLOW_TERMS 40               /* ... terms of one piece (bound: see flow_taylor) */
 #define MAX_EVENTS 200              /* PiecewiseStepper max_events */
 #define MAX_RATE 1e5                /* ... max_rate [1/s] */
 #define XTOL 1e-14                  /* ... xtol [s] */
@@ -27,8 +31,9 @@
 #define TAIL_RTOL 1e-13             /* ... the remainder's share of the guard's scale where they stop */
 #define MAX_DEPTH 48                /* bisection depth below a grid interval */
 #define MAX_NODES 4096              /* bisection nodes of one search (then only their ends are checked) */
-#define FIRST_ROWS 8                /* Taylor rows tried first on an interval (speed only: the bound of
-                                       the rest from the norm; the full rows where it does not clear) */
+#define FIRST_RTOL 1e-4             /* Taylor rows tried first on an interval: the fewest (at least 4) whose
+                                       remainder is this share of the guard's scale (speed only: the bound
+                                       of the rest from the norm; the full rows where it does not clear) */
 
 typedef struct {
     int element, nf, is_max, target;
@@ -44,15 +49,15 @@ typedef struct {
        g0[q] .. g0[q] + g[q].nf - 1), their Taylor rows G[f][i] = f Z^i dt^i / i! (i <= order), the
        remainder constants, the weights W (0: a component no dynamics depends on); a form equal to
        an earlier one up to sign and offset shares its rows i >= 1 (base, sgn) */
-    int ready, nf, order, *g0, *base;
+    int ready, nf, order, n_first, *g0, *base;
     double *E0, *G, *tailc, *tail8, *W, *sgn;
     const double **form, **aform;
+    /* the flow over part of a grid interval (flow_taylor): P = S Z S^-1 dt (S = diag(sc)) and its
+       infinity norm; the tails e^{Z r} of the steps' last, shorter intervals (tail_r[i], tail_E[i]) */
+    double *P, theta;
+    int n_tail, tail_next;
+    double tail_r[TAIL_CACHE], *tail_E[TAIL_CACHE];
 } msys;
-
-typedef struct {
-    int *mode;
-    double r, *E;
-} tailE;
 
 struct tl_chain {
     int fixed, nb, nl, n2, nz;
@@ -62,8 +67,6 @@ struct tl_chain {
     double w, dt_sub, piece, *sc;
     msys **modes;
     int n_modes;
-    tailE tails[TAIL_CACHE];
-    int n_tails;
     double *work, *bufA, *bufE, *bufE1;
     int *piv;
     tl_event *ev;
@@ -78,10 +81,26 @@ static double dot(int nz, const double *a, const double *z)
     return s;
 }
 
+/* out[r] = dot(nz, M + r nz, z) for r < nrows, four rows at a time: each row summed in dot's order
+   (the same bits), four independent sums in flight instead of one chain of additions */
+static void rows_dot(int nrows, int nz, const double *M, const double *z, double *out)
+{
+    int r = 0, i;
+    for (; r + 4 <= nrows; r += 4) {
+        const double *m0 = M + (size_t)r * nz, *m1 = m0 + nz, *m2 = m1 + nz, *m3 = m2 + nz;
+        double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+        for (i = 0; i < nz; i++) {
+            double zi = z[i];
+            s0 += m0[i] * zi; s1 += m1[i] * zi; s2 += m2[i] * zi; s3 += m3[i] * zi;
+        }
+        out[r] = s0; out[r + 1] = s1; out[r + 2] = s2; out[r + 3] = s3;
+    }
+    for (; r < nrows; r++) out[r] = dot(nz, M + (size_t)r * nz, z);
+}
+
 static void matvec(int nz, const double *M, const double *z, double *out)
 {
-    int i;
-    for (i = 0; i < nz; i++) out[i] = dot(nz, M + (size_t)i * nz, z);
+    rows_dot(nz, nz, M, z, out);
 }
 
 /* ------------------------------------------------------------------ linear forms on z (model.py) */
@@ -276,7 +295,10 @@ static int same_mode(const tl_chain *ch, const int *a, const int *b)
 
 static void free_msys(msys *ms)
 {
-    if (ms) free(ms->E0);
+    int i;
+    if (!ms) return;
+    for (i = 0; i < ms->n_tail; i++) free(ms->tail_E[i]);
+    free(ms->E0);
     free(ms);
 }
 
@@ -322,6 +344,13 @@ static msys *mode_system(tl_chain *ch, const int *mode)
         }
     }
     free(blk);
+    /* no link acts on phi0 itself (a link's force is c (a difference of angles), the friction's a
+       speed): phi0's column is zero, but (T1 T)[i][0] sums -K[i][l] / J_i over l in floating point
+       and leaves about eps c / J (6e-8 1/s^2 on the paper train).  Kept, it makes phi0 -- which
+       grows without bound while the rotor turns -- a component the dynamics depend on: a spurious
+       acceleration growing with phi0, and the event search's remainder bounds (weights) scaled by
+       |phi0|, so every grid interval needs the full Taylor rows and more bisection as time goes on */
+    for (i = 0; i < n2; i++) ms->Z[(size_t)i * nz] = 0.0;
     for (j = 0; j < 3; j++) ms->Z[(size_t)(n2 + j) * nz + n2 + 3 + j] = 1.0;
     memcpy(ms->mode, mode, sizeof(int) * (size_t)(ch->nl + 1));
     guards(ch, mode, ms);
@@ -389,7 +418,6 @@ void tl_free(tl_chain *ch)
     int i;
     if (!ch) return;
     for (i = 0; i < ch->n_modes; i++) free_msys(ch->modes[i]);
-    for (i = 0; i < ch->n_tails; i++) { free(ch->tails[i].E); free(ch->tails[i].mode); }
     free(ch->modes);
     free(ch->ev);
     free(ch->J);
@@ -424,27 +452,80 @@ static int sexpm(tl_chain *ch, const double *Z, double tau, double *E)
     return 0;
 }
 
-/* PiecewiseStepper._tail_expm: e^{Z r} of the last, shorter grid interval, kept per (mode, r) */
-static const double *tail_expm(tl_chain *ch, const msys *ms, double r)
+/* e^{Z tau} z for 0 <= tau <= dt in mode ms, without a fresh exponential: in the scaled state
+   y = S z (S = diag(sc): velocities over w) the flow is y(tau) = e^{sig P} y, sig = tau / dt,
+   P = S Z S^-1 dt (build_search), theta = ||P||_inf.  sig P is cut into p equal pieces of norm
+   a = sig theta / p <= FLOW_SPLIT, each summed by Horner's rule over m + 1 Taylor terms:
+     truncation   ||sum_{i > m} (a)^i / i!|| <= a^{m+1} / (m+1)! / (1 - a / (m + 2))      (ratio test)
+   with m the least order that puts it at or below u = 2^-53 (a <= 2: m <= 25);
+     rounding     Horner on a matrix: |fl(v) - v| <= gamma_{m (nz + 2)} sum_i a^i / i! |y|
+                  <= m (nz + 2) u e^a ||y||_inf  (Higham, Accuracy and Stability, sec. 5.1, per term
+                  one product of nz terms and one sum);
+   so each piece is e^{a P / theta} y to (1 + m (nz + 2) e^a) u ||y||_inf, and the p pieces, each
+   of norm <= e^a, to p (1 + m (nz + 2) e^a) u e^{sig theta} ||y||_inf in all: for the paper train
+   (theta about 3, nz = 14) below 1e-12 of ||y||_inf.  The fresh exponential (tc_expm, Pade, the
+   same u-order backward error) is taken where p would pass FLOW_PIECES (a heavily damped mode, a
+   long tau) or m FLOW_TERMS.  Returns 0, or -1 where that exponential fails. */
+static int flow_taylor(tl_chain *ch, const msys *ms, const double *z, double tau, double *out)
+{
+    int nz = ch->nz, i, j, k, p, m;
+    double sig = tau / ch->dt_sub, a, term, y[nz], v[nz], w[nz];
+    const double *s = ch->sc;
+    if (!(sig >= 0.0)) return -1;
+    p = (int)ceil(sig * ms->theta / FLOW_SPLIT);
+    if (p < 1) p = 1;
+    a = sig * ms->theta / p;
+    for (m = 0, term = 1.0; m < FLOW_TERMS; m++) {        /* term = a^{m+1} / (m+1)! */
+        term *= a / (m + 1);
+        if (term <= 0x1p-53 * (1.0 - a / (m + 2))) break;
+    }
+    if (p > FLOW_PIECES || m >= FLOW_TERMS) {
+        if (sexpm(ch, ms->Z, tau, ch->bufE) != 0) return -1;
+        matvec(nz, ch->bufE, z, out);
+        return 0;
+    }
+    for (i = 0; i < nz; i++) y[i] = s[i] * z[i];
+    for (k = 0; k < p; k++) {
+        double c = sig / p;
+        memcpy(v, y, sizeof v);                            /* v = y + (c/i) P v, i = m .. 1 */
+        for (j = m; j >= 1; j--) {
+            double f = c / j;
+            matvec(nz, ms->P, v, w);
+            for (i = 0; i < nz; i++) v[i] = y[i] + f * w[i];
+        }
+        memcpy(y, v, sizeof v);
+    }
+    for (i = 0; i < nz; i++) out[i] = y[i] / s[i];
+    return 0;
+}
+
+/* PiecewiseStepper._tail_expm: e^{Z r} z over the last, shorter grid interval of a step.  At a
+   step's start (cache 1) the exponential is kept per mode and r, TAIL_CACHE of them (the step
+   sizes a master cycles through), the oldest replaced; after an event r is any number (cache 0):
+   flow_taylor, never kept */
+static int tail_flow(tl_chain *ch, msys *ms, const double *z, double r, int cache, double *out)
 {
     int i;
-    tailE t;
-    size_t nn = (size_t)ch->nz * ch->nz;
-    for (i = 0; i < ch->n_tails; i++)
-        if (ch->tails[i].r == r && same_mode(ch, ch->tails[i].mode, ms->mode)) return ch->tails[i].E;
-    t.r = r;
-    t.E = (double *)malloc(sizeof(double) * nn);
-    t.mode = (int *)malloc(sizeof(int) * (size_t)(ch->nl + 1));
-    if (!t.E || !t.mode || sexpm(ch, ms->Z, r, t.E) != 0) { free(t.E); free(t.mode); return NULL; }
-    memcpy(t.mode, ms->mode, sizeof(int) * (size_t)(ch->nl + 1));
-    if (ch->n_tails >= TAIL_CACHE) {
-        free(ch->tails[0].E);
-        free(ch->tails[0].mode);
-        memmove(ch->tails, ch->tails + 1, sizeof(tailE) * (TAIL_CACHE - 1));
-        ch->n_tails--;
+    double *E;
+    for (i = 0; i < ms->n_tail; i++)
+        if (ms->tail_r[i] == r) { matvec(ch->nz, ms->tail_E[i], z, out); return 0; }
+    if (!cache) return flow_taylor(ch, ms, z, r, out);
+    if (ms->n_tail < TAIL_CACHE) {
+        E = (double *)malloc(sizeof(double) * (size_t)ch->nz * ch->nz);
+        if (!E) return -1;
+        i = ms->n_tail;
+        ms->tail_E[i] = E;
+        ms->n_tail++;
+    } else {
+        i = ms->tail_next;
+        ms->tail_next = (i + 1) % TAIL_CACHE;
+        E = ms->tail_E[i];
     }
-    ch->tails[ch->n_tails] = t;
-    return ch->tails[ch->n_tails++].E;
+    ms->tail_r[i] = NAN;
+    if (sexpm(ch, ms->Z, r, E) != 0) return -1;
+    ms->tail_r[i] = r;
+    matvec(ch->nz, E, z, out);
+    return 0;
 }
 
 /* stepper._ModeData._weights: 1 for the angles, 1/w for the velocities, the inputs (u0, M_N, 1)
@@ -478,10 +559,11 @@ static int build_search(tl_chain *ch, msys *ms)
     size_t bytes;
     char *p;
     for (q = 0; q < ms->ng; q++) nf += ms->g[q].nf;
-    bytes = sizeof(double) * ((size_t)nz * nz + (size_t)nf * (MAX_ORDER + 1) * nz + 3 * (size_t)nf + nz)
+    bytes = sizeof(double) * (2 * (size_t)nz * nz + (size_t)nf * (MAX_ORDER + 1) * nz + 3 * (size_t)nf + nz)
             + sizeof(int) * ((size_t)ms->ng + nf + 2) + sizeof(double *) * 2 * ((size_t)nf + 1);
     if (!(p = (char *)malloc(bytes))) return -1;
     ms->E0 = (double *)p; p += sizeof(double) * (size_t)nz * nz;
+    ms->P = (double *)p; p += sizeof(double) * (size_t)nz * nz;
     rows = ms->G = (double *)p; p += sizeof(double) * (size_t)nf * (MAX_ORDER + 1) * nz;
     ms->tailc = (double *)p; p += sizeof(double) * (size_t)nf;
     ms->tail8 = (double *)p; p += sizeof(double) * (size_t)nf;
@@ -493,6 +575,16 @@ static int build_search(tl_chain *ch, msys *ms)
     ms->base = (int *)p;
     ms->nf = nf;
     if (sexpm(ch, ms->Z, dt, ms->E0) != 0) return -1;
+    ms->theta = 0.0;
+    for (i = 0; i < nz; i++) {                /* P = S Z S^-1 dt, theta = ||P||_inf (flow_taylor) */
+        double acc = 0.0;
+        for (j = 0; j < nz; j++) {
+            double v = ch->sc[i] * ms->Z[(size_t)i * nz + j] / ch->sc[j] * dt;
+            ms->P[(size_t)i * nz + j] = v;
+            acc += fabs(v);
+        }
+        ms->theta = fmax(ms->theta, acc);
+    }
     for (q = 0, f = 0; q < ms->ng; q++) {
         ms->g0[q] = f;
         for (j = 0; j < ms->g[q].nf; j++, f++) {
@@ -527,8 +619,9 @@ static int build_search(tl_chain *ch, msys *ms)
         for (i = 0; i < ch->n2; i++) if (mask[i]) scale[f] += fabs(ms->form[f][i]) / W[i];
         memcpy(rows + (size_t)f * (MAX_ORDER + 1) * nz, ms->form[f], sizeof(double) * (size_t)nz);
     }
+    ms->n_first = 0;
     for (Q = 1;; Q++) {                       /* rows[i] = f Z^i dt^i / i!, i = 0..Q */
-        int done = Q >= TAYLOR_ORDER;
+        int done = Q >= TAYLOR_ORDER, first = Q >= 4 && !ms->n_first;
         for (f = 0; f < nf; f++) {
             double lead = 0.0;
             row = rows + ((size_t)f * (MAX_ORDER + 1) + Q - 1) * nz;
@@ -540,13 +633,20 @@ static int build_search(tl_chain *ch, msys *ms)
             }
             for (j = 0; j < nz; j++) if (mask[j]) lead += fabs(nxt[j]) / W[j];
             tailc[f] = (double)Q * (Q - 1) * (Q - 2) / 6.0 * lead * exp(mu * dt);
-            if (Q == FIRST_ROWS) ms->tail8[f] = tailc[f];
             done &= tailc[f] <= TAIL_RTOL * scale[f];
+            first &= tailc[f] <= FIRST_RTOL * scale[f];
+        }
+        if (first) {
+            ms->n_first = Q;
+            for (f = 0; f < nf; f++) ms->tail8[f] = tailc[f];
         }
         if (Q >= MAX_ORDER || done) break;
     }
     ms->order = Q - 1;
-    if (Q <= FIRST_ROWS) for (f = 0; f < nf; f++) ms->tail8[f] = tailc[f];
+    if (!ms->n_first || ms->n_first > Q) {
+        ms->n_first = Q;
+        for (f = 0; f < nf; f++) ms->tail8[f] = tailc[f];
+    }
     for (f = 0; f < nf; f++) ms->tailc[f] = tailc[f];
     ms->ready = 1;
     return 0;
@@ -603,7 +703,8 @@ static int immediate(int nz, const guard *g, const double *Z, const double *z, d
     return out(g, w, tol);
 }
 
-/* numpy.polynomial.polynomial.polyval of sum a[i] s^i (Horner), and of its j-th derivative / j! */
+/* numpy.polynomial.polynomial.polyval of sum a[i] s^i (Horner); poly3, poly2 add its first
+   derivative and its second derivative / 2 */
 static double polyval(int n, const double *a, double s)
 {
     double acc = 0.0;
@@ -612,15 +713,30 @@ static double polyval(int n, const double *a, double s)
     return acc;
 }
 
-static double polyder_val(int n, const double *a, int j, double s)
+/* polyval, polyder_val(.., 1, ..) and polyder_val(.., 2, ..) at one point in one loop (each in its
+   own order: the same bits as the three calls) */
+static void poly3(int n, const double *a, double s, double *v0, double *v1, double *v2)
 {
-    double acc = 0.0;
+    double p0 = 0.0, p1 = 0.0, p2 = 0.0;
     int i;
-    for (i = n - 1; i >= j; i--) {
-        double c = j == 1 ? (double)i * a[i] : (double)i * (i - 1) * a[i] / 2.0;
-        acc = acc * s + c;
+    for (i = n - 1; i >= 2; i--) {
+        p0 = p0 * s + a[i];
+        p1 = p1 * s + (double)i * a[i];
+        p2 = p2 * s + (double)i * (i - 1) * a[i] / 2.0;
     }
-    return acc;
+    for (; i >= 1; i--) { p0 = p0 * s + a[i]; p1 = p1 * s + (double)i * a[i]; }
+    for (; i >= 0; i--) p0 = p0 * s + a[i];
+    *v0 = p0; *v1 = p1; *v2 = p2;
+}
+
+/* polyval and polyder_val(.., 1, ..) at one point in one loop (the same bits) */
+static void poly2(int n, const double *a, double s, double *v0, double *v1)
+{
+    double p0 = 0.0, p1 = 0.0;
+    int i;
+    for (i = n - 1; i >= 1; i--) { p0 = p0 * s + a[i]; p1 = p1 * s + (double)i * a[i]; }
+    for (; i >= 0; i--) p0 = p0 * s + a[i];
+    *v0 = p0; *v1 = p1;
 }
 
 /* stepper._qmax: max over 0 <= s <= L of c1 s + c2 s^2 */
@@ -654,11 +770,11 @@ static double root(const tl_chain *ch, int n, const double *a, double lo, double
     int it;
     if (polyval(n, a, lo) >= 0.0) return lo;
     for (it = 0; it < 100; it++) {
-        double f = polyval(n, a, s), d, nxt;
+        double f, d, nxt;
+        poly2(n, a, s, &f, &d);
         if (f > 0.0) hi = s;
         else if (f < 0.0) lo = s;
         else return s;
-        d = polyder_val(n, a, 1, s);
         nxt = d > 0.0 ? s - f / d : NAN;
         if (!(lo < nxt && nxt < hi)) nxt = 0.5 * (lo + hi);
         if (fabs(nxt - s) <= tol || hi - lo <= tol) return nxt;
@@ -683,10 +799,9 @@ static double search(const tl_chain *ch, const guard *g, int n, const double *a,
         w = hi - lo;
         nodes++;
         for (j = 0; j < nf; j++) {
-            const double *aj = a + (size_t)j * (MAX_ORDER + 1);
-            c1[j] = polyder_val(n, aj, 1, lo);
-            c2[j] = polyder_val(n, aj, 2, lo);
-            U[j] = polyval(n, aj, lo) + qmax(c1[j], c2[j], w) + M[j] * w * w * w;
+            double v;
+            poly3(n, a + (size_t)j * (MAX_ORDER + 1), lo, &v, c1 + j, c2 + j);
+            U[j] = v + qmax(c1[j], c2[j], w) + M[j] * w * w * w;
         }
         if (cleared(g, U, tol)) continue;
         for (j = 0; j < nf; j++) {
@@ -724,6 +839,16 @@ static double search(const tl_chain *ch, const guard *g, int n, const double *a,
     return -1.0;
 }
 
+/* C3[i] = i (i - 1) (i - 2) / 6, the factor of a_i in the bound of |g'''| / 6 */
+static const double C3[MAX_ORDER + 1] = {
+#define C3_(i) (double)(i) * ((i) - 1) * ((i) - 2) / 6.0
+    C3_(0), C3_(1), C3_(2), C3_(3), C3_(4), C3_(5), C3_(6), C3_(7), C3_(8), C3_(9), C3_(10), C3_(11), C3_(12),
+    C3_(13), C3_(14), C3_(15), C3_(16), C3_(17), C3_(18), C3_(19), C3_(20), C3_(21), C3_(22), C3_(23), C3_(24),
+    C3_(25), C3_(26), C3_(27), C3_(28), C3_(29), C3_(30), C3_(31), C3_(32), C3_(33), C3_(34), C3_(35), C3_(36),
+    C3_(37), C3_(38), C3_(39), C3_(40), C3_(41), C3_(42), C3_(43), C3_(44), C3_(45), C3_(46), C3_(47), C3_(48)
+#undef C3_
+};
+
 /* the Taylor rows a (nf x (MAX_ORDER + 1)) of every form at z, and the bound M of |g'''|/6 and U
    over an interval of L grid units (PiecewiseStepper._bounds) */
 static void taylor(const tl_chain *ch, const msys *ms, const double *z, double L, int first, double *a, double *M,
@@ -731,7 +856,7 @@ static void taylor(const tl_chain *ch, const msys *ms, const double *z, double L
 {
     int nz = ch->nz, f, i, n = ms->order + 1;
     const double *tail = ms->tailc;
-    if (first && n > FIRST_ROWS) { n = FIRST_ROWS; tail = ms->tail8; }
+    if (first && n > ms->n_first) { n = ms->n_first; tail = ms->tail8; }
     double wz = 0.0;
     for (i = 0; i < nz; i++) {
         double v = fabs(z[i]) * ms->W[i];
@@ -742,13 +867,13 @@ static void taylor(const tl_chain *ch, const msys *ms, const double *z, double L
         const double *G = ms->G + (size_t)f * (MAX_ORDER + 1) * nz;
         int b = ms->base[f];
         if (b == f) {
-            for (i = 0; i < n; i++) af[i] = dot(nz, G + (size_t)i * nz, z);
+            rows_dot(n, nz, G, z, af);
         } else {
             const double *ab = a + (size_t)b * (MAX_ORDER + 1);
             af[0] = dot(nz, G, z);
             for (i = 1; i < n; i++) af[i] = ms->sgn[f] * ab[i];
         }
-        for (i = 3; i < n; i++) m3 += (double)i * (i - 1) * (i - 2) / 6.0 * fabs(af[i]);
+        for (i = 3; i < n; i++) m3 += C3[i] * fabs(af[i]);
         M[f] = m3 + tail[f] * wz;
         U[f] = af[0] + qmax(af[1], af[2], L) + M[f] * L * L * L;
     }
@@ -756,8 +881,8 @@ static void taylor(const tl_chain *ch, const msys *ms, const double *z, double L
 
 /* PiecewiseStepper._first_event and _advance: 1 (tau, guard, z at the event), 0 none (z_end:
    e^{Z H} z as the grid walked it), -1 failure */
-static int first_event(tl_chain *ch, msys *ms, const double *z, double H, double *tau, int *gi, double *ze,
-                       double *z_end)
+static int first_event(tl_chain *ch, msys *ms, const double *z, double H, int at_start, double *tau, int *gi,
+                       double *ze, double *z_end)
 {
     int q, k, K, nz = ch->nz, nf, f;
     double dt = ch->dt_sub, r, zk[nz], zn[nz];
@@ -788,7 +913,7 @@ static int first_event(tl_chain *ch, msys *ms, const double *z, double H, double
                 int all = 1;
                 taylor(ch, ms, zk, L, 1, a, M, U);
                 for (q = 0; q < ms->ng && all; q++) all = cleared(&ms->g[q], U + ms->g0[q], tol + ms->g0[q]);
-                if (!all && ms->order + 1 > FIRST_ROWS) taylor(ch, ms, zk, L, 0, a, M, U);
+                if (!all && ms->order + 1 > ms->n_first) taylor(ch, ms, zk, L, 0, a, M, U);
             }
             for (q = 0; q < ms->ng; q++) {
                 int o = ms->g0[q];
@@ -798,8 +923,7 @@ static int first_event(tl_chain *ch, msys *ms, const double *z, double H, double
                 if (s >= 0.0 && (bq < 0 || s < best)) { best = s; bq = q; }
             }
             if (bq >= 0) {
-                if (sexpm(ch, ms->Z, best * dt, ch->bufE) != 0) return -1;
-                matvec(nz, ch->bufE, zk, ze);
+                if (flow_taylor(ch, ms, zk, best * dt, ze) != 0) return -1;
                 *tau = (k + best) * dt; *gi = bq;
                 return 1;
             }
@@ -809,9 +933,7 @@ static int first_event(tl_chain *ch, msys *ms, const double *z, double H, double
             }
         }
         if (r > 0.0) {
-            const double *E = tail_expm(ch, ms, r);
-            if (!E) return -1;
-            matvec(nz, E, zk, z_end);
+            if (tail_flow(ch, ms, zk, r, at_start, z_end) != 0) return -1;
         } else {
             memcpy(z_end, zk, sizeof(double) * (size_t)nz);
         }
@@ -899,7 +1021,7 @@ static int step1(tl_chain *ch, double *x, int *mode, const double *u0, const dou
             project(ch, x, mode);
             return 0;
         }
-        found = first_event(ch, ms, z, H, &tau, &gi, ze, zn);
+        found = first_event(ch, ms, z, H, t == 0.0, &tau, &gi, ze, zn);
         if (found < 0) return fail(msg, n, bad);
         if (!found) {
             memcpy(x, zn, sizeof(double) * (size_t)ch->n2);
@@ -945,6 +1067,33 @@ int tl_advance(tl_chain *ch, double *x, int *mode, const double *u, const double
     }
     return 0;
 }
+
+/* tl_flow: whole grid intervals by e^{Z dt}, the rest by flow_taylor (fast), or e^{Z tau} (not) */
+int tl_flow(tl_chain *ch, const int *mode, double *x, const double *u, const double *du, double tau, int fast)
+{
+    int nz = ch->nz, k, K;
+    double z[nz], zn[nz], r;
+    msys *ms = mode_system(ch, mode);
+    if (!ms || !(tau >= 0.0) || (!ms->ready && build_search(ch, ms) != 0)) return 1;
+    augment(ch, x, u, du, z);
+    if (!fast) {
+        if (sexpm(ch, ms->Z, tau, ch->bufE) != 0) return 1;
+        matvec(nz, ch->bufE, z, zn);
+    } else {
+        if (!(tau / ch->dt_sub < (double)MAX_K)) return 1;
+        K = (int)floor(tau / ch->dt_sub);
+        r = fmax(tau - K * ch->dt_sub, 0.0);
+        for (k = 0; k < K; k++) {
+            matvec(nz, ms->E0, z, zn);
+            memcpy(z, zn, sizeof z);
+        }
+        if (flow_taylor(ch, ms, z, r, zn) != 0) return 1;
+    }
+    memcpy(x, zn, sizeof(double) * (size_t)ch->n2);
+    return 0;
+}
+
+double tl_grid_interval(const tl_chain *ch) { return ch->dt_sub; }
 
 /* ------------------------------------------------------------------ modes, loads */
 void tl_initial_mode(tl_chain *ch, const double *x, const double *u, int *mode)

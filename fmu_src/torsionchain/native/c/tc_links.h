@@ -54,6 +54,14 @@ int tl_advance(tl_chain *ch, double *x, int *mode, const double *u, const double
 int tl_indicators(tl_chain *ch, const double *x, const int *mode, const double *u, double *ind);
 int tl_derivatives(tl_chain *ch, const double *x, const int *mode, const double *u, double *dx);
 int tl_event_update(tl_chain *ch, double *x, int *mode, const double *u, double t, int *changed);
+/* the flow of x over tau >= 0 in one mode, with no event (the propagation the steps use, for
+   tests): fast 1 as a step takes it -- e^{Z dt} over the whole grid intervals, the rest by the
+   Taylor sum of the mode's matrix (no fresh exponential) --, fast 0 one fresh exponential
+   e^{Z tau}; u, du as tl_advance (the input at the start and its rate); x (2 n) replaced; 0, or
+   nonzero (out of memory, a failed exponential, tau past 1e5 grid intervals) */
+int tl_flow(tl_chain *ch, const int *mode, double *x, const double *u, const double *du, double tau, int fast);
+/* the event search's grid interval [s] (PiecewiseStepper.dt_sub) */
+double tl_grid_interval(const tl_chain *ch);
 /* the reduced torque of link s (0 in its gap) */
 double tl_link_torque(const tl_chain *ch, const double *x, const int *mode, int s);
 /* is mode a mode this chain can be in (entries of links without a gap, friction without
