@@ -463,7 +463,8 @@ static int sexpm(tl_chain *ch, const double *Z, double tau, double *E)
                   one product of nz terms and one sum);
    so each piece is e^{a P / theta} y to (1 + m (nz + 2) e^a) u ||y||_inf, and the p pieces, each
    of norm <= e^a, to p (1 + m (nz + 2) e^a) u e^{sig theta} ||y||_inf in all: for the paper train
-   (theta about 3, nz = 14) below 1e-12 of ||y||_inf.  The fresh exponential (tc_expm, Pade, the
+   (nz = 14; theta 1.0 in the gap modes, 1.64 in contact: m = 18, 21) 2.4e-13 and 9.9e-13 of
+   ||y||_inf at sig = 1 (tests/test_native_links.py checks it against tc_expm).  The fresh exponential (tc_expm, Pade, the
    same u-order backward error) is taken where p would pass FLOW_PIECES (a heavily damped mode, a
    long tau) or m FLOW_TERMS.  Returns 0, or -1 where that exponential fails. */
 static int flow_taylor(tl_chain *ch, const msys *ms, const double *z, double tau, double *out)
