@@ -272,3 +272,14 @@ def test_missing_file_and_table_errors(tmp_path):
     bad.write_bytes(b"\xff\xfe[chain]\n")
     with pytest.raises(ParameterError, match="binary.toml"):
         load_toml(bad)
+
+
+def test_defaults_name_only_the_values_used():
+    """A proportional [damping] table replaces the link dampings: they are not listed as defaults;
+    a viscous one keeps them (0), so they are."""
+    prop, visc = {}, {}
+    chain = chain_from_mapping({"chain": {"J": [1.0, 2.0], "c": [1e4]},
+                                "damping": {"model": "proportional", "lambda": 1e-3}}, prop)
+    assert chain.b.tolist() == [1e-3 * 1e4] and "chain.b" not in prop
+    chain_from_mapping({"chain": {"J": [1.0, 2.0], "c": [1e4]}, "damping": {"model": "viscous"}}, visc)
+    assert visc.get("chain.b") == 0.0

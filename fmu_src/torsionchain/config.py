@@ -265,7 +265,13 @@ def chain_from_mapping(d: dict, defaults: dict | None = None) -> Chain:
         raise ParameterError("tables", kinds, "need exactly one of [gear_train], [chain], [train]")
     chain = _CHAIN_TABLES[kinds[0]](_table(d, kinds[0]), defaults)
     if "damping" in d:
-        chain = chain.with_damping(damping_from_mapping(_table(d, "damping"), defaults))
+        damping = damping_from_mapping(_table(d, "damping"), defaults)
+        if damping.factor is not None:
+            # b = lambda c replaces every link's damping: the chain table's damping defaults were not used
+            for key in [k for k in defaults if k == "chain.b" or k.endswith(".damping")
+                        or k in {f"gear_train.{b}" for b in FOUR_MASS_DAMPING_KEYS}]:
+                del defaults[key]
+        chain = chain.with_damping(damping)
     return chain
 
 
