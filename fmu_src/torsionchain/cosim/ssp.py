@@ -16,16 +16,17 @@ schema fmpy ships) and carries what the common SSP tools need to run it as it is
   exponents; SSP 1.0 requires the references to resolve).
 
 :func:`write_ssp_archive` writes the archive for another tool (``torsionchain cosim
---write-ssp DIR``); :func:`write_ssp` is the same with the choice of Ecos proxy sources.
+--write-ssp DIR``; ``native=True``: the native FMUs of ``<fmu_dir>/native``); :func:`write_ssp` is the
+same with the choice of Ecos proxy sources.  Every entry is a regular file with mode 0644.
 """
 from __future__ import annotations
 
-import io
-import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from .system import GEAR_FMU, SSP_PARAMETER_SET, CoupledSystem, _motor_fmu_model, read_fmus
+from ..hosts.fmu_files import archive_bytes
+from .system import (GEAR_FMU, SSP_PARAMETER_SET, CoupledSystem, _motor_fmu_model, ensure_native_fmus, native_dir,
+                     read_fmus)
 
 __all__ = ["ssd_text", "ssp_bytes", "write_ssp", "write_ssp_archive", "UNITS", "OMS_NS", "OSP_NS"]
 
@@ -158,12 +159,9 @@ def ssp_bytes(system: CoupledSystem, fmu_dir="build", proxy: bool = False, fmus:
     fmus = read_fmus(fmu_dir, system.motor_type) if fmus is None else fmus
     rel = {k: f"resources/{path.name}" for k, (path, _) in fmus.items()}
     src = {k: (f"proxyfmu://localhost?file={r}" if proxy else r) for k, r in rel.items()}
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd_text(system, src["motor"], src["gear"]))
-        for k, (_, data) in fmus.items():
-            z.writestr(rel[k], data)
-    return buf.getvalue()
+    members = {"SystemStructure.ssd": ssd_text(system, src["motor"], src["gear"]).encode("utf-8")}
+    members.update({rel[k]: data for k, (_, data) in fmus.items()})
+    return archive_bytes(members)           # regular files, 0644
 
 
 def write_ssp(path, system: CoupledSystem, fmu_dir="build", proxy: bool = False) -> Path:
@@ -176,8 +174,12 @@ def write_ssp(path, system: CoupledSystem, fmu_dir="build", proxy: bool = False)
     return Path(path)
 
 
-def write_ssp_archive(out, system: CoupledSystem, fmu_dir="build") -> Path:
+def write_ssp_archive(out, system: CoupledSystem, fmu_dir="build", native: bool = False) -> Path:
     """Write the complete SSP archive, FMUs included, for another SSP tool; returns its path.
+
+    ``native``: pack the native (C) FMUs of ``<fmu_dir>/native`` (built there first if missing or
+    stale: :func:`~torsionchain.cosim.system.ensure_native_fmus`), which need no Python where the
+    SSP runs, instead of the pythonfmu FMUs of ``fmu_dir``.
 
     ``out`` is a file name ending in ``.ssp``, or a folder (created if missing) that gets
     ``MotorGearTrain_<motor_type>.ssp``.  The archive is :func:`ssp_bytes` with plain
@@ -193,4 +195,7 @@ def write_ssp_archive(out, system: CoupledSystem, fmu_dir="build") -> Path:
             raise ParameterError("ssp", str(out), "must be a folder or a file name ending in .ssp")
         out.mkdir(parents=True, exist_ok=True)
         out = out / f"MotorGearTrain_{system.motor_type}.ssp"
+    if native:
+        ensure_native_fmus(fmu_dir, (system.motor_type,))
+        fmu_dir = native_dir(fmu_dir)
     return write_ssp(out, system, fmu_dir, proxy=False)

@@ -425,18 +425,28 @@ def native_dir(fmu_dir) -> Path:
 
 
 def _native_current(fmu: Path) -> bool:
-    """The native FMU was built from the C sources installed now (its ``sources/`` equal them)."""
-    from importlib import resources  # noqa: PLC0415
+    """The native FMU is what a build would write now: its ``sources/`` are exactly the sources the
+    builder generates for it (the C files, the generated variable table ``tc_model_def.c`` and the
+    FMI headers: :func:`torsionchain.native.description.native_description`, some 0.05-0.4 s against
+    a rebuild's seconds) and it carries this machine's binary.  (Comparing them with the installed
+    C files alone always failed: the table and the headers are not among them.)"""
+    from ..native.build import binary_member  # noqa: PLC0415
+    from ..native.description import native_description  # noqa: PLC0415
+    from ..hosts.cross import LINUX64  # noqa: PLC0415
 
     if not fmu.is_file():
         return False
     try:
         with zipfile.ZipFile(fmu) as z:
-            shipped = {Path(n).name: z.read(n) for n in z.namelist() if n.startswith("sources/")}
+            names = set(z.namelist())
+            shipped = {n[len("sources/"):]: z.read(n) for n in names if n.startswith("sources/")}
     except (OSError, zipfile.BadZipFile):
         return False
-    here = resources.files("torsionchain.native") / "c"
-    return bool(shipped) and all((here / n).is_file() and (here / n).read_bytes() == b for n, b in shipped.items())
+    try:
+        _, sources = native_description(fmu.stem)
+    except Exception:      # noqa: BLE001 -- no fmpy headers, not a model of ours: build it again
+        return False
+    return binary_member(LINUX64, fmu.stem) in names and shipped == sources
 
 
 def ensure_native_fmus(fmu_dir="build", motor_types=MOTOR_TYPES) -> dict:

@@ -6,6 +6,11 @@ installed wheel needs no checkout); :func:`compile_c_host` builds it with the sy
 :func:`~torsionchain.hosts.env.fmu_host_env` (see ``tests/c_host/NOTES.md``).  Besides
 simulating, the host has check modes that print ``CHECK name PASS|FAIL detail`` lines (the
 comment at the top of the C file lists them).
+
+The same source compiles for the platforms of :mod:`.cross` (``platform=``): for Windows with
+mingw-w64, run under wine, it loads the FMU's ``binaries/win64/<id>.dll``; for aarch64, run under
+qemu, the library named with ``--binary`` (FMI 2.0 has no folder for it).  The ``resume`` mode
+continues from a serialized state written by another run (``--load-state``, ``--split``).
 """
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..timeresp import TimeResponse
+from .cross import LINUX64, Platform, compiler, prepare, run_env, run_prefix
 from .env import fmu_host_env, merged_env
 from .fmu_files import HostError, default_outputs, extract_fmu, input_table_rows, model_description, resolve
 from .isolated import safe_tempdir
@@ -29,6 +35,8 @@ __all__ = ["compile_c_host", "run_c_host", "c_host_source",
 
 # exit statuses of fmi2_host
 C_HOST_OK, C_HOST_USAGE, C_HOST_FMI_ERROR, C_HOST_CHECK_FAILED = 0, 1, 2, 3
+#: the modes that write result rows (CSV); the others write CHECK lines
+CSV_MODES = ("simulate", "resume")
 
 
 def c_host_source() -> str:
@@ -37,13 +45,18 @@ def c_host_source() -> str:
 
 
 def compile_c_host(out_dir: str | os.PathLike, source: str | os.PathLike | None = None,
-                   cc: str | None = None) -> Path:
+                   cc: str | None = None, platform: Platform = LINUX64) -> Path:
     """``cc -O2 -o OUT_DIR/fmi2_host fmi2_host.c -ldl``; returns the executable.
 
     ``source`` defaults to the packaged source (copied into ``out_dir`` first); ``cc`` to
-    ``$CC`` or ``gcc``.
+    ``$CC`` or ``gcc``.  ``platform`` (:mod:`.cross`) cross-compiles it: ``fmi2_host.exe`` with
+    mingw-w64 (:data:`~.cross.WIN64`), or for aarch64 (:data:`~.cross.AARCH64`), with the
+    platform's compiler unless ``cc`` names one.
     """
-    cc = cc or os.environ.get("CC") or "gcc"
+    if platform is LINUX64:
+        cc = cc or os.environ.get("CC") or "gcc"
+    else:
+        cc = cc or compiler(platform) or platform.cc[0]
     if shutil.which(cc) is None:
         raise FileNotFoundError(f"C compiler {cc!r} not found")
     out_dir = Path(out_dir)
@@ -54,8 +67,10 @@ def compile_c_host(out_dir: str | os.PathLike, source: str | os.PathLike | None 
     source = Path(source)
     if not source.exists():
         raise FileNotFoundError(f"C host source {source} not found")
-    exe = (out_dir / "fmi2_host").resolve()       # absolute: a relative "fmi2_host" would be looked up on PATH
-    cmd = [cc, "-O2", "-o", str(exe), str(source), "-ldl"]
+    suffix = "" if platform is LINUX64 else f"_{platform.name}"
+    # absolute: a relative "fmi2_host" would be looked up on PATH
+    exe = (out_dir / f"fmi2_host{suffix}{platform.exe_ext}").resolve()
+    cmd = [cc, "-O2", *platform.host_flags, "-o", str(exe), str(source), *platform.host_libs]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise HostError(f"compiling the C host failed: {' '.join(cmd)}", proc.returncode,
@@ -101,7 +116,7 @@ def _parse(text: str, outputs: list[str], mode: str, info: dict) -> TimeResponse
     """The result file: CSV rows (simulate) or ``CHECK``/``VALUE`` lines into ``info``."""
     checks, values, rows = {}, {}, []
     lines = [ln for ln in text.splitlines() if ln.strip()]
-    if mode == "simulate":
+    if mode in CSV_MODES:
         rows = [[float(x) for x in ln.split(",")] for ln in lines[1:]]       # after the header
         lines = []
     for ln in lines:
@@ -135,7 +150,8 @@ def run_c_host(fmu_path: str | os.PathLike,
                resource_uri: str | None = None,
                env: Mapping[str, str] | None = None,
                timeout: float = 120.0,
-               check: bool = True) -> TimeResponse:
+               check: bool = True,
+               platform: Platform = LINUX64) -> TimeResponse:
     """Run ``fmu_path`` (a .fmu or an extracted folder) through the C host.
 
     ``inputs``: constant real inputs (name -> value), set in initialization mode and before
@@ -146,7 +162,9 @@ def run_c_host(fmu_path: str | os.PathLike,
     fault modes of ``tests/c_host/NOTES.md``); ``extra_args`` are appended to the command line.
     ``resource_uri`` overrides ``file://<extracted>/resources``; ``env`` defaults to
     :func:`~torsionchain.hosts.env.fmu_host_env`; ``host`` is a compiled host (default: compile
-    one into the work folder).
+    one into the work folder).  ``platform`` (:mod:`.cross`): the host is that platform's program,
+    run under its runner (wine, qemu) with its environment (``env`` defaults to none besides it:
+    a pythonfmu FMU's Linux interpreter cannot serve it); mode ``resume`` writes rows as simulate.
 
     Returns
     -------
@@ -167,27 +185,29 @@ def run_c_host(fmu_path: str | os.PathLike,
         work = Path(workdir if workdir is not None else own_tmp)
         work.mkdir(parents=True, exist_ok=True)
         fmu_dir = extract_fmu(fmu_path, None if Path(fmu_path).is_dir() else tempfile.mkdtemp(prefix="fmu_", dir=work))
-        exe = Path(host) if host is not None else compile_c_host(work)
-        cmd = _command(exe, fmu_dir, md, work, vrs=vrs, values={"in": inputs.values(), "set": parameters.values()},
+        exe = Path(host) if host is not None else compile_c_host(work, platform=platform)
+        cmd = run_prefix(platform) + _command(exe, fmu_dir, md, work, vrs=vrs, values={"in": inputs.values(), "set": parameters.values()},
                        input_table=input_table, start_time=start_time, stop_time=stop_time, step_size=step_size,
                        mode=mode, split=split, bad_steps=bad_steps, logging=logging, resource_uri=resource_uri,
                        extra_args=extra_args)
         # results in a file: what the FMU's Python prints goes to stdout
         result_file = Path(tempfile.mkstemp(prefix="result_", suffix=".txt", dir=work)[1])
+        env = (fmu_host_env() if platform is LINUX64 else {}) if env is None else env
+        prepare(platform)
         proc = subprocess.run(cmd + ["--output", str(result_file)], capture_output=True, text=True,
-                              timeout=timeout, env=merged_env(fmu_host_env() if env is None else env))
+                              timeout=timeout, env=merged_env({**run_env(platform), **env}))
         text = result_file.read_text()
     info = dict(host="c", fmu=Path(fmu_path).name, mode=mode, returncode=proc.returncode,
                 stdout=proc.stdout, stderr=proc.stderr, text=text)
     failed = proc.returncode != C_HOST_OK
-    if mode == "simulate" and failed:
+    if mode in CSV_MODES and failed:
         text = ""
-    elif mode == "simulate" and not text.lstrip().startswith("time"):
+    elif mode in CSV_MODES and not text.lstrip().startswith("time"):
         raise HostError("C host wrote no CSV header", proc.returncode, proc.stdout, proc.stderr)
     res = _parse(text, outputs, mode, info)
-    if mode != "simulate":
+    if mode not in CSV_MODES:
         failed = proc.returncode not in (C_HOST_OK, C_HOST_CHECK_FAILED) or not res.info["checks"]
     if check and failed:
-        what = "C host" if mode == "simulate" else f"C host ({mode})"
+        what = "C host" if mode in CSV_MODES else f"C host ({mode})"
         raise HostError(f"{what} exited with {proc.returncode}", proc.returncode, proc.stdout, proc.stderr)
     return res

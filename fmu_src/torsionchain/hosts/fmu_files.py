@@ -1,12 +1,17 @@
 """What every host needs from an FMU file: extraction, the model description, names to value references.
 
-Also :class:`HostError` (a failed host run) and :func:`run_spec`, the JSON run description the
-fresh-process runners (:mod:`.fmpy_runner`, :mod:`.libcosim`) hand to their child.  fmpy is
+Also :class:`HostError` (a failed host run), :func:`run_spec`, the JSON run description the
+fresh-process runners (:mod:`.fmpy_runner`, :mod:`.libcosim`) hand to their child, and
+:func:`archive_bytes`, the zip of an FMU or SSP archive with regular-file modes.  fmpy is
 imported inside functions only.
 """
 from __future__ import annotations
 
+import io
 import os
+import stat
+import time
+import zipfile
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -15,7 +20,7 @@ import numpy as np
 from .isolated import IsolatedError
 
 __all__ = ["HostError", "extract_fmu", "model_description", "resolve", "default_outputs",
-           "input_table_rows", "run_spec"]
+           "input_table_rows", "run_spec", "archive_bytes", "entry_mode"]
 
 
 class HostError(IsolatedError):
@@ -27,6 +32,28 @@ class HostError(IsolatedError):
     @classmethod
     def from_isolated(cls, err: IsolatedError, what: str) -> "HostError":
         return cls(f"{what} exited with {err.returncode}", err.returncode, err.stdout, err.stderr)
+
+
+def entry_mode(name: str) -> int:
+    """The permission bits of an archive entry: 0755 for a program or library under ``binaries/``,
+    0644 for every other file (what unzip gives them, and what a packaging tool expects)."""
+    return 0o755 if name.startswith("binaries/") else 0o644
+
+
+def archive_bytes(members: dict) -> bytes:
+    """The deflated zip of ``members`` (``{name: bytes}``, in that order), each entry a regular
+    file (``S_IFREG``) with the mode of :func:`entry_mode`, made on Unix (so that unzip and
+    Python's zipfile apply the mode), stamped with the current local time (as ``writestr``)."""
+    buf = io.BytesIO()
+    now = time.localtime(time.time())[:6]
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in members.items():
+            info = zipfile.ZipInfo(name, date_time=now)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.create_system = 3                                   # Unix: external_attr holds st_mode
+            info.external_attr = (stat.S_IFREG | entry_mode(name)) << 16
+            z.writestr(info, data)
+    return buf.getvalue()
 
 
 def extract_fmu(fmu_path: str | os.PathLike, directory: str | os.PathLike | None = None) -> Path:

@@ -3,24 +3,28 @@
 :func:`find_compiler` (``$CC``, gcc, cc, clang), :func:`fmi_headers_dir` (``fmpy/c-code``),
 :func:`c_source_dir` (``torsionchain/native/c``, package data), :func:`platform_dir` (the FMI
 ``binaries/`` folder name) and :func:`compile_binary` (all ``*.c`` of a folder into one shared
-library, warnings as errors).
+library, warnings as errors).  :func:`compile_binaries` compiles the same sources for several
+platforms at once (:mod:`torsionchain.hosts.cross`: Linux x86-64, Windows x86-64 with mingw-w64,
+aarch64), one compiler process each; :data:`FMU_PLATFORMS` are those every native FMU carries where
+their compiler is found (FMI 2.0 names no folder for aarch64: it is built and tested, not shipped).
 """
 from __future__ import annotations
 
-import os
 import shlex
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 from ..errors import TorsionchainError
+from ..hosts.cross import LINUX64, WIN64, Platform, compiler
 
-__all__ = ["NativeBuildError", "CFLAGS", "FMI_HEADERS", "find_compiler", "fmi_headers_dir", "c_source_dir",
-           "platform_dir", "compile_binary"]
+__all__ = ["NativeBuildError", "CFLAGS", "FMI_HEADERS", "FMU_PLATFORMS", "find_compiler", "fmi_headers_dir",
+           "c_source_dir", "platform_dir", "compile_binary", "compile_binaries", "library_flags"]
 
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 CFLAGS = ("-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
+#: the platforms of a native FMU's binaries/ (each where its compiler is found)
+FMU_PLATFORMS = (LINUX64, WIN64)
 
 
 class NativeBuildError(RuntimeError, TorsionchainError):
@@ -29,16 +33,7 @@ class NativeBuildError(RuntimeError, TorsionchainError):
 
 def find_compiler() -> str | None:
     """The C compiler: ``$CC`` if it is found, else gcc, cc or clang on the PATH; None if none."""
-    cc = os.environ.get("CC")
-    if cc:
-        first = shlex.split(cc)[0] if shlex.split(cc) else ""
-        if first and shutil.which(first):
-            return shutil.which(first)
-    for name in ("gcc", "cc", "clang"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
+    return compiler(LINUX64)
 
 
 def fmi_headers_dir() -> Path:
@@ -72,24 +67,53 @@ def platform_dir() -> str:
     return sys.platform + bits
 
 
+def library_flags(platform: Platform = LINUX64) -> tuple:
+    """The flags of a native FMU's shared library for ``platform``: :data:`CFLAGS` (``-Wall
+    -Wextra -Werror`` for every compiler) and the platform's own (mingw-w64: C99 stdio, static
+    libgcc; aarch64: ``-ffp-contract=off``, no fused multiply-adds, as on x86-64)."""
+    base = CFLAGS if platform.lib_ext == ".so" else tuple(f for f in CFLAGS if f != "-fPIC")
+    return base + tuple(f for f in platform.lib_flags if f not in base)
+
+
+def _command(cc: str, src: Path, model_identifier: str, out_path: Path, platform: Platform, extra_flags) -> list:
+    files = sorted(str(p) for p in src.glob("*.c"))
+    return [*shlex.split(cc), *library_flags(platform), *extra_flags, f"-I{src}",
+            f"-DMODEL_IDENTIFIER={model_identifier}", "-o", str(out_path), *files, "-lm"]
+
+
 def compile_binary(sources_dir, model_identifier: str, out_path, cc: str | None = None,
-                   extra_flags=()) -> Path:
+                   extra_flags=(), platform: Platform = LINUX64) -> Path:
     """Compile every ``*.c`` in ``sources_dir`` into the shared library ``out_path`` (one core).
 
-    Uses :data:`CFLAGS` (warnings are errors) plus ``extra_flags`` (e.g. sanitizers).
-    Raises :class:`NativeBuildError` with the compiler's output on failure.
+    Uses :func:`library_flags` (warnings are errors) plus ``extra_flags`` (e.g. sanitizers);
+    ``cc`` defaults to ``platform``'s compiler.  Raises :class:`NativeBuildError` with the
+    compiler's output on failure.
     """
-    cc = cc or find_compiler()
-    if cc is None:
-        raise NativeBuildError("no C compiler found (set CC, or install gcc)")
+    return compile_binaries(sources_dir, model_identifier, {platform: out_path}, cc=cc,
+                            extra_flags=extra_flags)[platform]
+
+
+def compile_binaries(sources_dir, model_identifier: str, outputs: dict, cc: str | None = None,
+                     extra_flags=()) -> dict:
+    """Compile ``sources_dir`` for each platform of ``outputs`` (``{Platform: library path}``), the
+    compilers running side by side; returns the same mapping.  ``cc`` is the Linux x86-64
+    compiler (default :func:`find_compiler`); the others are :func:`~torsionchain.hosts.cross.compiler`'s.
+    A missing compiler or a failed compile raises :class:`NativeBuildError` with its output."""
     src = Path(sources_dir)
-    files = sorted(str(p) for p in src.glob("*.c"))
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [*shlex.split(cc), *CFLAGS, *extra_flags, f"-I{src}",
-           f"-DMODEL_IDENTIFIER={model_identifier}", "-o", str(out_path), *files, "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise NativeBuildError(f"compiling {model_identifier} failed ({' '.join(cmd)}):\n"
-                               f"{proc.stdout}{proc.stderr}")
-    return out_path
+    procs = {}
+    for platform, out_path in outputs.items():
+        use = (cc or find_compiler()) if platform is LINUX64 else compiler(platform)
+        if use is None:
+            raise NativeBuildError(f"no C compiler found for {platform.name} (set {platform.cc_env}, or "
+                                   f"install {platform.packages.split()[0]})")
+        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
+        cmd = _command(use, src, model_identifier, Path(out_path), platform, extra_flags)
+        procs[platform] = (cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    failed = []
+    for platform, (cmd, proc) in procs.items():
+        text, _ = proc.communicate()
+        if proc.returncode != 0:
+            failed.append(f"compiling {model_identifier} for {platform.name} failed ({' '.join(cmd)}):\n{text}")
+    if failed:
+        raise NativeBuildError("\n".join(failed))
+    return {platform: Path(p) for platform, p in outputs.items()}

@@ -2,11 +2,15 @@
  * fmi2_host.c -- a minimal, non-Python FMI 2.0 Co-Simulation host (C99).
  *
  * Build:  gcc -O2 -o fmi2_host fmi2_host.c -ldl
+ *         x86_64-w64-mingw32-gcc -O2 -D__USE_MINGW_ANSI_STDIO=1 -o fmi2_host.exe fmi2_host.c
+ *         (Windows: LoadLibrary instead of dlopen, binaries/win64/<id>.dll, the working set
+ *         for VmRSS; runs under wine as on Windows)
  *
  * Usage:  fmi2_host FMU_DIR MODEL_IDENTIFIER GUID RESOURCE_URI [options]
  *
  *   FMU_DIR           an already extracted FMU (this program unzips nothing)
  *   MODEL_IDENTIFIER  loads FMU_DIR/binaries/linux64/MODEL_IDENTIFIER.so
+ *                     (Windows: FMU_DIR/binaries/win64/MODEL_IDENTIFIER.dll)
  *   GUID              the guid attribute of modelDescription.xml
  *   RESOURCE_URI      file:///.../resources
  *
@@ -26,6 +30,12 @@
  *   --mode M          simulate (default) | state | serialize | reset | badstep
  *                     | badparam | nanstep | lifecycle | cycles | interleave
  *                     | badstate | drift   (fault and endurance checks, below)
+ *                     | resume (CSV from grid index --split on: the state of
+ *                     --load-state deserialized and set after initialization)
+ *   --binary FILE     load this shared library instead of the FMU's binaries/
+ *                     one (a platform FMI 2.0 has no folder name for)
+ *   --load-state FILE resume: the serialized state to continue from (with
+ *                     --dump-state: that state serialized again after it was set)
  *   --split N         step index at which state/serialize/nanstep/badstate act
  *                     (default N/2)
  *   --bad-step H      step size for badstep mode (repeatable; default 0, -step)
@@ -58,6 +68,7 @@
  * Output (stdout, or --output FILE)
  *   simulate:  CSV "time,VR,..." then one row at start (after initialization)
  *              and one after every step, all numbers printed with %.17g.
+ *   resume:    the same CSV from the row at grid index --split on.
  *   others:    lines "CHECK <name> PASS|FAIL <details>".
  *
  * Fault and endurance modes (each prints CHECK lines; FMI calls that are
@@ -72,7 +83,8 @@
  *              initialization mode, fmi2GetReal/fmi2DoStep after fmi2Terminate:
  *              the statuses (and values) are reported; steps must fail.
  *   cycles     --warmup then --cycles instantiate/free cycles; VmRSS (from
- *              /proc/self/status) after the warm-up and at the end.
+ *              /proc/self/status; Windows: the working set) after the warm-up
+ *              and at the end.
  *   interleave instance A (--set/--in) alone, instance B (--set2/--in2) alone,
  *              then both stepped alternately: each must equal its solo run.
  *   badstate   serialize at --split, then offer flipped bytes, truncations and
@@ -89,13 +101,27 @@
  * interpreter from a library destructor at process exit, which can abort.
  */
 #define _GNU_SOURCE
-#include <dlfcn.h>
+#if defined(_WIN32) && !defined(__USE_MINGW_ANSI_STDIO)
+#define __USE_MINGW_ANSI_STDIO 1   /* C99 printf/strtod: %zu, %.17g as on Linux */
+#endif
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(_WIN32)
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+#include <psapi.h>
+#include <sys/types.h>
+#define TC_BINARY_DIR "win64"
+#define TC_BINARY_EXT ".dll"
+#else
+#include <dlfcn.h>
 #include <unistd.h>
+#define TC_BINARY_DIR "linux64"
+#define TC_BINARY_EXT ".so"
+#endif
 
 /* ---- FMI 2.0 types (as in fmi2TypesPlatform.h / fmi2FunctionTypes.h) ---- */
 typedef void *fmi2Component;
@@ -225,12 +251,38 @@ static void check(fmi2Status s, const char *what, double t)
     host_exit(2);
 }
 
+/* the shared library: dlopen/dlsym, or LoadLibrary/GetProcAddress on Windows */
+#if defined(_WIN32)
+static void *open_library(const char *path)
+{
+    HMODULE m = LoadLibraryA(path);
+    if (!m) die("LoadLibrary %s failed: error %lu", path, (unsigned long)GetLastError());
+    return (void *)m;
+}
+
+static void *sym(void *lib, const char *name, int required)
+{
+    FARPROC f = GetProcAddress((HMODULE)lib, name);
+    void *p;
+    memcpy(&p, &f, sizeof p);   /* a function pointer as void *, as dlsym gives it */
+    if (!p && required) die("symbol %s not found: error %lu", name, (unsigned long)GetLastError());
+    return p;
+}
+#else
+static void *open_library(const char *path)
+{
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) die("dlopen %s failed: %s", path, dlerror());
+    return lib;
+}
+
 static void *sym(void *lib, const char *name, int required)
 {
     void *p = dlsym(lib, name);
     if (!p && required) die("symbol %s not found: %s", name, dlerror());
     return p;
 }
+#endif
 
 /* ---------------------------------------------------------------- options -- */
 #define MAXV 1024
@@ -249,7 +301,7 @@ typedef struct {
     long cycles, warmup, every, max_growth_kb;
     fmi2ValueReference bad_set_vr[MAXV], fault_vr[MAXV], set2_vr[MAXV], in2_vr[MAXV];
     double bad_set_val[MAXV], fault_val[MAXV], set2_val[MAXV], in2_val[MAXV];
-    const char *dump_state, *try_state[MAXV];
+    const char *dump_state, *try_state[MAXV], *binary, *load_state;
 } Options;
 
 typedef struct {         /* input table: nrows x (1 + ncols), row major */
@@ -384,7 +436,9 @@ static void parse_args(int argc, char **argv, Options *o)
             NEED_VALUE();
             if (o->n_try >= MAXV) die("too many --try-state");
             o->try_state[o->n_try++] = v;
-        } else if (!strcmp(a, "--plain-exit")) plain_exit = 1;
+        } else if (!strcmp(a, "--binary")) { NEED_VALUE(); o->binary = v; }
+        else if (!strcmp(a, "--load-state")) { NEED_VALUE(); o->load_state = v; }
+        else if (!strcmp(a, "--plain-exit")) plain_exit = 1;
         else if (!strcmp(a, "--no-logging")) o->logging = 0;
         else if (!strcmp(a, "--instance")) { NEED_VALUE(); o->instance = v; }
         else if (!strcmp(a, "--output")) { NEED_VALUE(); o->output = v; }
@@ -470,9 +524,9 @@ static void load_api(const Options *o, Api *api)
 {
     char path[4096];
     void *lib;
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", o->dir, o->model_id);
-    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) die("dlopen %s failed: %s", path, dlerror());
+    if (o->binary) snprintf(path, sizeof path, "%s", o->binary);
+    else snprintf(path, sizeof path, "%s/binaries/" TC_BINARY_DIR "/%s" TC_BINARY_EXT, o->dir, o->model_id);
+    lib = open_library(path);
     api->Instantiate = (fmi2InstantiateT)sym(lib, "fmi2Instantiate", 1);
     api->FreeInstance = (fmi2FreeInstanceT)sym(lib, "fmi2FreeInstance", 1);
     api->SetupExperiment = (fmi2SetupExperimentT)sym(lib, "fmi2SetupExperiment", 1);
@@ -834,6 +888,14 @@ static int mode_lifecycle(Host *h)
     return ok;
 }
 
+#if defined(_WIN32)
+static long rss_kb(void)
+{
+    PROCESS_MEMORY_COUNTERS pmc;
+    if (!GetProcessMemoryInfo(GetCurrentProcess(), &pmc, sizeof pmc)) return -1;
+    return (long)(pmc.WorkingSetSize / 1024);
+}
+#else
 static long rss_kb(void)
 {
     char line[256];
@@ -845,6 +907,7 @@ static long rss_kb(void)
     fclose(f);
     return kb;
 }
+#endif
 
 static void one_cycle(Host *h)
 {
@@ -1163,18 +1226,42 @@ int main(int argc, char **argv)
     instantiate(&h);
     initialize(&h);
 
-    if (!strcmp(o.mode, "simulate")) {
-        int n;
+    if (!strcmp(o.mode, "simulate") || !strcmp(o.mode, "resume")) {
+        int n, k = 0;
         size_t j;
-        double *row = alloc_rows(1, nout);
+        double *row = alloc_rows(1, nout), tk = o.start;
+        if (!strcmp(o.mode, "resume")) {   /* continue from a serialized state at grid index k */
+            fmi2FMUstate st = NULL;
+            size_t size;
+            fmi2Byte *bytes;
+            if (!o.load_state) die("--mode resume needs --load-state FILE");
+            require_state_api(&api, 1);
+            k = (o.split >= 0 && o.split <= npoints) ? o.split : npoints / 2;
+            tk = grid_time(&o, k, npoints);
+            bytes = read_file_bytes(o.load_state, &size);
+            check(api.DeSerializeFMUstate(h.c, bytes, size, &st), "fmi2DeSerializeFMUstate", tk);
+            check(api.SetFMUstate(h.c, st), "fmi2SetFMUstate", tk);
+            check(api.FreeFMUstate(h.c, &st), "fmi2FreeFMUstate", tk);
+            free(bytes);
+            if (o.dump_state) {            /* the state just set, serialized again by this binary */
+                st = NULL;
+                check(api.GetFMUstate(h.c, &st), "fmi2GetFMUstate", tk);
+                check(api.SerializedFMUstateSize(h.c, st, &size), "fmi2SerializedFMUstateSize", tk);
+                if (!(bytes = (fmi2Byte *)calloc(size + 1, 1))) die("out of memory");
+                check(api.SerializeFMUstate(h.c, st, bytes, size), "fmi2SerializeFMUstate", tk);
+                check(api.FreeFMUstate(h.c, &st), "fmi2FreeFMUstate", tk);
+                write_file_bytes(o.dump_state, bytes, size);
+                free(bytes);
+            }
+        }
         fprintf(out, "time");
         for (j = 0; j < nout; j++) fprintf(out, ",%u", o.out_vr[j]);
         fprintf(out, "\n");
-        get_outputs(&h, o.start, row);
-        fprintf(out, "%.17g", o.start);
+        get_outputs(&h, tk, row);
+        fprintf(out, "%.17g", tk);
         for (j = 0; j < nout; j++) fprintf(out, ",%.17g", row[j]);
         fprintf(out, "\n");
-        for (n = 0; n < npoints; n++) {
+        for (n = k; n < npoints; n++) {
             double tn = grid_time(&o, n + 1, npoints);
             run_steps(&h, n, n + 1, npoints, row);
             fprintf(out, "%.17g", tn);
