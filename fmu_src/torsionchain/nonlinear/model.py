@@ -248,6 +248,10 @@ class NonlinearChain:
     def _build(self, mode) -> ModeSystem:
         Aa, Ba = self._absolute(mode)
         A = self.Tinv @ Aa @ self.T
+        # no link or friction force depends on phi0 itself (forces act on angle differences and
+        # speeds), so phi0's column is zero; the product leaves about eps c / J there, which would
+        # make the unbounded rotor angle a component the dynamics depend on (as the C stepper says)
+        A[:, 0] = 0.0
         B = self.Tinv @ Ba
         n2, m = self.n2, self.m
         Z = np.zeros((self.nz, self.nz))
