@@ -125,6 +125,31 @@ def test_build_layout_and_bundled_runtime(fmus):
     assert len(digests) == 1          # one runtime, two entry modules
 
 
+def test_zip_entries_are_regular_files_with_the_usual_modes(fmu_dir, tmp_path):
+    """Every entry of every built FMU is a regular file (S_IFREG in the upper half of external_attr),
+    rw-r--r-- (0644), the shared libraries under binaries/ rwxr-xr-x (0755); unzipped with the modes
+    the archive gives, the library is executable and modelDescription.xml readable by all."""
+    import stat
+
+    fmu_files = sorted(fmu_dir.glob("*.fmu"))
+    assert len(fmu_files) == 4
+    for f in fmu_files:
+        with zipfile.ZipFile(f) as z:
+            for info in z.infolist():
+                mode = info.external_attr >> 16
+                assert info.create_system == 3, (f.name, info.filename)        # Unix: the modes count
+                if info.filename.endswith("/"):
+                    assert stat.S_ISDIR(mode), (f.name, info.filename)
+                    continue
+                want = 0o755 if info.filename.startswith("binaries/") else 0o644
+                assert stat.S_ISREG(mode) and stat.S_IMODE(mode) == want, (f.name, info.filename, oct(mode))
+    with zipfile.ZipFile(fmu_files[0]) as z:
+        lib = next(i for i in z.infolist() if i.filename.startswith("binaries/") and i.filename.endswith(".so"))
+        out = Path(z.extract(lib, tmp_path))
+        out.chmod(stat.S_IMODE(lib.external_attr >> 16))
+    assert os.access(out, os.X_OK)
+
+
 def test_fmpy_validate_reports_no_problems(fmus):
     from fmpy.validation import validate_fmu
 

@@ -1,6 +1,7 @@
 """The FMU interface is frozen: each built FMU's modelDescription.xml against a checked-in copy.
 
-``tests/data/model_descriptions/<Model>.xml`` are the descriptions of the pythonfmu FMUs as
+``torsionchain/fmu/models/<Model>.xml``, beside the models (and the same bytes under
+``tests/data/model_descriptions/``), are the descriptions of the pythonfmu FMUs as
 built before the package was split into one-way layers, with the attributes that change on every build or code change
 replaced by placeholders: ``guid``, ``generationDateAndTime`` and the runtime hash inside
 ``generationTool``.  Everything else -- variable names, value references, causality,
@@ -19,6 +20,8 @@ from pathlib import Path
 import pytest
 
 DATA = Path(__file__).parent / "data" / "model_descriptions"
+#: the checked-in descriptions beside the models, in the package
+PACKAGE = Path(__import__("torsionchain.fmu", fromlist=["fmu"]).__file__).parent / "models"
 MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
 #: attributes of fmiModelDescription that differ from build to build (not part of the interface)
 VOLATILE = ("guid", "generationDateAndTime")
@@ -59,7 +62,24 @@ def _built(fmu_dir: Path, model: str) -> ET.Element:
 
 @pytest.mark.parametrize("model", MODELS)
 def test_built_fmu_has_the_checked_in_interface(fmu_dir, model):
-    assert_same_element(_built(fmu_dir, model), ET.parse(DATA / f"{model}.xml").getroot())
+    assert_same_element(_built(fmu_dir, model), ET.parse(PACKAGE / f"{model}.xml").getroot())
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_generated_description_is_the_checked_in_one(model):
+    """Without a build: the text the builder writes (:func:`model_description_xml`) has the interface
+    checked in beside the models."""
+    from torsionchain.fmu.description import model_description_xml
+
+    got = ET.fromstring(model_description_xml(model).encode())
+    assert_same_element(got, ET.parse(PACKAGE / f"{model}.xml").getroot())
+
+
+def test_the_package_and_test_copies_are_the_same():
+    """The descriptions beside the models and those under tests/data are one interface."""
+    assert sorted(p.name for p in PACKAGE.glob("*.xml")) == sorted(f"{m}.xml" for m in MODELS)
+    for m in MODELS:
+        assert (PACKAGE / f"{m}.xml").read_bytes() == (DATA / f"{m}.xml").read_bytes(), m
 
 
 @pytest.mark.parametrize("model", MODELS)

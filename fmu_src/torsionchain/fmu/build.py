@@ -31,6 +31,7 @@ import argparse
 import ast
 import hashlib
 import shutil
+import stat
 import sys
 import tempfile
 import zipfile
@@ -42,7 +43,7 @@ from .reference import reference_files as _reference_files
 
 __all__ = ["build", "build_all", "build_motor_fmus", "build_all_with_motors", "runtime_sources",
            "runtime_hash", "motor_runtime_hash", "entry_module_name", "main", "FMU_MODELS", "FMU_NAMES",
-           "MOTOR_FMU_NAMES", "LS_REF_DIR", "REQUIREMENTS", "manifest", "reference_files"]
+           "MOTOR_FMU_NAMES", "LS_REF_DIR", "REQUIREMENTS", "manifest", "reference_files", "zip_mode"]
 
 _PKG_DIR = Path(__file__).resolve().parents[1]          # .../torsionchain
 #: the core modules and the ``fmu/`` modules every FMU carries (one runtime, one hash, for all four)
@@ -184,15 +185,31 @@ def reference_files(model: str) -> dict:
     return _reference_files(model)
 
 
+def zip_mode(name: str) -> int:
+    """The ``external_attr`` of an FMU entry: a regular file (``S_IFREG``), 0755 for what lies under
+    ``binaries/`` (the shared libraries), 0644 for everything else; a folder entry 0755."""
+    if name.endswith("/"):
+        return (stat.S_IFDIR | 0o755) << 16 | 0x10          # 0x10: the MS-DOS directory flag
+    return (stat.S_IFREG | (0o755 if name.startswith("binaries/") else 0o644)) << 16
+
+
+def _entry(name: str, like: zipfile.ZipInfo | None = None) -> zipfile.ZipInfo:
+    """A deflated zip entry named ``name`` with the usual modes (:func:`zip_mode`), Unix-made."""
+    info = zipfile.ZipInfo(name, date_time=like.date_time if like is not None else (1980, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.create_system = 3
+    info.external_attr = zip_mode(name)
+    return info
+
+
 def _finish_zip(raw: Path, final: Path, extra: dict):
-    """Copy pythonfmu's (stored) zip deflated and add the reference files."""
+    """Copy pythonfmu's (stored) zip deflated, every entry with the usual modes (pythonfmu copies the
+    build folder's, 0600 for its own files), and add the reference files."""
     with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(final, "w", zipfile.ZIP_DEFLATED) as zout:
         for info in zin.infolist():
-            data = zin.read(info.filename)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zout.writestr(info, data)
+            zout.writestr(_entry(info.filename, info), zin.read(info.filename))
         for name, data in extra.items():
-            zout.writestr(name, data)
+            zout.writestr(_entry(name), data)
 
 
 def build(models, out_dir="build", validate: bool = True) -> list:

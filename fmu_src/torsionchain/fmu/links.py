@@ -46,20 +46,22 @@ LINK_PARAMETERS = (
     Var("backlash", "parameter", "m", "Length",
         "Total backlash (gap) of the mesh 1-2 along the line of action: no mesh force while "
         "|rb2 q2 - rb1 q1| < backlash/2 (MSL ElastoBacklash); 0: no gap (the linear mesh); must be >= 0",
-        0.0, 0.0),
+        0.0, 0.0, role="TC_R_P_GAP", index=1),
     Var("backlash01", "parameter", "rad", "Angle",
-        "Angular play of the shaft coupling rotor - gear 1 (link 0-1), total; must be >= 0", 0.0, 0.0),
+        "Angular play of the shaft coupling rotor - gear 1 (link 0-1), total; must be >= 0", 0.0, 0.0,
+        role="TC_R_P_GAP", index=0),
     Var("backlash23", "parameter", "rad", "Angle",
         "Angular play of the shaft coupling gear 2 - actuating element (link 2-3), total; must be >= 0",
-        0.0, 0.0),
+        0.0, 0.0, role="TC_R_P_GAP", index=2),
     Var("Mf", "parameter", "N.m", "Torque",
         "Coulomb friction torque on the actuating element (body 3) in its own axis, -Mf sign(w3) "
-        "while it slides (MSL BearingFriction); must be >= 0 and <= Mst", 0.0, 0.0),
+        "while it slides (MSL BearingFriction); must be >= 0 and <= Mst", 0.0, 0.0, role="TC_R_P_MF", index=3),
     Var("bv", "parameter", "N.m.s/rad", "RotationalDampingConstant",
-        "Viscous bearing friction on the actuating element, -bv w3; must be >= 0", 0.0, 0.0),
+        "Viscous bearing friction on the actuating element, -bv w3; must be >= 0", 0.0, 0.0,
+        role="TC_R_P_BV", index=3),
     Var("Mst", "parameter", "N.m", "Torque",
         "Stiction (break-away) torque of the actuating element: while w3 = 0 it holds any torque up "
-        "to Mst and breaks away beyond; must be >= Mf", 0.0, 0.0),
+        "to Mst and breaks away beyond; must be >= Mf", 0.0, 0.0, role="TC_R_P_MST", index=3),
 )
 LINK_NAMES = tuple(v.name for v in LINK_PARAMETERS)
 
@@ -69,18 +71,18 @@ MODE_OUTPUTS = (
         "(delta < -backlash/2, gear 1 drives gear 2 forward; F12 < 0), 0 in the gap, +1 on the coast "
         "flank (delta > backlash/2, gear 2 pushes back, as in braking; F12 > 0); always +1 without "
         "backlash (the linear mesh carries either sign)",
-        min=-1.0, max=1.0, type="Integer"),
+        min=-1.0, max=1.0, type="Integer", role="TC_R_O_CONTACT", index=1),
     Var("stuck3", "output", None, None,
         "1 while the actuating element sticks (w3 = 0, held by friction up to Mst), else 0",
-        min=0.0, max=1.0, type="Integer"),
+        min=0.0, max=1.0, type="Integer", role="TC_R_O_STUCK", index=3),
     Var("contact01", "output", None, None,
         "Shaft coupling 0-1 with play: -1 the rotor drives forward (T01 < 0), 0 in the play, +1 "
         "driven back (T01 > 0); always +1 without backlash01",
-        min=-1.0, max=1.0, type="Integer"),
+        min=-1.0, max=1.0, type="Integer", role="TC_R_O_CONTACT", index=0),
     Var("contact23", "output", None, None,
         "Shaft coupling 2-3 with play: -1 gear 2 drives forward (T23 < 0), 0 in the play, +1 "
         "driven back (T23 > 0); always +1 without backlash23",
-        min=-1.0, max=1.0, type="Integer"),
+        min=-1.0, max=1.0, type="Integer", role="TC_R_O_CONTACT", index=2),
 )
 
 
@@ -216,32 +218,35 @@ def train_links(spec) -> tuple:
     ([m] along a mesh's line of action, [rad] in a shaft coupling), friction ``Mf_<bN>``, ``bv_<bN>``,
     ``Mst_<bN>`` on the last body (all 0 by default: the linear chain); Integer outputs
     ``contact_<l>`` and ``stuck_<bN>``."""
-    b, last = spec.bodies, spec.bodies[-1]
+    b, last, n = spec.bodies, spec.bodies[-1], spec.n_bodies - 1
     params, outs = [], []
     for s, (l, k) in enumerate(zip(spec.links, spec.kinds)):
         ends = f"{b[s]} - {b[s + 1]}"
         if k == "mesh":
             params.append(Var(f"backlash_{l}", "parameter", "m", "Length",
                               f"Total backlash of gear pair {l} ({ends}) along the line of action: no force while "
-                              f"|delta| < backlash/2 (MSL ElastoBacklash); must be >= 0", 0.0, 0.0))
+                              f"|delta| < backlash/2 (MSL ElastoBacklash); must be >= 0", 0.0, 0.0,
+                              role="TC_R_P_GAP", index=s))
         else:
             params.append(Var(f"backlash_{l}", "parameter", "rad", "Angle",
-                              f"Angular play of shaft {l} ({ends}), total; must be >= 0", 0.0, 0.0))
+                              f"Angular play of shaft {l} ({ends}), total; must be >= 0", 0.0, 0.0,
+                              role="TC_R_P_GAP", index=s))
         outs.append(Var(f"contact_{l}", "output", None, None,
                         f"Link {l} with backlash: -1 the input side drives forward (load < 0), 0 in the gap, "
                         "+1 driven back (load > 0); always +1 without backlash", min=-1.0, max=1.0,
-                        type="Integer"))
+                        type="Integer", role="TC_R_O_CONTACT", index=s))
     params += [
         Var(f"Mf_{last}", "parameter", "N.m", "Torque", f"Coulomb friction torque on the last body ({last}) in "
             f"its own axis, -Mf sign(w) while it slides (MSL BearingFriction); must be >= 0 and <= Mst_{last}",
-            0.0, 0.0),
+            0.0, 0.0, role="TC_R_P_MF", index=n),
         Var(f"bv_{last}", "parameter", "N.m.s/rad", "RotationalDampingConstant",
-            f"Viscous bearing friction on the last body ({last}), -bv w; must be >= 0", 0.0, 0.0),
+            f"Viscous bearing friction on the last body ({last}), -bv w; must be >= 0", 0.0, 0.0,
+            role="TC_R_P_BV", index=n),
         Var(f"Mst_{last}", "parameter", "N.m", "Torque", f"Stiction (break-away) torque of the last body "
             f"({last}): while w = 0 it holds any torque up to Mst and breaks away beyond; must be >= Mf_{last}",
-            0.0, 0.0)]
+            0.0, 0.0, role="TC_R_P_MST", index=n)]
     outs.append(Var(f"stuck_{last}", "output", None, None, f"1 while the last body ({last}) sticks, else 0",
-                    min=0.0, max=1.0, type="Integer"))
+                    min=0.0, max=1.0, type="Integer", role="TC_R_O_STUCK", index=n))
     names = LinkNames(gaps=tuple(f"backlash_{l}" for l in spec.links),
                       contacts=tuple(f"contact_{l}" for l in spec.links),
                       loads=tuple(("T_" if k == "shaft" else "F_") + l for l, k in zip(spec.links, spec.kinds)),

@@ -99,62 +99,73 @@ _TRAIN_META = {
     "rb1": ("m", "Length", "Base-circle radius of gear 1 (driving); gear ratio i12 = rb2/rb1; must be > 0"),
     "rb2": ("m", "Length", "Base-circle radius of gear 2 (driven); gear ratio i12 = rb2/rb1; must be > 0"),
 }
+#: the C role and index (body or link) of each four-mass parameter
+_TRAIN_ROLE = {"J0": ("TC_R_P_J", 0), "J1": ("TC_R_P_J", 1), "J2": ("TC_R_P_J", 2), "J3": ("TC_R_P_J", 3),
+               "c01": ("TC_R_P_C", 0), "c12": ("TC_R_P_C", 1), "c23": ("TC_R_P_C", 2),
+               "b01": ("TC_R_P_B", 0), "b12": ("TC_R_P_B", 1), "b23": ("TC_R_P_B", 2),
+               "rb1": ("TC_R_P_RBIN", 1), "rb2": ("TC_R_P_RBOUT", 1)}
 #: the twelve train parameters, start values the paper's (presets.PAPER_PHYSICAL); ``min`` 0 for
 #: the dampings, the smallest positive double for the others (which must be > 0)
 TRAIN_PARAMETERS = tuple(
-    Var(k, "parameter", *_TRAIN_META[k], PAPER_PHYSICAL[k], 0.0 if k in FOUR_MASS_DAMPING_KEYS else TINY)
+    Var(k, "parameter", *_TRAIN_META[k], PAPER_PHYSICAL[k], 0.0 if k in FOUR_MASS_DAMPING_KEYS else TINY,
+        role=_TRAIN_ROLE[k][0], index=_TRAIN_ROLE[k][1])
     for k in FOUR_MASS_KEYS)
 TRAIN_NAMES = FOUR_MASS_KEYS
 
 
-def _deformation_starts():
+def _deformation_starts(fixed: bool):
+    """``theta<s>_start``, ``dtheta<s>_start``; index: the state entry each initializes (torque model
+    ``(phi0, theta1..3, w0, dtheta1..3)``, fixed end ``(theta1..3, dtheta1..3)``)."""
     out = []
     for s in (1, 2, 3):
         out.append(Var(f"theta{s}_start", "parameter", "rad", "Angle",
                        f"Initial deformation theta{s} = phi{s} - phi0 of {_BODY[s]} relative to the "
-                       "rotor, on the motor axis", 0.0))
+                       "rotor, on the motor axis", 0.0, role="TC_R_P_X0", index=s - 1 if fixed else s))
     for s in (1, 2, 3):
         out.append(Var(f"dtheta{s}_start", "parameter", "rad/s", "AngularVelocity",
-                       f"Initial deformation rate d(theta{s})/dt on the motor axis", 0.0))
+                       f"Initial deformation rate d(theta{s})/dt on the motor axis", 0.0, role="TC_R_P_X0",
+                       index=2 + s if fixed else 4 + s))
     return tuple(out)
 
 
 _MC = Var("Mc", "input", "N.m", "Torque",
           "External torque on the actuating element (body 3) in its own axis; positive along positive "
           "q3 (virtual work, eq 9), so a drag on a forward-turning element is negative; generalized "
-          "torque on the motor axis M3 = Mc/i12. Held constant over each communication step", 0.0)
+          "torque on the motor axis M3 = Mc/i12. Held constant over each communication step", 0.0,
+          role="TC_R_IN_MLAST")
 
 _ABS_ANGLES = tuple(
     Var(f"q{s}", "output", "rad", "Angle",
         f"Absolute rotation angle of {_BODY[s]} in its own axis (q{s} = phi{s}/i_0{s})",
-        display_unit="deg") for s in range(4))
+        display_unit="deg", role="TC_R_O_Q", index=s) for s in range(4))
 _DEFORMATIONS = tuple(
     Var(f"theta{s}", "output", "rad", "Angle",
-        f"Deformation coordinate theta{s} = phi{s} - phi0 of {_BODY[s]}, on the motor axis (eq 12)")
-    for s in (1, 2, 3))
+        f"Deformation coordinate theta{s} = phi{s} - phi0 of {_BODY[s]}, on the motor axis (eq 12)",
+        role="TC_R_O_TH", index=s) for s in (1, 2, 3))
 _DEFORMATION_RATES = tuple(
     Var(f"dtheta{s}", "output", "rad/s", "AngularVelocity",
-        f"Deformation rate d(theta{s})/dt on the motor axis") for s in (1, 2, 3))
+        f"Deformation rate d(theta{s})/dt on the motor axis", role="TC_R_O_DTH", index=s) for s in (1, 2, 3))
 _LINK_LOADS = (
     Var("T01", "output", "N.m", "Torque",
         "Load of the shaft rotor - gear 1 (elastic + damping), T01 = c01 (q1 - q0) + b01 (w1 - w0), "
         "i.e. stiffness times the deformation theta01 of eq 2; negative while the rotor drives "
-        "the train forward"),
+        "the train forward", role="TC_R_O_LOAD", index=0),
     Var("F12", "output", "N", "Force",
         "Mesh force of the gear pair 1-2 along the line of action (elastic + damping), "
         "F12 = c12 (rb2 q2 - rb1 q1) + b12 (rb2 w2 - rb1 w1) (deformation theta12 of eq 2); "
-        "negative while gear 1 drives gear 2 forward"),
+        "negative while gear 1 drives gear 2 forward", role="TC_R_O_LOAD", index=1),
     Var("T23", "output", "N.m", "Torque",
         "Load of the shaft gear 2 - actuating element (elastic + damping), "
         "T23 = c23 (q3 - q2) + b23 (w3 - w2) (deformation theta23 of eq 2); in static equilibrium "
-        "T23 = Mc"),
+        "T23 = Mc", role="TC_R_O_LOAD", index=2),
 )
 _ERRORS = (
     Var("err3", "output", "rad", "Angle",
         "Dynamic error of the actuating element against its program motion, in its own axis: "
-        "err3 = q3 - q0/i12 (= theta3/i12)"),
+        "err3 = q3 - q0/i12 (= theta3/i12)", role="TC_R_O_ERR"),
     Var("err3_motor", "output", "rad", "Angle",
-        "Dynamic error of the actuating element on the motor axis: err3_motor = theta3 = phi3 - phi0"),
+        "Dynamic error of the actuating element on the motor axis: err3_motor = theta3 = phi3 - phi0",
+        role="TC_R_O_ERRM"),
 )
 
 
@@ -534,23 +545,24 @@ class TorqueModel(_Model):
     LINK_SYSTEM = "free"
     RIGID = (0, 4)                      # phi0, w0
     STARTS = (
-        Var("q0_start", "parameter", "rad", "Angle", "Initial rotor angle q0 = phi0", 0.0),
-        Var("w0_start", "parameter", "rad/s", "AngularVelocity", "Initial rotor speed w0", 0.0),
-    ) + _deformation_starts()
+        Var("q0_start", "parameter", "rad", "Angle", "Initial rotor angle q0 = phi0", 0.0, role="TC_R_P_X0"),
+        Var("w0_start", "parameter", "rad/s", "AngularVelocity", "Initial rotor speed w0", 0.0,
+            role="TC_R_P_X0", index=4),
+    ) + _deformation_starts(fixed=False)
     INPUTS = (
         Var("M0", "input", "N.m", "Torque",
             "Drive torque on the engine rotor (body 0), positive along positive q0. Held constant over "
-            "each communication step", 0.0),
+            "each communication step", 0.0, role="TC_R_IN_M0"),
         _MC,
     )
     OUTPUTS = (
         _ABS_ANGLES
         + tuple(Var(f"w{s}", "output", "rad/s", "AngularVelocity",
-                    f"Absolute angular speed of {_BODY[s]} in its own axis", display_unit="rev/min")
-                for s in range(4))
+                    f"Absolute angular speed of {_BODY[s]} in its own axis", display_unit="rev/min",
+                    role="TC_R_O_W", index=s) for s in range(4))
         + tuple(Var(f"phi{s}", "output", "rad", "Angle",
-                    f"Rotation angle of {_BODY[s]} reduced to the motor axis, phi{s} = i_0{s} q{s} (eq 1)")
-                for s in range(4))
+                    f"Rotation angle of {_BODY[s]} reduced to the motor axis, phi{s} = i_0{s} q{s} (eq 1)",
+                    role="TC_R_O_PHI", index=s) for s in range(4))
         + _DEFORMATIONS + _DEFORMATION_RATES + _LINK_LOADS + _ERRORS
     )
 
@@ -648,31 +660,33 @@ class FixedEndModel(_PrescribedRotor):
     LINKS = FOUR_MASS_LINKS
     LATE_OUTPUTS = MODE_OUTPUTS
     LINK_SYSTEM = "fixed-end"
-    STARTS = _deformation_starts()
+    STARTS = _deformation_starts(fixed=True)
     INPUTS = (
         Var("phi0", "input", "rad", "Angle",
-            "Prescribed rotor angle phi0(t) = q0(t); enters only the absolute outputs (q, phi)", 0.0),
+            "Prescribed rotor angle phi0(t) = q0(t); enters only the absolute outputs (q, phi)", 0.0,
+            role="TC_R_IN_PHI0"),
         Var("w0", "input", "rad/s", "AngularVelocity",
-            "Prescribed rotor speed d(phi0)/dt; enters only the absolute speed outputs w1..w3", 0.0),
+            "Prescribed rotor speed d(phi0)/dt; enters only the absolute speed outputs w1..w3", 0.0,
+            role="TC_R_IN_W0"),
         Var("eps0", "input", "rad/s2", "AngularAcceleration",
             "Prescribed rotor acceleration d2(phi0)/dt2; drives the deformations (eq 13) and M0. Held "
-            "constant over each communication step", 0.0),
+            "constant over each communication step", 0.0, role="TC_R_IN_EPS0"),
         _MC,
     )
     OUTPUTS = (
         _DEFORMATIONS + _DEFORMATION_RATES
         + tuple(Var(f"phi{s}", "output", "rad", "Angle",
-                    f"Rotation angle of {_BODY[s]} reduced to the motor axis, phi{s} = phi0 + theta{s}")
-                for s in (1, 2, 3))
+                    f"Rotation angle of {_BODY[s]} reduced to the motor axis, phi{s} = phi0 + theta{s}",
+                    role="TC_R_O_PHI", index=s) for s in (1, 2, 3))
         + _ABS_ANGLES
         + tuple(Var(f"w{s}", "output", "rad/s", "AngularVelocity",
                     f"Absolute angular speed of {_BODY[s]} in its own axis, (w0 + dtheta{s})/i_0{s} "
-                    "(the rotor speed w0 is the input)", display_unit="rev/min")
+                    "(the rotor speed w0 is the input)", display_unit="rev/min", role="TC_R_O_W", index=s)
                 for s in (1, 2, 3))
         + _LINK_LOADS
         + (Var("M0", "output", "N.m", "Torque",
                "Drive torque the prescribed motion needs, M0 = J0 eps0 - b1 dtheta1 - c1 theta1 "
-               "(eq 13, second line); direct feedthrough from eps0"),)
+               "(eq 13, second line); direct feedthrough from eps0", role="TC_R_O_M0"),)
         + _ERRORS
     )
 

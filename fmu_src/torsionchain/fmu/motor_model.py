@@ -24,7 +24,7 @@ import numpy as np
 from ..motor import (PROFILES, DCServoMotor, DCServoParams, InductionMotor, InductionParams)
 from ..params import check_finite
 from .lifecycle import RUNTIME_ID, ModelBase, StateError, probe_dependencies
-from .variables import TINY, Var
+from .variables import TINY, Var, numbered
 
 __all__ = ["MotorStateError", "DCServoModel", "InductionModel", "MOTOR_MODELS",
            "RUNTIME_ID", "motor_dependencies", "TINY"]
@@ -38,9 +38,9 @@ class MotorStateError(StateError):
 _D = DCServoParams()
 _W0 = Var("w0", "input", "rad/s", "AngularVelocity",
            "Measured rotor speed w0 (motor axis), from the drive train; held constant over each "
-           "communication step", 0.0, display_unit="rev/min")
+           "communication step", 0.0, display_unit="rev/min", role="TC_R_M_IN_W0")
 
-DC_PARAMETERS = (
+DC_PARAMETERS = numbered("TC_R_M_PARAM", (
     Var("R", "parameter", "Ohm", "Resistance", "Armature resistance; must be > 0", _D.R, TINY),
     Var("L", "parameter", "H", "Inductance", "Armature inductance; must be > 0", _D.L, TINY),
     Var("kt", "parameter", "N.m/A", "TorqueConstant",
@@ -68,16 +68,16 @@ DC_PARAMETERS = (
          0.0, display_unit="rev/min"),
     Var("i_start", "parameter", "A", "ElectricCurrent", "Initial armature current", 0.0),
     Var("z_start", "parameter", "rad", "Angle", "Initial value of the PI integrator state z", 0.0),
-)
+))
 
 DC_INPUTS = (
     _W0,
     Var("w_ref", "input", "rad/s", "AngularVelocity",
          "Reference speed, used when profile = 2 (held constant over each communication step)", 0.0,
-         display_unit="rev/min"),
+         display_unit="rev/min", role="TC_R_M_IN_WREF", index=1),
 )
 
-DC_OUTPUTS = (
+DC_OUTPUTS = numbered("TC_R_M_OUT", (
     Var("M0", "output", "N.m", "Torque",
          "Drive torque on the rotor, M0 = kt i (positive along positive q0)"),
     Var("i", "output", "A", "ElectricCurrent", "Armature current"),
@@ -85,10 +85,10 @@ DC_OUTPUTS = (
          "Terminal voltage from the PI controller (limited to +-U_max when U_max > 0)"),
     Var("w_set", "output", "rad/s", "AngularVelocity", "Reference speed in use", display_unit="rev/min"),
     Var("e", "output", "rad/s", "AngularVelocity", "Speed error w_set - w0"),
-)
+))
 
 _IM = InductionParams()
-IM_PARAMETERS = (
+IM_PARAMETERS = numbered("TC_R_M_PARAM", (
     Var("M_k", "parameter", "N.m", "Torque", "Breakdown (pull-out) torque of the Kloss curve; "
          "must be > 0", _IM.M_k, TINY),
     Var("s_k", "parameter", "1", None, "Breakdown slip of the Kloss curve; must be in (0, 1)",
@@ -99,16 +99,16 @@ IM_PARAMETERS = (
     Var("T_e", "parameter", "s", "Time",
          "Electromagnetic time constant, T_e dM/dt + M = M_st(w0); must be > 0", _IM.T_e, TINY),
     Var("M_start", "parameter", "N.m", "Torque", "Initial torque M at the start time", 0.0),
-)
+))
 IM_INPUTS = (_W0,)
-IM_OUTPUTS = (
+IM_OUTPUTS = numbered("TC_R_M_OUT", (
     Var("M0", "output", "N.m", "Torque",
          "Drive torque on the rotor (the lagged Kloss torque M; positive along positive q0)"),
     Var("s", "output", "1", None,
          "Slip s = (w_sync - w0)/w_sync (s < 0: generator region, braking torque)"),
     Var("M_st", "output", "N.m", "Torque",
          "Static Kloss torque at the current speed, 2 M_k/(s/s_k + s_k/s) (0 at s = 0)"),
-)
+))
 
 
 # --------------------------------------------------------------------------- models

@@ -220,41 +220,48 @@ class TrainSpec:
 def _parameters(spec: TrainSpec) -> tuple:
     """``J_<b>``, ``c_<l>``, ``b_<l>``, ``rb_in_<l>``/``rb_out_<l>`` (meshes), start values the spec's."""
     out = [Var(f"J_{b}", "parameter", "kg.m2", "MomentOfInertia",
-               f"Moment of inertia of body {b} (body {s}) about its own axis; must be > 0", spec.J[s], TINY)
+               f"Moment of inertia of body {b} (body {s}) about its own axis; must be > 0", spec.J[s], TINY,
+               role="TC_R_P_J", index=s)
            for s, b in enumerate(spec.bodies)]
     ends = lambda s: f"{spec.bodies[s]} - {spec.bodies[s + 1]}"  # noqa: E731
     for s, (l, k) in enumerate(zip(spec.links, spec.kinds)):
         if k == "shaft":
             out.append(Var(f"c_{l}", "parameter", "N.m/rad", "RotationalSpringConstant",
-                           f"Torsional stiffness of shaft {l} ({ends(s)}); must be > 0", spec.c[s], TINY))
+                           f"Torsional stiffness of shaft {l} ({ends(s)}); must be > 0", spec.c[s], TINY,
+                           role="TC_R_P_C", index=s))
         else:
             out.append(Var(f"c_{l}", "parameter", "N/m", "TranslationalSpringConstant",
                            f"Mesh stiffness of gear pair {l} ({ends(s)}) along the line of action; must be > 0",
-                           spec.c[s], TINY))
+                           spec.c[s], TINY, role="TC_R_P_C", index=s))
     for s, (l, k) in enumerate(zip(spec.links, spec.kinds)):
         shaft = k == "shaft"
         out.append(Var(f"b_{l}", "parameter", "N.m.s/rad" if shaft else "N.s/m",
                        "RotationalDampingConstant" if shaft else "TranslationalDampingConstant",
                        f"Viscous damping of {'shaft' if shaft else 'gear pair'} {l} ({ends(s)}); must be >= 0",
-                       spec.b[s], 0.0))
+                       spec.b[s], 0.0, role="TC_R_P_B", index=s))
     for s, (l, k) in enumerate(zip(spec.links, spec.kinds)):
         if k == "mesh":
             out.append(Var(f"rb_in_{l}", "parameter", "m", "Length",
                            f"Base-circle radius of the driving gear ({spec.bodies[s]}) of mesh {l}; "
-                           f"ratio rb_out_{l}/rb_in_{l}; must be > 0", spec.rb_in[s], TINY))
+                           f"ratio rb_out_{l}/rb_in_{l}; must be > 0", spec.rb_in[s], TINY,
+                           role="TC_R_P_RBIN", index=s))
             out.append(Var(f"rb_out_{l}", "parameter", "m", "Length",
                            f"Base-circle radius of the driven gear ({spec.bodies[s + 1]}) of mesh {l}; "
-                           "must be > 0", spec.rb_out[s], TINY))
+                           "must be > 0", spec.rb_out[s], TINY, role="TC_R_P_RBOUT", index=s))
     return tuple(out)
 
 
-def _deformation_starts(spec):
-    B = spec.bodies[1:]
+def _deformation_starts(spec, fixed: bool):
+    """``theta_<b>_start``, ``dtheta_<b>_start``, bodies 1..N; index: the state entry each initializes
+    (torque model ``(phi_0, theta_1.., w_0, dtheta_1..)``, fixed end ``(theta_1.., dtheta_1..)``)."""
+    n = spec.n_bodies
+    B = tuple(enumerate(spec.bodies))[1:]
     return (tuple(Var(f"theta_{b}_start", "parameter", "rad", "Angle",
-                      f"Initial deformation theta_{b} = phi_{b} - phi_{spec.bodies[0]} on the motor axis", 0.0)
-                  for b in B)
+                      f"Initial deformation theta_{b} = phi_{b} - phi_{spec.bodies[0]} on the motor axis", 0.0,
+                      role="TC_R_P_X0", index=s - 1 if fixed else s) for s, b in B)
             + tuple(Var(f"dtheta_{b}_start", "parameter", "rad/s", "AngularVelocity",
-                        f"Initial deformation rate d(theta_{b})/dt on the motor axis", 0.0) for b in B))
+                        f"Initial deformation rate d(theta_{b})/dt on the motor axis", 0.0, role="TC_R_P_X0",
+                        index=n + s - 2 if fixed else n + s) for s, b in B))
 
 
 def _mc(spec):
@@ -262,33 +269,36 @@ def _mc(spec):
     return Var("Mc", "input", "N.m", "Torque",
                f"External torque on the last body ({last}) in its own axis, positive along positive q_{last}; "
                f"generalized torque on the motor axis Mc/i_0N (eq 9). Held constant over each communication step",
-               0.0)
+               0.0, role="TC_R_IN_MLAST")
 
 
 def _outputs_common(spec, absolute_w_from=0):
     b = spec.bodies
     q = tuple(Var(f"q_{x}", "output", "rad", "Angle", f"Absolute rotation angle of body {x} in its own axis "
-                  f"(q = phi/i_0s)", display_unit="deg") for x in b)
+                  f"(q = phi/i_0s)", display_unit="deg", role="TC_R_O_Q", index=s) for s, x in enumerate(b))
     th = tuple(Var(f"theta_{x}", "output", "rad", "Angle",
-                   f"Deformation theta_{x} = phi_{x} - phi_{b[0]} on the motor axis (eq 12)") for x in b[1:])
+                   f"Deformation theta_{x} = phi_{x} - phi_{b[0]} on the motor axis (eq 12)", role="TC_R_O_TH",
+                   index=s) for s, x in enumerate(b) if s)
     dth = tuple(Var(f"dtheta_{x}", "output", "rad/s", "AngularVelocity",
-                    f"Deformation rate d(theta_{x})/dt on the motor axis") for x in b[1:])
+                    f"Deformation rate d(theta_{x})/dt on the motor axis", role="TC_R_O_DTH", index=s)
+                for s, x in enumerate(b) if s)
     loads = []
     for s, (l, k) in enumerate(zip(spec.links, spec.kinds)):
         ends = f"{b[s]} - {b[s + 1]}"
         if k == "shaft":
             loads.append(Var(f"T_{l}", "output", "N.m", "Torque",
                              f"Load of shaft {l} ({ends}), elastic + damping: c (q_out - q_in) + b (w_out - w_in) "
-                             "(eq 2); negative while the input side drives forward"))
+                             "(eq 2); negative while the input side drives forward", role="TC_R_O_LOAD", index=s))
         else:
             loads.append(Var(f"F_{l}", "output", "N", "Force",
                              f"Mesh force of gear pair {l} ({ends}) along the line of action, elastic + damping: "
-                             "c (rb_out q_out - rb_in q_in) + b (rb_out w_out - rb_in w_in) (eq 2)"))
+                             "c (rb_out q_out - rb_in q_in) + b (rb_out w_out - rb_in w_in) (eq 2)",
+                             role="TC_R_O_LOAD", index=s))
     err = (Var(f"err_{b[-1]}", "output", "rad", "Angle",
                f"Dynamic error of the last body ({b[-1]}) against its program motion, in its own axis: "
-               f"q_{b[-1]} - q_{b[0]}/i_0N = theta_{b[-1]}/i_0N"),
+               f"q_{b[-1]} - q_{b[0]}/i_0N = theta_{b[-1]}/i_0N", role="TC_R_O_ERR"),
            Var(f"err_{b[-1]}_motor", "output", "rad", "Angle",
-               f"Dynamic error of the last body on the motor axis: theta_{b[-1]}"))
+               f"Dynamic error of the last body on the motor axis: theta_{b[-1]}", role="TC_R_O_ERRM"))
     return q, th, dth, tuple(loads), err
 
 
@@ -296,14 +306,17 @@ def _torque_io(spec):
     b = spec.bodies
     q, th, dth, loads, err = _outputs_common(spec)
     w = tuple(Var(f"w_{x}", "output", "rad/s", "AngularVelocity", f"Absolute angular speed of body {x} "
-                  "in its own axis", display_unit="rev/min") for x in b)
+                  "in its own axis", display_unit="rev/min", role="TC_R_O_W", index=s) for s, x in enumerate(b))
     phi = tuple(Var(f"phi_{x}", "output", "rad", "Angle",
-                    f"Rotation angle of body {x} reduced to the motor axis (eq 1)") for x in b)
-    starts = (Var(f"q_{b[0]}_start", "parameter", "rad", "Angle", f"Initial angle of body {b[0]}", 0.0),
+                    f"Rotation angle of body {x} reduced to the motor axis (eq 1)", role="TC_R_O_PHI", index=s)
+                for s, x in enumerate(b))
+    starts = (Var(f"q_{b[0]}_start", "parameter", "rad", "Angle", f"Initial angle of body {b[0]}", 0.0,
+                  role="TC_R_P_X0"),
               Var(f"w_{b[0]}_start", "parameter", "rad/s", "AngularVelocity", f"Initial speed of body {b[0]}",
-                  0.0)) + _deformation_starts(spec)
+                  0.0, role="TC_R_P_X0", index=spec.n_bodies)) + _deformation_starts(spec, fixed=False)
     inputs = (Var("M0", "input", "N.m", "Torque", f"Drive torque on body {b[0]} (the rotor), positive along "
-                  f"positive q_{b[0]}. Held constant over each communication step", 0.0), _mc(spec))
+                  f"positive q_{b[0]}. Held constant over each communication step", 0.0, role="TC_R_IN_M0"),
+              _mc(spec))
     return inputs, q + w + phi + th + dth + loads + err, starts
 
 
@@ -311,19 +324,22 @@ def _fixed_io(spec):
     b = spec.bodies
     q, th, dth, loads, err = _outputs_common(spec)
     phi = tuple(Var(f"phi_{x}", "output", "rad", "Angle",
-                    f"Rotation angle of body {x} on the motor axis, phi0 + theta_{x}") for x in b[1:])
+                    f"Rotation angle of body {x} on the motor axis, phi0 + theta_{x}", role="TC_R_O_PHI", index=s)
+                for s, x in enumerate(b) if s)
     w = tuple(Var(f"w_{x}", "output", "rad/s", "AngularVelocity", f"Absolute angular speed of body {x} in "
-                  "its own axis, (w0 + dtheta)/i_0s", display_unit="rev/min") for x in b[1:])
+                  "its own axis, (w0 + dtheta)/i_0s", display_unit="rev/min", role="TC_R_O_W", index=s)
+              for s, x in enumerate(b) if s)
     inputs = (Var("phi0", "input", "rad", "Angle", f"Prescribed angle of body {b[0]} (the rotor); enters only "
-                  "the absolute outputs", 0.0),
+                  "the absolute outputs", 0.0, role="TC_R_IN_PHI0"),
               Var("w0", "input", "rad/s", "AngularVelocity", "Prescribed rotor speed; enters only the "
-                  "absolute speed outputs", 0.0),
+                  "absolute speed outputs", 0.0, role="TC_R_IN_W0"),
               Var("eps0", "input", "rad/s2", "AngularAcceleration", "Prescribed rotor acceleration; drives the "
-                  "deformations (eq 13) and M0. Held constant over each communication step", 0.0),
+                  "deformations (eq 13) and M0. Held constant over each communication step", 0.0,
+                  role="TC_R_IN_EPS0"),
               _mc(spec))
     m0 = Var("M0", "output", "N.m", "Torque", "Drive torque the prescribed motion needs, "
-             "M0 = J0* eps0 - b1* dtheta_1 - c1* theta_1 (eq 13); direct feedthrough from eps0")
-    return inputs, th + dth + phi + q + w + loads + (m0,) + err, _deformation_starts(spec)
+             "M0 = J0* eps0 - b1* dtheta_1 - c1* theta_1 (eq 13); direct feedthrough from eps0", role="TC_R_O_M0")
+    return inputs, th + dth + phi + q + w + loads + (m0,) + err, _deformation_starts(spec, fixed=True)
 
 
 # --------------------------------------------------------------------------- models

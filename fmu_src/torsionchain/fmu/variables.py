@@ -5,14 +5,17 @@ One :class:`Var` describes one FMI 2.0 ScalarVariable of any of the four models
 :data:`UNITS` lists every unit they use, with its SI base-unit exponents and display
 units.  :mod:`torsionchain.fmu.description` writes both into the modelDescription.xml,
 the slave glue (:mod:`torsionchain.fmu.slave`) registers the variables with pythonfmu
-in the order the model lists them (that order gives the value references).
+in the order the model lists them (that order gives the value references).  Each variable also
+carries its role and index in the native C code (``role``, ``index``: the ``TC_R_*`` constants of
+``native/c/tc_chain.h`` and ``motor_fmu.h``), set where the variable is made, so that the native
+builder (:mod:`torsionchain.native.description`) copies them into its variable table.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-__all__ = ["Var", "UNITS", "TINY"]
+__all__ = ["Var", "UNITS", "TINY", "numbered"]
 
 #: smallest positive normal double: the inclusive ``min`` of strictly positive parameters
 TINY = 2.2250738585072014e-308
@@ -69,6 +72,14 @@ class Var:
         The ``displayUnit`` attribute (one of the unit's display units).
     type : str
         ``"Real"`` or ``"Integer"``.
+    role : str or None
+        The variable's role in the native C code (``TC_R_*`` of ``tc_chain.h``/``motor_fmu.h``,
+        e.g. ``"TC_R_P_J"``, an inertia; ``"TC_R_O_LOAD"``, a link load).
+    index : int
+        What the role applies to: the body ``s`` (``J``, ``q``, ``w``, ``phi``, ``theta``, friction),
+        the link ``s`` joining bodies ``s`` and ``s+1`` (``c``, ``b``, base radii, loads, gaps,
+        contacts), the state entry a start value initializes, or the position among a motor's
+        parameters or outputs; 0 where there is only one.
     """
 
     name: str
@@ -81,3 +92,10 @@ class Var:
     max: float | None = None
     display_unit: str | None = None
     type: str = "Real"
+    role: str | None = None
+    index: int = 0
+
+
+def numbered(role: str, variables) -> tuple:
+    """``variables`` with the C ``role`` and their position as ``index`` (a motor's parameters, outputs)."""
+    return tuple(replace(v, role=role, index=i) for i, v in enumerate(variables))

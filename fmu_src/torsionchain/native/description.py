@@ -5,17 +5,17 @@
 offers: the ModelExchange element, the Model Exchange states and derivatives as locals after the
 pythonfmu variables (value references go on from there), ``<SourceFiles>`` in both interfaces
 and, for the chain models, ``canInterpolateInputs="true"``; the four-mass chains with the link
-parameters (backlash, friction) declare their guards as ``numberOfEventIndicators`` (Model Exchange).  :func:`model_table` gives every
-variable a role for the C code (tc_chain.h, motor_fmu.h); the C code knows no names and no number
-of bodies, so a chain of any length is a different table (:mod:`.train` builds a user's
-train's table with :func:`table_rows`/:func:`add_derivatives` and describes it with :func:`describe`).
+parameters (backlash, friction) declare their guards as ``numberOfEventIndicators`` (Model Exchange).
+:func:`model_table` copies every variable's role for the C code (tc_chain.h, motor_fmu.h), which the
+model's :class:`~torsionchain.fmu.variables.Var` carries from where it is made; the C code knows no
+names and no number of bodies, so a chain of any length is a different table (:func:`chain_table`,
+for the four-mass models and a user's train: :mod:`.train`), described with :func:`describe`.
 The GUID is a hash of the sources and the table.
 """
 from __future__ import annotations
 
 import hashlib
 import math
-import re
 import uuid
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, fromstring, tostring
@@ -24,7 +24,7 @@ from .. import __version__
 from .toolchain import FMI_HEADERS, NativeBuildError, c_source_dir, fmi_headers_dir
 
 __all__ = ["NATIVE_MODELS", "CHAIN_SOURCES", "MOTOR_SOURCES", "MOTORS", "model_table", "native_description",
-           "describe", "table_rows", "add_derivatives", "link_names"]
+           "describe", "variable_rows", "chain_table", "add_derivatives", "link_names"]
 
 #: the native FMUs this module can build
 NATIVE_MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
@@ -37,105 +37,41 @@ _KIND = {"GearTrainTorque": "TC_KIND_TORQUE", "GearTrainFixedEnd": "TC_KIND_FIXE
          "DCServoMotor": "TC_KIND_DC", "InductionMotor": "TC_KIND_IM"}
 MOTORS = ("DCServoMotor", "InductionMotor")
 #: the four-mass train: shaft 0-1, mesh 1-2, shaft 2-3
-_FOUR_MASS_LINKS = ("TC_SHAFT", "TC_MESH", "TC_SHAFT")
+_FOUR_MASS_LINKS = ("shaft", "mesh", "shaft")
 
 
 # ----------------------------------------------------------------------------- variable table
-def _chain_role(name: str, causality: str, kind: str, n_bodies: int) -> tuple:
-    """``(role, index)`` of a four-mass chain variable (tc_chain.h), from its name.
-
-    Inputs ``M0``, ``Mc``, ``phi0``, ``w0``, ``eps0``; parameters ``J<s>``, ``c<ab>``, ``b<ab>``
-    (link index a), ``rb1``/``rb2`` (the mesh 1-2), ``theta<s>_start``, ``dtheta<s>_start``,
-    ``q0_start``, ``w0_start`` (index: the state entry); the backlash and friction links (four-mass only:
-    :data:`torsionchain.fmu.links.LINK_PARAMETERS`) ``backlash`` (the mesh, link 1),
-    ``backlash01``/``backlash23`` (links 0, 2), ``Mf``, ``bv``, ``Mst`` (the last body); outputs
-    ``q/w/phi/theta/dtheta<s>``, ``T01``/``F12``/``T23`` (link index a), ``err3``, ``err3_motor``,
-    ``M0``, and the Integer mode outputs ``contact01``/``mesh_contact``/``contact23`` (link index),
-    ``stuck3`` (the last body).
-    """
-    fixed = kind == "TC_KIND_FIXED_END"
-    N = n_bodies
-    if causality == "input":
-        roles = {"M0": "TC_R_IN_M0", "Mc": "TC_R_IN_MLAST", "phi0": "TC_R_IN_PHI0",
-                 "w0": "TC_R_IN_W0", "eps0": "TC_R_IN_EPS0"}
-        return roles[name], 0
-    if causality == "parameter":
-        links = {"backlash01": ("TC_R_P_GAP", 0), "backlash": ("TC_R_P_GAP", 1), "backlash23": ("TC_R_P_GAP", 2),
-                 "Mf": ("TC_R_P_MF", N - 1), "bv": ("TC_R_P_BV", N - 1), "Mst": ("TC_R_P_MST", N - 1)}
-        if name in links:
-            if N != 4:
-                raise NativeBuildError(f"the link parameter {name!r} needs the four-mass chain")
-            return links[name]
-        m = re.fullmatch(r"(d?)theta(\d+)_start", name)
-        if m:
-            s = int(m.group(2))
-            base = (N - 1 if fixed else N) if m.group(1) else 0
-            return "TC_R_P_X0", base + (s - 1 if fixed else s)
-        if name == "q0_start":
-            return "TC_R_P_X0", 0
-        if name == "w0_start":
-            return "TC_R_P_X0", N
-        m = re.fullmatch(r"J(\d+)", name)
-        if m:
-            return "TC_R_P_J", int(m.group(1))
-        m = re.fullmatch(r"([cb])(\d)(\d)", name)
-        if m:
-            return ("TC_R_P_C" if m.group(1) == "c" else "TC_R_P_B"), int(m.group(2))
-        if name == "rb1":
-            return "TC_R_P_RBIN", 1
-        if name == "rb2":
-            return "TC_R_P_RBOUT", 1
-        raise NativeBuildError(f"no role for parameter {name!r}")
-    modes = {"contact01": ("TC_R_O_CONTACT", 0), "mesh_contact": ("TC_R_O_CONTACT", 1),
-             "contact23": ("TC_R_O_CONTACT", 2), "stuck3": ("TC_R_O_STUCK", N - 1)}
-    if name in modes:
-        return modes[name]
-    m = re.fullmatch(r"(q|w|phi|theta|dtheta)(\d+)", name)
-    if m:
-        return {"q": "TC_R_O_Q", "w": "TC_R_O_W", "phi": "TC_R_O_PHI", "theta": "TC_R_O_TH",
-                "dtheta": "TC_R_O_DTH"}[m.group(1)], int(m.group(2))
-    m = re.fullmatch(r"[TF](\d)(\d)", name)
-    if m:
-        return "TC_R_O_LOAD", int(m.group(1))
-    fixed_roles = {"err3": "TC_R_O_ERR", "err3_motor": "TC_R_O_ERRM", "M0": "TC_R_O_M0"}
-    if name in fixed_roles:
-        return fixed_roles[name], 0
-    raise NativeBuildError(f"no role for output {name!r}")
-
-
-def _me_states(model: str) -> list:
-    """Names of the Model Exchange states: theta, theta' (fixed end); q, w (torque model); i, z
-    (DC servo; z a local added here); M0 (induction motor)."""
-    if model == "DCServoMotor":
-        return ["i", "z"]
-    if model == "InductionMotor":
-        return ["M0"]
-    if model == "GearTrainFixedEnd":
-        return [f"theta{s}" for s in (1, 2, 3)] + [f"dtheta{s}" for s in (1, 2, 3)]
-    return [f"q{s}" for s in range(4)] + [f"w{s}" for s in range(4)]
-
-
 _DER_UNIT = {"rad": ("rad/s", "AngularVelocity"), "rad/s": ("rad/s2", "AngularAcceleration"),
              "A": ("A/s", None), "N.m": ("N.m/s", None)}
+#: the Model Exchange states of the motors (the DC servo's integrator ``z`` is a local added here)
+_MOTOR_ME_STATES = {"DCServoMotor": ("i", "z"), "InductionMotor": ("M0",)}
 
 
-def table_rows(model: str, base_xml: str, role_of) -> list:
-    """The rows ``(name, causality, role, index, start, unit, quantity, integer)`` of the pythonfmu
-    variables in value-reference order; ``role_of(name, causality, counts)`` gives ``(role, index)``
-    (``counts``: the variables of that causality before this one)."""
-    root = fromstring(base_xml.encode())
+def _start(v) -> float:
+    """The start value as the model description writes it (an Integer's through ``int``)."""
+    if v.start is None:
+        return 0.0
+    return float(int(v.start)) if v.type == "Integer" else float(v.start)
+
+
+def variable_rows(model: str, model_cls, base_xml: str) -> list:
+    """The rows ``(name, causality, role, index, start, unit, quantity, integer)`` of the variables of
+    the pythonfmu description ``base_xml`` in value-reference order (``0..n-1``), each variable's C
+    role and index copied from the model's :class:`~torsionchain.fmu.variables.Var` of that name.
+    A variable the model lacks (or of another causality) or one without a role raises
+    :class:`NativeBuildError`."""
+    by_name = {v.name: v for v in model_cls.variables()}
     rows = []
-    count = {"parameter": 0, "output": 0, "input": 0}
-    for vr, sv in enumerate(root.find("ModelVariables")):
+    for vr, sv in enumerate(fromstring(base_xml.encode()).find("ModelVariables")):
         if int(sv.get("valueReference")) != vr:
             raise NativeBuildError(f"{model}: value references are not 0..n-1 in order")
-        integer = sv.find("Integer") is not None
-        el = sv.find("Integer") if integer else sv.find("Real")
         name, caus = sv.get("name"), sv.get("causality")
-        role, index = role_of(name, caus, count[caus])
-        count[caus] += 1
-        rows.append((name, caus, role, index, float(el.get("start", "0")), el.get("unit"),
-                     el.get("quantity"), integer))
+        v = by_name.get(name)
+        if v is None or v.causality != caus:
+            raise NativeBuildError(f"{model}: the description's {caus} {name!r} is not a variable of the model")
+        if v.role is None:
+            raise NativeBuildError(f"{model}: no C role for the {caus} {name!r}")
+        rows.append((name, caus, v.role, v.index, _start(v), v.unit, v.quantity, v.type == "Integer"))
     return rows
 
 
@@ -149,39 +85,54 @@ def add_derivatives(rows: list, me_states, der_role: str) -> list:
     return me
 
 
-def model_table(model: str, base_xml: str) -> dict:
-    """The native FMU's variables from the pythonfmu description: ``{"rows": [...], "me": [...]}``.
+def _chain_me_states(rows: list, kind: str, n_bodies: int) -> list:
+    """The chain's Model Exchange states by role: ``q``, ``w`` of every body (torque model; tc_chain.h's
+    state ``(phi_0, theta_1.., phi_0', theta_1'..)`` read back through them), ``theta``, ``dtheta`` of
+    bodies 1..N (fixed end)."""
+    by_role = {(r[2], r[3]): r[0] for r in rows if r[1] == "output"}
+    if kind == "TC_KIND_FIXED_END":
+        pairs = [("TC_R_O_TH", s) for s in range(1, n_bodies)] + [("TC_R_O_DTH", s) for s in range(1, n_bodies)]
+    else:
+        pairs = [("TC_R_O_Q", s) for s in range(n_bodies)] + [("TC_R_O_W", s) for s in range(n_bodies)]
+    return [by_role[p] for p in pairs]
 
-    ``rows``: ``(name, causality, role, index, start, unit, quantity)`` in value-reference order,
-    the pythonfmu variables first, then the derivatives ``der(<state>)`` (local); ``me``: the
-    value references of the Model Exchange states.
-    """
-    kind = _KIND[model]
-    motor = model in MOTORS
 
-    def role_of(name, caus, index):
-        if motor:
-            role = {"parameter": "TC_R_M_PARAM", "output": "TC_R_M_OUT"}.get(caus) or \
-                {"w0": "TC_R_M_IN_W0", "w_ref": "TC_R_M_IN_WREF"}[name]
-            return role, index
-        return _chain_role(name, caus, kind, 4)
-
-    rows = table_rows(model, base_xml, role_of)
-    if model == "DCServoMotor":                       # the integrator state, a local for ME
-        rows.append(("z", "local", "TC_R_M_STATE", 1, 0.0, "rad", "Angle", False))
-    me = add_derivatives(rows, _me_states(model), "TC_R_M_DER" if motor else "TC_R_O_DER")
-    links = () if motor else _FOUR_MASS_LINKS
-    table = {"rows": rows, "me": me, "kind": kind, "links": links, "motor": motor}
-    if not motor:
-        table.update(_four_mass_ranges())
-        table.update(link_names(_four_mass_link_names()))
+def chain_table(model: str, model_cls, base_xml: str, kind: str, link_kinds) -> dict:
+    """The native variable table of a gear-train model (four-mass or a user's train): the rows
+    (:func:`variable_rows`) and the derivatives of the Model Exchange states, the link kinds
+    (``"shaft"``/``"mesh"``), the core's accurate ranges and the links' names in the event log."""
+    rows = variable_rows(model, model_cls, base_xml)
+    me = add_derivatives(rows, _chain_me_states(rows, kind, len(link_kinds) + 1), "TC_R_O_DER")
+    table = {"rows": rows, "me": me, "kind": kind, "motor": False,
+             "links": tuple("TC_MESH" if k == "mesh" else "TC_SHAFT" for k in link_kinds)}
+    table.update(_ranges(rows, link_kinds))
+    table.update(link_names(getattr(model_cls, "LINKS", None)))
     return table
 
 
-def _four_mass_link_names():
-    from ..fmu.links import FOUR_MASS_LINKS  # noqa: PLC0415
+def model_table(model: str, base_xml: str) -> dict:
+    """The native FMU's variables: ``{"rows": [...], "me": [...], ...}``.
 
-    return FOUR_MASS_LINKS
+    ``rows``: ``(name, causality, role, index, start, unit, quantity, integer)`` in value-reference
+    order, the pythonfmu variables first (roles copied from the model's variables), then the
+    derivatives ``der(<state>)`` (local); ``me``: the value references of the Model Exchange states.
+    """
+    if model not in NATIVE_MODELS:
+        raise NativeBuildError(f"no native FMU {model!r} (have {', '.join(NATIVE_MODELS)})")
+    model_cls = _model_class(model)
+    if model not in MOTORS:
+        return chain_table(model, model_cls, base_xml, _KIND[model], _FOUR_MASS_LINKS)
+    rows = variable_rows(model, model_cls, base_xml)
+    if model == "DCServoMotor":                       # the integrator state, a local for ME
+        rows.append(("z", "local", "TC_R_M_STATE", 1, 0.0, "rad", "Angle", False))
+    me = add_derivatives(rows, _MOTOR_ME_STATES[model], "TC_R_M_DER")
+    return {"rows": rows, "me": me, "kind": _KIND[model], "links": (), "motor": True}
+
+
+def _model_class(model: str):
+    from ..fmu.description import MODELS  # noqa: PLC0415
+
+    return MODELS[model].model
 
 
 def link_names(names) -> dict:
@@ -192,19 +143,29 @@ def link_names(names) -> dict:
     return {"elements": tuple(names.elements), "body": names.body}
 
 
-def _four_mass_ranges() -> dict:
-    """The core's accurate ranges (``params.RANGES``: where the results are accurate) of the four-mass parameters:
-    ``{"ranges": {name: (kind, lo, hi)}, "ratio": (lo, hi)}`` (empty where the core has none)."""
+#: the core's range (``params.RANGES``) of each parameter role; ``{}``: by the link's kind
+_RANGE_OF_ROLE = {"TC_R_P_J": "inertia", "TC_R_P_C": "{}_stiffness", "TC_R_P_B": "{}_damping",
+                  "TC_R_P_RBIN": "base_radius", "TC_R_P_RBOUT": "base_radius"}
+
+
+def _ranges(rows: list, link_kinds) -> dict:
+    """The core's accurate ranges (``params.RANGES``: where the results are accurate) of the chain's
+    parameters, by role: ``{"ranges": {name: (kind, lo, hi)}, "ratio": (lo, hi)}`` (empty without)."""
     from .. import params  # noqa: PLC0415
 
     ranges = getattr(params, "RANGES", None)
-    which = getattr(params, "FOUR_MASS_RANGE", None)
-    if not ranges or not which:
+    if not ranges:
         return {}
-    out = {"ranges": {k: (kind, *map(float, ranges[kind])) for k, kind in which.items()}}
+    out = {}
+    for name, caus, role, index, *_ in rows:
+        kind = _RANGE_OF_ROLE.get(role) if caus == "parameter" else None
+        kind = kind and kind.format(link_kinds[index] if "{}" in kind else "")
+        if kind in ranges:
+            out[name] = (kind, *map(float, ranges[kind]))
+    table = {"ranges": out}
     if "gear_ratio" in ranges:
-        out["ratio"] = tuple(map(float, ranges["gear_ratio"]))
-    return out
+        table["ratio"] = tuple(map(float, ranges["gear_ratio"]))
+    return table
 
 
 def _c_string(s: str) -> str:
