@@ -136,3 +136,30 @@ def test_native_step_targets_from_a_hand_made_document():
     assert {e["name"] for e in targets({"native_step": {"error": "no compiler"}})
             if e["name"].startswith("native")} == {"native_step_c_host_us", "native_vs_pythonfmu_c_host",
                                                   "native_fmpy_over_null"}
+
+
+def test_rattle_targets_from_a_hand_made_document():
+    """The rattling native FMU: >= 20x real time and last/first <= 1.5 per stepping, by CPU time;
+    a document without the rattle bench has no such target."""
+    ok = {"realtime_factor_cpu": 60.0, "realtime_factor_cpu_spread": [56.0, 64.0],
+          "last_over_first_cpu": 1.29, "last_over_first_cpu_spread": [1.19, 1.37]}
+    doc = {"native_rattle": {"h_1ms": ok, "h_cycling_1_2_3ms": dict(ok, last_over_first_cpu=1.9)}}
+    t = {e["name"]: e for e in targets(doc)}
+    assert t["rattle_realtime_h_1ms"]["met"] and t["rattle_realtime_h_1ms"]["spread"] == [56.0, 64.0]
+    assert t["rattle_last_over_first_h_1ms"]["met"]
+    assert t["rattle_last_over_first_h_cycling_1_2_3ms"]["met"] is False
+    assert missed(doc) == ["rattle_last_over_first_h_cycling_1_2_3ms"]
+    assert not [e for e in targets({}) if e["name"].startswith("rattle")]
+
+
+def test_format_report_states_the_rattle_figures_and_their_targets():
+    r = {"first_s": 0.04, "last_s": 0.05, "first_cpu_s": 0.015, "last_cpu_s": 0.018, "per_event_s": 9e-6,
+         "per_event_cpu_s": 4e-6, "last_over_first": 1.2, "last_over_first_spread": [1.1, 1.6],
+         "last_over_first_cpu": 1.2, "last_over_first_cpu_spread": [1.19, 1.37], "realtime_factor": 19.0,
+         "realtime_factor_cpu": 60.0, "realtime_factor_cpu_spread": [56.0, 64.0]}
+    doc = dict(_doc(), native_rattle={"h_1ms": r})
+    doc["targets"] = targets(doc)
+    text = format_report(doc)
+    assert ("native rattle (h_1ms, CPU): 15.0 -> 18.0 ms per simulated second (1.20x, spread 1.19..1.37), "
+            "60x real time, 4.0 us per event (target >= 20: met; last/first target <= 1.5: met)") in text
+    assert "native rattle (h_1ms, wall): 40.0 -> 50.0 ms" in text

@@ -321,10 +321,14 @@ def format_report(doc: dict) -> str:
                      f"linear exact step {nl['linear_s'] * 1e6:.1f} us")
     for name, r in doc.get("native_rattle", {}).items():
         if isinstance(r, dict) and "first_s" in r:
-            lines.append(f"native rattle ({name}): {r['first_s'] * 1e3:.1f} -> {r['last_s'] * 1e3:.1f} ms per simulated "
-                         f"second ({r['last_over_first']:.2f}x, spread {r['last_over_first_spread'][0]:.2f}.."
-                         f"{r['last_over_first_spread'][1]:.2f}), {r['realtime_factor']:.0f}x real time, "
-                         f"{r['per_event_s'] * 1e6:.1f} us per event")
+            for key, what in (("", "wall"), ("_cpu", "CPU")):
+                lo, hi = r[f"last_over_first{key}_spread"]
+                lines.append(f"native rattle ({name}, {what}): {r[f'first{key}_s'] * 1e3:.1f} -> "
+                             f"{r[f'last{key}_s'] * 1e3:.1f} ms per simulated second ({r[f'last_over_first{key}']:.2f}x, "
+                             f"spread {lo:.2f}..{hi:.2f}), {r[f'realtime_factor{key}']:.0f}x real time, "
+                             f"{r[f'per_event{key}_s'] * 1e6:.1f} us per event"
+                             + (f" ({_status(doc, 'rattle_realtime_' + name)}; last/first "
+                                f"{_status(doc, 'rattle_last_over_first_' + name)})" if key else ""))
     sw = doc.get("sweep", {})
     if "monte_carlo_samples_per_s_one_core" in sw:
         lines.append(f"monte carlo: {sw['monte_carlo_samples_per_s_one_core']:.3g} samples/s on one core; "

@@ -84,6 +84,15 @@ def targets(doc: dict) -> list[dict]:
         d = fs.get(host, {})
         out.append(_entry(f"fmu_step_{host}_ratio", f"FMU step via {host} over floor", d.get("ratio"),
                           d.get("target_ratio", 1.5), "<=", d.get("ratio_spread")))
+    nr = doc.get("native_rattle")
+    for name, words in (("h_1ms", "h = 1 ms"), ("h_cycling_1_2_3ms", "h cycling 1/2/3 ms")) if nr is not None else ():
+        r = nr.get(name, {})
+        # the CPU time of the FMU's own thread: on a shared machine the wall time counts the others
+        out.append(_entry(f"rattle_realtime_{name}", f"native rattle, x real time by CPU, {words}",
+                          r.get("realtime_factor_cpu"), 20.0, ">=", r.get("realtime_factor_cpu_spread")))
+        out.append(_entry(f"rattle_last_over_first_{name}",
+                          f"native rattle, last over first simulated second by CPU, {words}",
+                          r.get("last_over_first_cpu"), 1.5, "<=", r.get("last_over_first_cpu_spread")))
     if "native_step" not in doc:           # a document from before the native FMUs
         return out
     ns = doc["native_step"]
