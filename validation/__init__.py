@@ -7,7 +7,9 @@ The folder ``validation/`` of the checkout is installed as the package ``torsion
   (:func:`~.report.write_report`);
 * :mod:`.exudyn_model` -- the physical four-mass model in Exudyn (the optional ``validation``
   extra: ``pip install 'torsionchain[validation]'``);
-* :mod:`.fmu_runner` -- one FMU run in a fresh process.
+* :mod:`.fmu_runner` -- one FMU run in a fresh process;
+* :mod:`.servo_checks` -- the servo axis (:mod:`torsionchain.servo`) against Exudyn
+  (:mod:`.exudyn_servo`: the controller as user functions on the rotor node).
 
 :func:`run_campaign` runs the campaign and writes the report; the command line
 (``torsionchain validate``) prints its result.  Importing this package does not import Exudyn.
@@ -80,6 +82,12 @@ def run_campaign(quick: bool = False, out_dir=None, progress: bool = True, fmu_d
         if progress:
             print("backlash and friction checks (Exudyn) ...", file=sys.stderr, flush=True)
         res.checks.extend(nonlinear_checks(quick=False, fmus=res.fmus))
+        # the servo axis: the exact sampled closed loop vs Exudyn on the paper's 8 s run-up, ~2 min
+        from .servo_checks import servo_checks  # noqa: PLC0415
+
+        if progress:
+            print("servo axis checks (Exudyn) ...", file=sys.stderr, flush=True)
+        res.checks.extend(servo_checks(quick=False))
     from .report import write_report  # noqa: PLC0415
 
     return res, write_report(res, out)
