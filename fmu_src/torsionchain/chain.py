@@ -23,22 +23,96 @@ import numpy as np
 
 from .params import Damping, GearTrain, ParameterError, as_array
 
-__all__ = ["Chain", "FreeSystem", "FixedEndSystem", "chain_matrix"]
+__all__ = ["Chain", "FreeSystem", "FixedEndSystem", "chain_matrix", "reduce_to_motor_axis", "state_matrix"]
 
 
-def chain_matrix(k: np.ndarray, n_bodies: int) -> np.ndarray:
-    """Tridiagonal matrix of a free chain with link coefficients ``k[0..N-1]`` (eq 11).
+def chain_matrix(k, n_bodies: int | None = None, fixed_end: bool = False) -> np.ndarray:
+    """The tridiagonal matrix of link coefficients ``k`` [..., N] (stiffnesses or dampings), stacked.
 
-    Row ``s`` holds ``k_s + k_{s+1}`` on the diagonal and ``-k_s``, ``-k_{s+1}``
-    beside it, with ``k_0 = k_{N+1} = 0``.
+    Free chain (eq 11): row ``s`` holds ``k_s + k_{s+1}`` on the diagonal and ``-k_s``,
+    ``-k_{s+1}`` beside it (``k_0 = k_{N+1} = 0``), shape ``(..., N+1, N+1)``.  ``fixed_end``
+    (eq 14, ``theta_0 = 0``): the same without body 0's row and column, shape ``(..., N, N)``.
+    Leading axes of ``k`` are samples (one matrix each); ``n_bodies``, if given, must be ``N + 1``.
+
+    Parameters
+    ----------
+    k : array_like, shape (..., N)
+        ``k[..., s]`` joins bodies ``s`` and ``s + 1``.
+    n_bodies : int, optional
+        ``N + 1``, checked.
+    fixed_end : bool
+        Leave out body 0 (the fixed-end system's matrices ``B``, ``C`` of eq 14).
+
+    Returns
+    -------
+    ndarray, shape (..., N+1, N+1) or (..., N, N)
     """
-    K = np.zeros((n_bodies, n_bodies))
-    for s, ks in enumerate(k):  # link s joins bodies s and s+1
-        K[s, s] += ks
-        K[s + 1, s + 1] += ks
-        K[s, s + 1] -= ks
-        K[s + 1, s] -= ks
+    k = np.asarray(k, dtype=float)
+    N = k.shape[-1]
+    if n_bodies is not None and n_bodies != N + 1:
+        raise ParameterError("n_bodies", n_bodies, f"{N} links join {N + 1} bodies")
+    first = 1 if fixed_end else 0
+    K = np.zeros(k.shape[:-1] + (N + 1 - first, N + 1 - first))
+    row = np.arange(N + 1) - first              # body j's row (body 0 has none in the fixed-end form)
+    i, j = row[:-1], row[1:]                    # link s joins bodies s and s+1
+    K[..., j, j] += k
+    K[..., i[first:], i[first:]] += k[..., first:]
+    K[..., i[first:], j[first:]] = -k[..., first:]
+    K[..., j[first:], i[first:]] = -k[..., first:]
     return K
+
+
+def reduce_to_motor_axis(kinds, inertias, stiffness, damping, rb_in=None, rb_out=None) -> tuple:
+    """Reduce physical trains to the motor axis (eqs 1-8), stacked over the leading axes.
+
+    Parameters
+    ----------
+    kinds : sequence of {"shaft", "mesh"}, length N
+        The links, shared by every sample.
+    inertias : array_like, shape (..., N+1)
+        ``J_s`` [kg m^2].
+    stiffness, damping : array_like, shape (..., N)
+        ``c_s``, ``b_s``: shaft N m/rad, N m s/rad; mesh N/m, N s/m.
+    rb_in, rb_out : array_like, shape (..., N), optional
+        The meshes' base radii [m] (the shafts' entries are not read).
+
+    Returns
+    -------
+    J, c, b : ndarray
+        ``J*_s = J_s / i_0s^2`` (eq 4), ``c*_s = c_s d_s^2`` (eq 6), ``b*_s = b_s d_s^2`` (eq 8).
+    ratio : ndarray, shape (..., N+1)
+        ``i_0s`` (eq 1), the product of the mesh ratios ``rb_out / rb_in`` from the rotor to body s.
+    d : ndarray, shape (..., N)
+        ``d_s`` of eq 2: ``rb_in / i_0,s-1`` for a mesh, ``1 / i_0s`` for a shaft.
+    """
+    J = np.asarray(inertias, dtype=float)
+    stiff, damp = np.asarray(stiffness, dtype=float), np.asarray(damping, dtype=float)
+    ratio = np.ones(J.shape)
+    d = np.ones(stiff.shape)
+    for s, kind in enumerate(kinds, start=1):
+        if kind == "mesh":
+            rin, rout = np.asarray(rb_in, float)[..., s - 1], np.asarray(rb_out, float)[..., s - 1]
+            d[..., s - 1] = rin / ratio[..., s - 1]                # theta12 = rb1 (phi2 - phi1), eq 2
+            ratio[..., s] = ratio[..., s - 1] * (rout / rin)       # i_0s = i_0,s-1 * rb_out/rb_in
+        else:
+            ratio[..., s] = ratio[..., s - 1]
+            d[..., s - 1] = 1.0 / ratio[..., s]                    # theta23 = (phi3 - phi2)/i12, eq 2
+    return J / ratio**2, stiff * d**2, damp * d**2, ratio, d       # eqs 4, 6, 8
+
+
+def state_matrix(M, B, K) -> np.ndarray:
+    """``A`` of ``d/dt [x, x'] = A [x, x']`` for ``M x'' + B x' + K x = 0``, stacked.
+
+    ``M`` is the diagonal of the (diagonal) inertia matrix, shape ``(..., n)``; ``B``, ``K`` have
+    shape ``(..., n, n)``; ``A`` has shape ``(..., 2n, 2n)``.
+    """
+    Minv = 1.0 / np.asarray(M, dtype=float)
+    n = Minv.shape[-1]
+    A = np.zeros(Minv.shape[:-1] + (2 * n, 2 * n))
+    A[..., :n, n:] = np.eye(n)
+    A[..., n:, :n] = -Minv[..., :, None] * K
+    A[..., n:, n:] = -Minv[..., :, None] * B
+    return A
 
 
 @dataclass(frozen=True)
@@ -74,21 +148,11 @@ class Chain:
     @classmethod
     def from_train(cls, train: GearTrain) -> "Chain":
         """Reduce a physical train to the motor axis (eqs 1–8)."""
-        n = train.n_bodies
-        ratio = np.ones(n)
-        d = np.ones(n - 1)
-        for s, lk in enumerate(train.links, start=1):
-            if lk.kind == "mesh":
-                d[s - 1] = lk.rb_in / ratio[s - 1]      # theta12 = rb1 (phi2 - phi1), eq 2
-                ratio[s] = ratio[s - 1] * lk.ratio      # i_0s = i_0,s-1 * rb_out/rb_in
-            else:
-                ratio[s] = ratio[s - 1]
-                d[s - 1] = 1.0 / ratio[s]               # theta23 = (phi3 - phi2)/i12, eq 2
-        J = np.asarray(train.inertias) / ratio**2        # eq 4
-        stiff = np.array([lk.stiffness for lk in train.links])
-        damp = np.array([lk.damping for lk in train.links])
-        return cls(J, stiff * d**2, damp * d**2, ratio, d,  # eqs 6, 8
-                   tuple(lk.kind for lk in train.links), train)
+        lk = train.links
+        J, c, b, ratio, d = reduce_to_motor_axis(
+            [x.kind for x in lk], train.inertias, [x.stiffness for x in lk], [x.damping for x in lk],
+            [x.rb_in if x.kind == "mesh" else 1.0 for x in lk], [x.rb_out if x.kind == "mesh" else 1.0 for x in lk])
+        return cls(J, c, b, ratio, d, tuple(x.kind for x in lk), train)
 
     @classmethod
     def reduced(cls, J, c, b=None) -> "Chain":
@@ -200,14 +264,9 @@ class _SecondOrder:
     def state_space(self):
         """``(A, Bu)`` of ``d/dt [x, x'] = A [x, x'] + Bu u``."""
         n = self.n_dof
-        Minv = 1.0 / np.diag(self.M)
-        A = np.zeros((2 * n, 2 * n))
-        A[:n, n:] = np.eye(n)
-        A[n:, :n] = -Minv[:, None] * self.K
-        A[n:, n:] = -Minv[:, None] * self.B
         Bu = np.zeros((2 * n, self.F.shape[1]))
-        Bu[n:, :] = Minv[:, None] * self.F
-        return A, Bu
+        Bu[n:, :] = (1.0 / np.diag(self.M))[:, None] * self.F
+        return state_matrix(np.diag(self.M), self.B, self.K), Bu
 
 
 class FreeSystem(_SecondOrder):
@@ -224,8 +283,8 @@ class FreeSystem(_SecondOrder):
         self.chain = chain
         n = chain.n_bodies
         self.M = np.diag(chain.J)
-        self.B = chain_matrix(chain.b, n)
-        self.K = chain_matrix(chain.c, n)
+        self.B = chain_matrix(chain.b)
+        self.K = chain_matrix(chain.c)
         self.F = np.zeros((n, 2))
         self.F[0, 0] = 1.0
         self.F[-1, 1] = 1.0
@@ -246,8 +305,8 @@ class FixedEndSystem(_SecondOrder):
         self.chain = chain
         n = chain.n_bodies
         self.M = np.diag(chain.J[1:])
-        self.B = chain_matrix(chain.b, n)[1:, 1:]   # eq 14: B
-        self.K = chain_matrix(chain.c, n)[1:, 1:]   # eq 14: C
+        self.B = chain_matrix(chain.b, fixed_end=True)   # eq 14: B
+        self.K = chain_matrix(chain.c, fixed_end=True)   # eq 14: C
         self.F = np.zeros((n - 1, 2))
         self.F[:, 0] = -chain.J[1:]                 # - J 1 phi0''
         self.F[-1, 1] = 1.0                         # M = (0, ..., M_N)

@@ -17,10 +17,39 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ModalModel", "modal_analysis", "natural_frequencies", "frequency_equation"]
+__all__ = ["ModalModel", "modal_analysis", "natural_frequencies", "frequency_equation", "modal_poles",
+           "DOUBLE_POLE_RTOL"]
 
 #: relative size of an off-diagonal modal damping term that still counts as decoupled
 DECOUPLING_RTOL = 1e-9
+#: two poles of one mode closer than this (relative) are a double pole, nudged apart by it
+DOUBLE_POLE_RTOL = 1e-7
+
+
+def modal_poles(alpha, beta, gamma) -> tuple:
+    """The poles ``p1, p2`` of a decoupled mode, ``alpha p^2 + beta p + gamma = 0`` (eq 18), elementwise.
+
+    A critically damped mode (``|p1 - p2| < DOUBLE_POLE_RTOL |p1|``) has a double pole, where the
+    modal solutions' ``1 / (p1 - p2)`` breaks down; its poles are nudged apart to
+    ``p1 (1 + DOUBLE_POLE_RTOL)``, ``p2 (1 - DOUBLE_POLE_RTOL)``, which keeps their sum (the
+    damping) to first order and changes their product (the stiffness) by a relative ``1e-14``.
+
+    Parameters
+    ----------
+    alpha, beta, gamma : array_like
+        The modal inertia, damping and stiffness (eq 17), broadcast together.
+
+    Returns
+    -------
+    p1, p2 : ndarray, complex
+        The poles ``(-beta +- sqrt(beta^2 - 4 alpha gamma)) / (2 alpha)``.
+    """
+    alpha, beta, gamma = (np.asarray(x, dtype=float) for x in (alpha, beta, gamma))
+    disc = np.sqrt((beta * beta - 4 * alpha * gamma).astype(complex))
+    p1, p2 = (-beta + disc) / (2 * alpha), (-beta - disc) / (2 * alpha)
+    double = np.abs(p1 - p2) < DOUBLE_POLE_RTOL * np.abs(p1)
+    return (np.where(double, p1 * (1 + DOUBLE_POLE_RTOL), p1)[()],
+            np.where(double, p2 * (1 - DOUBLE_POLE_RTOL), p2)[()])
 
 
 @dataclass(frozen=True)

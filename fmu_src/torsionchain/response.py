@@ -28,7 +28,7 @@ import numpy as np
 
 from . import kernels
 from .linalg import phi1 as _phi1, phi2 as _phi2
-from .modal import ModalModel, modal_analysis
+from .modal import ModalModel, modal_analysis, modal_poles
 from .params import Load
 from .profiles import PiecewiseConstantAcceleration
 from .stepper import ChainResponse, NonFiniteInput, discretize, propagate
@@ -238,10 +238,7 @@ def pole_form(system, modal: ModalModel | None = None) -> PoleForm:
         ps, bs, cx, cv, grp = [], [], [], [], []
         for m in range(modal.n_modes):
             a, bt, g = modal.alpha[m], modal.beta[m, m], modal.gamma[m]
-            disc = np.sqrt(complex(bt * bt - 4 * a * g))
-            p1, p2 = (-bt + disc) / (2 * a), (-bt - disc) / (2 * a)
-            if abs(p1 - p2) < 1e-7 * abs(p1):  # critically damped: nudge apart (rel. error ~1e-7)
-                p1, p2 = p1 * (1 + 1e-7), p2 * (1 - 1e-7)
+            p1, p2 = modal_poles(a, bt, g)          # a double pole nudged apart
             w = modal.H[:, m] / (a * (p1 - p2))  # z = (q1 - q2) / (alpha (p1 - p2))
             f = modal.H[:, m] @ F                   # Z_m = h_m^T F u
             for pk, sgn in ((p1, 1.0), (p2, -1.0)):

@@ -49,9 +49,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .chain import Chain
+from .chain import Chain, chain_matrix
 from .cluster import ONE_BLAS_THREAD, cluster_client  # noqa: F401 - re-exported (__all__)
-from .modal import modal_analysis
+from .modal import modal_analysis, modal_poles
 from .params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_positive
 
 __all__ = ["SweepGrid", "parse_range", "closed_form_points", "run_sweep", "check_fmu", "check_table_path",
@@ -191,16 +191,9 @@ def closed_form_points(points: np.ndarray, J, c, speed: float = 30.0, body: int 
     cs, js, tp, psi = points.T
     J = np.asarray(J, float)
     c = np.asarray(c, float)
-    n = J.size - 1                                         # fixed-end dof
     Jd = J[None, 1:] * js[:, None]                         # (P, n)
     cc = c[None, :] * cs[:, None]                          # (P, n)
-    K = np.zeros((P, n, n))
-    for s in range(n):                                     # eq 14: C from the link stiffnesses
-        K[:, s, s] += cc[:, s]
-        if s + 1 < n:
-            K[:, s, s] += cc[:, s + 1]
-            K[:, s, s + 1] -= cc[:, s + 1]
-            K[:, s + 1, s] -= cc[:, s + 1]
+    K = chain_matrix(cc, fixed_end=True)                   # eq 14: C from the link stiffnesses
     r = 1.0 / np.sqrt(Jd)
     S = r[:, :, None] * K * r[:, None, :]
     lam, W = np.linalg.eigh(S)                             # stacked symmetric eigenproblems
@@ -211,9 +204,7 @@ def closed_form_points(points: np.ndarray, J, c, speed: float = 30.0, body: int 
     eps0 = speed / tp
     lam_d = psi / (2 * np.pi * k[:, 0])                    # b = lam c: zeta_m = lam k_m / 2
     beta = lam_d[:, None] * lam                           # modal damping (alpha = 1)
-    disc = np.sqrt((beta**2 - 4 * lam).astype(complex))
-    p1, p2 = (-beta + disc) / 2, (-beta - disc) / 2       # complex pair, or two real (overdamped)
-    p2 = np.where(np.abs(p1 - p2) < 1e-7 * np.abs(p1), p2 * (1 - 1e-7), p2)
+    p1, p2 = modal_poles(1.0, beta, lam)                  # complex pair, or two real (overdamped)
     s = body - 1
     # jumps +eps0 at 0, -2 eps0 at tp, +eps0 at tT = 2 tp; tau_i = tT - t_i
     taus = (2 * tp[:, None], tp[:, None], np.zeros((P, 1)))

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .chain import Chain
+from .chain import Chain, chain_matrix, reduce_to_motor_axis, state_matrix
 from .params import GearTrain, Load, ParameterError
 from .threads import single_blas_thread
 
@@ -151,17 +151,19 @@ def draw_block(vary: dict, nominal: dict, seed: int, block: int, size: int) -> n
 
 # ----------------------------------------------------------------------------- the kernel
 def _reduced(kind: str, base: dict, names, x: np.ndarray, lam):
-    """Reduced ``J (P, N+1)``, ``c, b (P, N)`` of the samples (eqs 4, 6, 8)."""
+    """Reduced ``J (P, N+1)``, ``c, b (P, N)`` of the samples (eqs 4, 6, 8:
+    :func:`torsionchain.chain.reduce_to_motor_axis` for a four-mass train)."""
     P = x.shape[0]
     v = {k: np.full(P, val) for k, val in base.items()}
     for j, name in enumerate(names):
         v[name] = x[:, j]
     if kind == "train":                         # shaft 0-1, mesh 1-2 (rb1, rb2), shaft 2-3
-        i12 = v["rb2"] / v["rb1"]
-        d2 = np.column_stack([np.ones(P), v["rb1"] ** 2, 1.0 / i12**2])
-        J = np.column_stack([v["J0"], v["J1"], v["J2"] / i12**2, v["J3"] / i12**2])
-        c = np.column_stack([v["c01"], v["c12"], v["c23"]]) * d2
-        b = np.column_stack([v["b01"], v["b12"], v["b23"]]) * d2
+        def col(*keys):                         # (P, len(keys)); None: a shaft's unread base radius
+            return np.column_stack([v[k] if k else np.ones(P) for k in keys])
+
+        J, c, b, _, _ = reduce_to_motor_axis(("shaft", "mesh", "shaft"), col("J0", "J1", "J2", "J3"),
+                                             col("c01", "c12", "c23"), col("b01", "b12", "b23"),
+                                             col(None, "rb1", None), col(None, "rb2", None))
     else:
         nb = sum(1 for k in base if k.startswith("J"))
         ks = list(base)
@@ -171,18 +173,6 @@ def _reduced(kind: str, base: dict, names, x: np.ndarray, lam):
     if lam is not None:
         b = lam * c
     return J, c, b
-
-
-def _tridiag(k: np.ndarray) -> np.ndarray:
-    """Stacked fixed-end chain matrices (eq 14): diag ``k_s + k_{s+1}``, off-diagonal ``-k_{s+1}``."""
-    P, n = k.shape
-    K = np.zeros((P, n, n))
-    i = np.arange(n)
-    K[:, i, i] = k
-    K[:, i[:-1], i[:-1]] += k[:, 1:]
-    K[:, i[:-1], i[1:]] = -k[:, 1:]
-    K[:, i[1:], i[:-1]] = -k[:, 1:]
-    return K
 
 
 def _peak_grid(profile, T1: float, n_knot: int = 24, n_uniform: int = 120) -> tuple:
@@ -216,7 +206,7 @@ def evaluate_samples(J, c, b, profile, body: int = 2, load: Load = Load(), t_pea
     P, n = c.shape
     s = body - 1
     M = J[:, 1:]
-    K, B = _tridiag(c), _tridiag(b)
+    K, B = chain_matrix(c, fixed_end=True), chain_matrix(b, fixed_end=True)     # eq 14
     r = 1.0 / np.sqrt(M)
     k = np.sqrt(np.maximum(np.linalg.eigvalsh(r[:, :, None] * K * r[:, None, :]), 0.0))   # eq 17
     static = load.M30 * np.cumsum(1.0 / c, axis=1)[:, s]                    # eq 24, Delta_s
@@ -224,11 +214,7 @@ def evaluate_samples(J, c, b, profile, body: int = 2, load: Load = Load(), t_pea
     unit[:, -1, 0] = 1.0
     D = K - load.nu**2 * M[:, :, None] * np.eye(n) + 1j * load.nu * B      # eq 22
     steady = abs(load.M31) * np.abs(np.linalg.solve(D, unit)[:, s, 0])
-    A = np.zeros((P, 2 * n, 2 * n))
-    A[:, :n, n:] = np.eye(n)
-    A[:, n:, :n] = -K / M[:, :, None]
-    A[:, n:, n:] = -B / M[:, :, None]
-    p, V = np.linalg.eig(A)                                                # first-order complex modes
+    p, V = np.linalg.eig(state_matrix(M, B, K))                            # first-order complex modes
     Bu = np.zeros((P, 2 * n, 1))
     Bu[:, n:, 0] = -1.0                                                    # theta'' = ... - 1 eps0 (eq 14)
     w = V[:, s, :] * np.linalg.solve(V, Bu.astype(complex))[:, :, 0]       # theta_s = Re sum w_j q_j
