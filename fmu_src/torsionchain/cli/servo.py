@@ -137,6 +137,10 @@ def add_design_options(sp) -> None:
                          "instead of ranking motion profiles; --plot draws error vs bandwidth")
     sp.add_argument("--pm", type=float, default=45.0, help="with --servo: target phase margin [deg]")
     sp.add_argument("--zeta", type=float, default=0.05, help="with --servo: least damping ratio of every pole")
+    sp.add_argument("--residual-plot", default=None, metavar="PNG",
+                    help="with --servo: the residual vibration of the actuating element after the move "
+                         "(--angle, --vmax, --amax) for each motion design of `design` as the position "
+                         "command, sampled closed loop, semi- and full closed loop (a figure; JSON key 'residual')")
 
 
 def _design_doc(chain, servo, load, motion, pm: float, zeta: float) -> dict:
@@ -179,9 +183,15 @@ def run_design(args) -> int:
         progress(f"design --servo: error vs bandwidth over {kv.size} gains, both loops ...")
         doc["sweep"] = sweep(chain, servo, kv, load, motion)
         plot_servo_design(doc, args.plot)
+    if args.residual_plot:
+        check_output("--residual-plot", args.residual_plot)
+        doc["residual"] = residual_study(chain, servo, args.angle, args.vmax, args.amax)
+        plot_servo_residual(doc["residual"], args.residual_plot)
     if args.json:
         print_json(doc)
         return 0
+    if "residual" in doc:
+        _print_residual(doc["residual"])
     print(f"servo axis {path}: Kp = {servo.Kp:g} N m s/rad, Tn = {servo.Tn:g} s, "
           + (f"Ts = {servo.Ts:g} s" if servo.sampled else "continuous"))
     for fb, name in (("motor", "semi-closed loop (motor feedback)"), ("load", "full closed loop (load feedback)")):
@@ -234,3 +244,101 @@ def plot_servo_design(doc: dict, path):
     legend_outside(ax2)
     fig.tight_layout()
     return save(fig, path, "--plot")
+
+
+#: how long after the move the residual is looked for [s]: 14 time constants of the example's slowest
+#: closed-loop pole (35 rad/s)
+RESIDUAL_WINDOW = 0.4
+
+
+def residual_study(chain, servo, angle: float, vmax: float, amax: float, window: float = RESIDUAL_WINDOW) -> dict:
+    """The motion designs of ``design`` (:func:`torsionchain.motion.design` on ``chain`` with its own
+    damping) as position commands of the sampled closed loop: per feedback, per feedforward (the
+    file's, and full velocity and torque feedforward) and per profile the residual ``max |e_N|``
+    after the move (:func:`torsionchain.servo.residual.residual_after_move`)."""
+    from ..motion import design  # noqa: PLC0415
+    from ..params import ParameterError  # noqa: PLC0415
+    from ..servo.residual import residual_of_commands  # noqa: PLC0415
+
+    if not servo.sampled:
+        raise ParameterError("servo.Ts", servo.Ts, "--residual-plot needs the sampled loop (Ts > 0)")
+    progress("design --servo --residual-plot: motion designs ...")
+    res = design(chain, angle, vmax, amax, n1=None)
+    cands = sorted(res.candidates, key=lambda c: c.move_time)
+    commands = {c.name: c.profile for c in cands}
+    out = {"move": {"angle_rad": angle, "vmax_rad_s": vmax, "amax_rad_s2": amax}, "window_s": window,
+           "profiles": [c.name for c in cands], "move_time_s": [c.move_time for c in cands],
+           "fixed_end_residual_rad": [float(c.residual.amplitude[res.body]) for c in cands],
+           "recommendation": res.recommendation.name, "baseline": res.baseline.name, "loops": []}
+    ffs = [("the file's feedforward", servo.ff_velocity, servo.ff_acceleration)]
+    if (servo.ff_velocity, servo.ff_acceleration) != (1.0, 1.0):
+        ffs.append(("full feedforward", 1.0, 1.0))
+    for fb in ("motor", "load"):
+        for label, fv, fa in ffs:
+            progress(f"design --servo --residual-plot: {fb} feedback, {label} ...")
+            s = servo.with_(feedback=fb, ff_velocity=fv, ff_acceleration=fa)
+            rs = residual_of_commands(chain, s, commands, window)
+            out["loops"].append({"feedback": fb, "feedforward": label, "ff_velocity": fv, "ff_acceleration": fa,
+                                 "residual_e_N_rad": [r.residual_rad for r in rs],
+                                 "peak_e_N_during_move_rad": [r.peak_rad for r in rs],
+                                 "trace": {r.name: _after(r) for r in rs if r.name in (res.baseline.name,
+                                                                                        res.recommendation.name,
+                                                                                        "cycloidal")}})
+    return out
+
+
+def _after(r) -> dict:
+    """``e_N`` of a :class:`~torsionchain.servo.residual.ServoResidual` from a tenth of the window before
+    the move's end to the window's end (every sample)."""
+    t = r.response.time
+    m = t >= r.end_time_s - 0.1 * r.window_s
+    return {"t_s": t[m], "e_N_rad": r.response["e_N"][m]}
+
+
+def _print_residual(doc: dict) -> None:
+    print(f"residual vibration of the actuating element after the move (max |e_N| over {doc['window_s']:g} s "
+          "after its end, sampled closed loop):")
+    for lp in doc["loops"]:
+        print(f"  {lp['feedback']} feedback, {lp['feedforward']}:")
+        for name, T, r, fe in zip(doc["profiles"], doc["move_time_s"], lp["residual_e_N_rad"],
+                                  doc["fixed_end_residual_rad"]):
+            print(f"    {name:18s} move {T:.4f} s  residual {r:.3e} rad  (fixed end {fe:.3e} rad)")
+
+
+def plot_servo_residual(doc: dict, path):
+    """Residual ``|e_N|`` after the move per motion design and loop (bars), and ``e_N`` after the move
+    for the baseline, the recommendation and the cycloid."""
+    from ..plots import _plt, legend_outside, save  # noqa: PLC0415
+
+    plt = _plt()
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 8.5))
+    names = doc["profiles"]
+    x = np.arange(len(names))
+    loops = doc["loops"]
+    wdt = 0.8 / (len(loops) + 1)
+    ax1.bar(x - 0.4 + wdt / 2, doc["fixed_end_residual_rad"], wdt, color="0.6", label="fixed end (rotor prescribed)")
+    for i, lp in enumerate(loops):
+        ax1.bar(x - 0.4 + (i + 1.5) * wdt, lp["residual_e_N_rad"], wdt, color=f"C{i}",
+                label=f"{'semi' if lp['feedback'] == 'motor' else 'full'} closed loop, {lp['feedforward']}")
+    ax1.set_yscale("log")
+    ax1.set_xticks(x, [f"{n}\n{t:.3f} s" for n, t in zip(names, doc["move_time_s"])], fontsize=7, rotation=30,
+                   ha="right")
+    ax1.set_ylabel(f"max |e_N| after the move [rad]\n(window {doc['window_s']:g} s)")
+    mv = doc["move"]
+    ax1.set_title(f"residual after a move of {mv['angle_rad']:g} rad (vmax {mv['vmax_rad_s']:g} rad/s, "
+                  f"amax {mv['amax_rad_s2']:g} rad/s^2),\nthe motion designs of `design` as the position command, "
+                  "sampled closed loop (exact at the samples)", fontsize=10)
+    legend_outside(ax1)
+    styles = {doc["baseline"]: "-", doc["recommendation"]: "--", "cycloidal": ":"}
+    lp = next((lp for lp in loops if lp["feedback"] == "motor" and lp["ff_velocity"] == 1.0), loops[0])
+    for j, lp2 in enumerate(lp2 for lp2 in loops if lp2["feedforward"] == lp["feedforward"]):
+        for name, tr in lp2["trace"].items():
+            t0 = doc["move_time_s"][names.index(name)]
+            ax2.plot(np.asarray(tr["t_s"]) - t0, tr["e_N_rad"], styles.get(name, "-"), color=f"C{j}", lw=1,
+                     label=f"{name}, {'semi' if lp2['feedback'] == 'motor' else 'full'} closed loop")
+    ax2.axvline(0.0, color="0.5", lw=0.8)
+    ax2.set_xlabel("time after the end of the command [s]")
+    ax2.set_ylabel(f"e_N = phi_N - phi_ref [rad]\n({lp['feedforward']})")
+    legend_outside(ax2)
+    fig.tight_layout()
+    return save(fig, path, "--residual-plot")

@@ -11,7 +11,8 @@ margins and the errors of the actuating element for the paper's load and motions
 * :mod:`.model` -- the plant, the closed loop and the loop broken at the plant input;
 * :mod:`.margins` -- gain and phase margins (Hamiltonian and pencil eigenvalues, refined);
 * :mod:`.analysis` -- poles, damping, static, harmonic and transient errors (:func:`analyze`);
-* :mod:`.design` -- the full-closed-loop stability limit and gain proposals.
+* :mod:`.design` -- the full-closed-loop stability limit and gain proposals;
+* :mod:`.residual` -- the residual vibration after a move for any position command.
 
 Only numpy and scipy are imported.
 """
