@@ -242,6 +242,31 @@ def test_bad_parameter_message_is_the_same_on_windows(fmus, linux_host, win_host
     assert any("c12 = 1e+30: outside the accurate range" in d for d in got["win64"].values())
 
 
+@pytest.mark.parametrize("platform", [LINUX64, WIN64], ids=lambda p: p.name)
+def test_instance_registry_is_thread_safe(fmus, tmp_path, platform):
+    """4 threads run 5000 instance lifecycles each at once on the same binary, three times
+    (tests/c_host/registry_threads.c): every call OK.  With the registry's lock a no-op (as it was
+    on Windows) the same program under wine failed 2 of 6 such runs (a crash in the registry's
+    list, three refused calls of instances lost from it)."""
+    _skip_unless(platform)
+    from torsionchain.hosts.cross import prepare, run_env, run_prefix
+
+    model = "GearTrainFixedEnd"
+    with zipfile.ZipFile(fmus / f"{model}.fmu") as z:
+        lib = tmp_path / f"{model}{platform.lib_ext}"
+        lib.write_bytes(z.read(native.build.binary_member(platform, model)))
+        guid = fromstring(z.read("modelDescription.xml")).get("guid")
+    exe = tmp_path / f"registry_threads{platform.exe_ext}"
+    libs = ["-ldl", "-lpthread"] if platform is LINUX64 else []
+    subprocess.run([compiler(platform), "-O2", "-Wall", "-Wextra", "-Werror", "-o", str(exe),
+                    str(Path(__file__).parent / "c_host" / "registry_threads.c"), *libs], check=True)
+    prepare(platform)
+    for _ in range(3):
+        r = subprocess.run([*run_prefix(platform), str(exe), str(lib), guid, "4", "5000"], capture_output=True,
+                           text=True, timeout=300, env={**os.environ, **run_env(platform)})
+        assert r.returncode == 0 and "cycles=20000 failures=0" in r.stdout, r.stdout + r.stderr[-2000:]
+
+
 # ------------------------------------------------------------------ exhaustive (slow)
 @pytest.mark.slow
 @pytest.mark.parametrize("model", MODELS)

@@ -106,7 +106,7 @@ def run_env(platform: Platform) -> dict:
     if platform is WIN64:
         prefix = wine_prefix()
         prefix.parent.mkdir(parents=True, exist_ok=True)
-        return {"WINEPREFIX": str(prefix), "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
+        return {"WINEPREFIX": str(prefix), "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml=;winedbg.exe=d"}
     return {}
 
 
