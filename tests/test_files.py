@@ -260,7 +260,7 @@ def test_defaults_are_reported_for_every_file_kind(tmp_path):
     assert d == {"gear_train.b01": 0.0, "gear_train.b23": 0.0}
     p.write_text(GOOD_CHAIN + "[damping]\nmodel = 'proportional'\n")
     _, d = read_chain(p)
-    assert d == {"chain.b": 0.0, "damping.lambda": 0.0}
+    assert d == {"damping.lambda": 0.0}             # b = lambda c: the chain's b defaults were not used
     _, d = read_chain(None, "paper")
     assert d == {}
     s = tmp_path / "s.toml"
