@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from torsionchain.cli import build_parser, main
+from torsionchain.files import short_repr
 
 DATA = Path(__file__).parent / "data"
 
@@ -102,7 +103,8 @@ def test_sweep_bad_fmu_path_is_one_line(capsys, tmp_path, no_cluster, name, cont
     if content is not None:
         path.write_text(content)
     rc, _, err = run(capsys, "sweep", "--evaluator", "fmu", "--fmu", str(path))
-    assert rc == 2 and f"--fmu = '{path}': {reason}" in one_error_line(err)
+    # a long path is cut in the middle (files.short_repr), its file name kept
+    assert rc == 2 and f"--fmu = {short_repr(str(path))}: {reason}" in one_error_line(err) and name in err
 
 
 def test_sweep_finds_build_and_refuses_the_wrong_fmu(capsys, tmp_path, monkeypatch, fmu_dir):

@@ -29,7 +29,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from torsionchain.files import MAX_TOML_DEPTH, toml_depth
+from torsionchain.files import MAX_TOML_DEPTH, short_repr, toml_depth
 
 #: the address space of a CLI child that must refuse a huge request before allocating it
 CHILD_AS_BYTES = 2 * 1024**3
@@ -84,7 +84,7 @@ def test_forty_thousand_nested_inline_tables_are_refused_at_once(tmp_path):
     p = tmp_path / "deep.toml"
     p.write_text(text)
     err = _one_error_line(_cli([["modal", "--params", str(p)]], tmp_path, timeout=20)[0])
-    assert err.startswith(f"error: file = {str(p)!r}: nested more than {MAX_TOML_DEPTH} deep")
+    assert err.startswith(f"error: file = {short_repr(str(p))}: nested more than {MAX_TOML_DEPTH} deep")
     assert f"at most {MAX_TOML_DEPTH}" in err
     # the scan stops just past the bound, and the full count is the construction's: the document
     # table plus one table per level

@@ -279,3 +279,13 @@ def test_a_damping_key_the_model_ignores_is_refused(tmp_path):
     p.write_text("[damping]\nmodel = 'viscous'\npsi = 0.3\n")
     with pytest.raises(ParameterError, match=r"damping.psi = 0.3: not used by model = 'viscous'"):
         read_scenario(p)
+
+
+def test_a_long_value_is_cut_in_the_middle_keeping_the_file_name():
+    from torsionchain.files import MAX_VALUE_CHARS, short_repr
+    path = "/tmp/" + "deep/" * 40 + "missing.toml"
+    r = short_repr(path)
+    assert len(r) == MAX_VALUE_CHARS + 1 and r.startswith("'/tmp/deep/") and r.endswith("missing.toml'") and "…" in r
+    huge = "a" * 10**6 + "END"
+    assert short_repr(huge).endswith("END'") and len(short_repr(huge)) == MAX_VALUE_CHARS + 1
+    assert short_repr("short") == "'short'"

@@ -41,11 +41,15 @@ _BOM = b"\xef\xbb\xbf"
 
 
 def short_repr(value, limit: int = MAX_VALUE_CHARS) -> str:
-    """``repr(value)`` cut to ``limit`` characters plus ``…`` (a long value in a message is noise)."""
+    """``repr(value)`` cut to ``limit`` characters with ``…`` in the middle: a long value in a message
+    is noise, but its end names the file of a long path."""
     if isinstance(value, (str, bytes)) and len(value) > 4 * limit:
-        value = value[:4 * limit]          # never repr a huge string whole
+        value = value[:2 * limit] + value[-2 * limit:]    # never repr a huge string whole
     r = repr(value)
-    return r if len(r) <= limit else r[:limit] + "…"
+    if len(r) <= limit:
+        return r
+    tail = limit // 2
+    return r[:limit - tail] + "…" + r[-tail:]
 
 
 def _skip_string(text: str, i: int) -> int:
