@@ -19,7 +19,9 @@ chain and parameters                   :func:`preset_chain`, :func:`preset_train
 modes                                  :func:`modal_analysis`, :class:`ModalModel`
 dynamic errors (linear)                :func:`static_error`, :func:`harmonic_error`,
                                        :func:`transient_error`, :func:`frequency_response`,
-                                       :func:`batch_response`, :class:`TimeResponse`
+                                       :func:`batch_response`, :class:`TimeResponse`; their results
+                                       :class:`StaticErrorResult`, :class:`HarmonicErrorResult`,
+                                       :class:`TransientErrorResult`, :class:`FrequencyResponse`
 motion profiles                        :func:`trapezoid`, :class:`PiecewiseConstantAcceleration`
 backlash and friction                  :class:`NonlinearChain`, :class:`Backlash`, :class:`Friction`,
                                        :func:`simulate`, :func:`nonlinear_errors`
@@ -54,6 +56,10 @@ _FACE = {
     "transient_error": ("torsionchain.response", "transient_error"),
     "frequency_response": ("torsionchain.response", "frequency_response"),
     "batch_response": ("torsionchain.response", "batch_response"),
+    "StaticErrorResult": ("torsionchain.response", "StaticErrorResult"),
+    "HarmonicErrorResult": ("torsionchain.response", "HarmonicErrorResult"),
+    "TransientErrorResult": ("torsionchain.response", "TransientErrorResult"),
+    "FrequencyResponse": ("torsionchain.response", "FrequencyResponse"),
     "TimeResponse": ("torsionchain.timeresp", "TimeResponse"),
     "trapezoid": ("torsionchain.profiles", "trapezoid"),
     "PiecewiseConstantAcceleration": ("torsionchain.profiles", "PiecewiseConstantAcceleration"),

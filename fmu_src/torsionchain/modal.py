@@ -154,8 +154,84 @@ def _eigh_generalized(K: np.ndarray, M_diag: np.ndarray):
     return lam, V
 
 
+def _check_eigenvalues(lam: np.ndarray, n_rigid: int, kind: str) -> None:
+    """Refuse an elastic eigenvalue ``<= 0``; warn where the spread bounds the low modes' error above 1e-6."""
+    if np.any(lam[n_rigid:] <= 0):
+        raise ValueError(f"eigenvalue {lam[n_rigid:].min():.3e} <= 0 of the {kind} "
+                         f"system: the stiffnesses/inertias span too many decades for double precision "
+                         f"(eigenvalue spread {np.abs(lam).max() / max(np.abs(lam[n_rigid:]).min(), 1e-300):.1e})")
+    # backward-stable eigensolvers (and assembling C) err by ~eps * lam_max in each eigenvalue
+    spread = lam[-1] / lam[n_rigid] if lam.size > n_rigid else 1.0
+    k_bound = 5.0 * lam.size * np.finfo(float).eps * spread  # relative error bound of k_m
+    if k_bound > 1e-6:
+        warnings.warn(f"eigenvalue spread {spread:.1e}: the lowest natural frequencies may be in error "
+                      f"by up to {k_bound:.0e} (relative)", RuntimeWarning, stacklevel=3)
+
+
+def _modal_coupling(beta: np.ndarray, lam: np.ndarray) -> tuple:
+    """``(coupling, decoupled)``: the largest coupling of a pair of elastic modes,
+    ``|beta_ms| / sqrt(beta_mm beta_ss)`` (<= 1, beta is PSD), and whether it is within
+    :data:`DECOUPLING_RTOL`.  Normalizing by the largest diagonal term instead would hide the
+    coupling of the low modes behind a heavily damped high mode.  Rigid modes are left out: link
+    dampers give ``B 1 = 0``."""
+    el = lam > 0
+    be = beta[np.ix_(el, el)]
+    bd = np.abs(np.diag(be))
+    offb = np.abs(be - np.diag(np.diag(be)))
+    bmax = np.abs(be).max() if be.size else 0.0
+    if bmax > 0:
+        den = np.sqrt(np.outer(bd, bd))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pair = np.where(offb > 0, offb / np.where(den > 0, den, 1e-300 * bmax), 0.0)
+        coupling = float(pair.max()) if pair.size else 0.0
+    else:
+        coupling = 0.0
+    return coupling, bool(bmax == 0 or coupling <= DECOUPLING_RTOL)
+
+
 def modal_analysis(system) -> ModalModel:
-    """Modes of a fixed-end or free chain system (eqs 15–17)."""
+    """Modes of a fixed-end or free chain system (eqs 15–17).
+
+    ``C h = k^2 J h`` is solved in its symmetric form ``J^-1/2 C J^-1/2``; the poles come from the
+    first-order form (any damping); ``decoupled``: the modal damping matrix is diagonal (eq 18).
+
+    Parameters
+    ----------
+    system : FixedEndSystem or FreeSystem
+        The chain's formulation (:meth:`~torsionchain.chain.Chain.fixed_end`, ``.free``).
+
+    Returns
+    -------
+    ModalModel
+        ``k`` [rad/s] ascending (the free system's rigid mode ``k_0 = 0``), the mode shapes ``H``
+        (first component 1) and ``H_mass``, the modal ``alpha``, ``gamma``, ``g``, ``beta`` of
+        eq 17, ``rho`` (eq 25), ``decoupled`` and the complex ``poles``.
+
+    Raises
+    ------
+    ValueError
+        An elastic mode's eigenvalue came out ``<= 0``: the stiffnesses or inertias span too
+        many decades for double precision.
+
+    Warns
+    -----
+    RuntimeWarning
+        The eigenvalue spread bounds the lowest frequencies' relative error above ``1e-6``; or a
+        mode's first component is about 0 (it is normalized by its largest one instead).
+
+    Examples
+    --------
+    The paper's fixed-end chain (section 3 prints ``k = 364, 10243, 29048 1/s``):
+
+    >>> import torsionchain as tc
+    >>> modes = tc.modal_analysis(tc.preset_chain("paper").fixed_end())
+    >>> [round(float(k), 1) for k in modes.k]                  # rad/s
+    [364.6, 10243.3, 29048.2]
+    >>> modes.H[:, 0].round(4).tolist()                        # the first mode, h_01 = 1
+    [1.0, 1.5553, 2.219]
+    >>> float(tc.modal_analysis(tc.preset_chain("paper").free()).k[0])   # the rigid rotation
+    0.0
+    """
     Md = np.diag(system.M).copy()
     K, B = system.K, system.B
     lam, V = _eigh_generalized(K, Md)
@@ -168,16 +244,7 @@ def modal_analysis(system) -> ModalModel:
     if n_rigid:
         V = V.copy()
         V[:, 0] = 1.0 / np.sqrt(Md.sum())  # the rigid rotation, exactly (mass-normalized)
-    if np.any(lam[n_rigid:] <= 0):
-        raise ValueError(f"eigenvalue {lam[n_rigid:].min():.3e} <= 0 of the {getattr(system, 'kind', '')} "
-                         f"system: the stiffnesses/inertias span too many decades for double precision "
-                         f"(eigenvalue spread {np.abs(lam).max() / max(np.abs(lam[n_rigid:]).min(), 1e-300):.1e})")
-    # backward-stable eigensolvers (and assembling C) err by ~eps * lam_max in each eigenvalue
-    spread = lam[-1] / lam[n_rigid] if lam.size > n_rigid else 1.0
-    k_bound = 5.0 * lam.size * np.finfo(float).eps * spread  # relative error bound of k_m
-    if k_bound > 1e-6:
-        warnings.warn(f"eigenvalue spread {spread:.1e}: the lowest natural frequencies may be in error "
-                      f"by up to {k_bound:.0e} (relative)", RuntimeWarning, stacklevel=2)
+    _check_eigenvalues(lam, n_rigid, getattr(system, "kind", ""))
     k = np.sqrt(lam)
     # paper normalization: first component 1
     first = V[0, :]
@@ -195,22 +262,7 @@ def modal_analysis(system) -> ModalModel:
     off = lambda X: np.abs(X - np.diag(np.diag(X))).max() / max(np.abs(np.diag(X)).max(), 1e-300)
     ortho = max(off(Mm), off(Km))
     beta = H.T @ B @ H
-    # coupling of each pair of elastic modes, |beta_ms| / sqrt(beta_mm beta_ss) (<= 1, beta is PSD);
-    # normalizing by the largest diagonal term instead would hide the coupling of the low modes
-    # behind a heavily damped high mode.  Rigid modes are left out: link dampers give B 1 = 0.
-    el = lam > 0
-    be = beta[np.ix_(el, el)]
-    bd = np.abs(np.diag(be))
-    offb = np.abs(be - np.diag(np.diag(be)))
-    bmax = np.abs(be).max() if be.size else 0.0
-    if bmax > 0:
-        den = np.sqrt(np.outer(bd, bd))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            pair = np.where(offb > 0, offb / np.where(den > 0, den, 1e-300 * bmax), 0.0)
-        coupling = float(pair.max()) if pair.size else 0.0
-    else:
-        coupling = 0.0
-    decoupled = bool(bmax == 0 or coupling <= DECOUPLING_RTOL)
+    coupling, decoupled = _modal_coupling(beta, lam)
     g = Md @ H  # (J 1)^T h_m
     A, _ = system.state_space()
     poles = np.linalg.eigvals(A)

@@ -32,12 +32,47 @@ PAPER_PHYSICAL = dict(
 )
 
 
-def preset_names():
+def preset_names() -> tuple:
+    """The names of the presets (module docstring).
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> import torsionchain as tc
+    >>> tc.preset_names()
+    ('paper', 'paper-physical')
+    """
     return ("paper", "paper-physical")
 
 
 def preset_train(name: str) -> GearTrain:
-    """The physical train of a preset (``paper`` is given reduced: it maps to unit ratios)."""
+    """The physical train of a preset (``paper`` is given reduced: it maps to unit ratios).
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`preset_names`.
+
+    Returns
+    -------
+    GearTrain
+        The four-mass train: shaft 0-1, mesh 1-2, shaft 2-3.
+
+    Raises
+    ------
+    ParameterError
+        An unknown ``name`` (field ``preset``).
+
+    Examples
+    --------
+    >>> import torsionchain as tc
+    >>> train = tc.preset_train("paper-physical")
+    >>> [lk.kind for lk in train.links], train.links[1].ratio     # i12 = rb2 / rb1
+    (['shaft', 'mesh', 'shaft'], 3.0)
+    """
     if name == "paper-physical":
         return GearTrain.four_mass(**PAPER_PHYSICAL, name="paper-physical")
     if name == "paper":
@@ -49,7 +84,35 @@ def preset_train(name: str) -> GearTrain:
 
 
 def preset_chain(name: str) -> Chain:
-    """The reduced chain of a preset."""
+    """The chain of a preset, reduced to the motor axis (eqs 1-8).
+
+    Parameters
+    ----------
+    name : {"paper", "paper-physical"}
+        The preset (:func:`preset_names`).
+
+    Returns
+    -------
+    Chain
+        ``paper``: the paper's chain as given (section 3); ``paper-physical``: its physical
+        train reduced, the same chain to rounding.
+
+    Raises
+    ------
+    ParameterError
+        ``name`` is not a preset (:func:`preset_train` raises it).
+
+    Examples
+    --------
+    The physical train reduces to the paper's chain:
+
+    >>> import torsionchain as tc
+    >>> chain = tc.preset_chain("paper-physical")
+    >>> [round(float(J), 6) for J in chain.J]                   # kg m^2 (eq 4)
+    [0.6, 0.0029, 0.015, 2.7]
+    >>> [round(float(c)) for c in chain.c]                      # N m/rad (eq 6)
+    [800000, 1440000, 1200000]
+    """
     if name == "paper":
         return Chain.reduced(PAPER_REDUCED["J"], PAPER_REDUCED["c"], PAPER_REDUCED["b"])
     return Chain.from_train(preset_train(name))

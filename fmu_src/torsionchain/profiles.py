@@ -65,6 +65,33 @@ class PiecewiseConstantAcceleration:
 
 
 def trapezoid(eps0: float = 10.0, tp: float = 3.0, tT: float | None = None) -> PiecewiseConstantAcceleration:
-    """The paper's run-up (``0..tp``) and braking (``tp..tT``) at ``±eps0``; ``tT = 2 tp`` by default."""
+    """The paper's run-up (``0..tp``) and braking (``tp..tT``) at ``±eps0`` (section 4).
+
+    Parameters
+    ----------
+    eps0 : float
+        The rotor's acceleration [rad/s^2] during the run-up (minus it while braking).
+    tp : float
+        The end of the run-up [s].
+    tT : float, optional
+        The end of the braking [s]; default ``2 tp`` (the rotor then comes to rest).
+
+    Returns
+    -------
+    PiecewiseConstantAcceleration
+        The levels ``eps0, -eps0, 0`` from ``0, tp, tT``.
+
+    Raises
+    ------
+    ValueError
+        Unless ``0 < tp < tT``.
+
+    Examples
+    --------
+    >>> import torsionchain as tc
+    >>> move = tc.trapezoid(eps0=10.0, tp=3.0)
+    >>> float(move.w(3.0)), float(move.phi(6.0)), float(move.w(6.0))   # rad/s, rad, rad/s
+    (30.0, 90.0, 0.0)
+    """
     tT = 2.0 * tp if tT is None else tT
     return PiecewiseConstantAcceleration(np.array([0.0, tp, tT]), np.array([eps0, -eps0, 0.0]))

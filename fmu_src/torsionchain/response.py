@@ -19,9 +19,14 @@ modes.  With decoupled damping these are the paper's modes (eq 18, two poles
 each); otherwise they are the complex modes of the first-order system.  The
 choice is reported in the result's ``method``; decoupling is never assumed
 silently.
+
+This module is long because the static, harmonic and transient errors share one pole form
+(:func:`pole_form`) and the batch path its discretization, and each public function carries its
+numpydoc sections with a runnable example; each part is a short function.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,10 +40,10 @@ from .stepper import ChainResponse, NonFiniteInput, discretize, propagate
 from .threads import single_blas_thread
 
 __all__ = [
-    "StaticError",
-    "HarmonicError",
+    "StaticErrorResult",
+    "HarmonicErrorResult",
     "FrequencyResponse",
-    "TransientError",
+    "TransientErrorResult",
     "static_error",
     "dynamic_compliance",
     "dynamic_compliance_modal",
@@ -53,10 +58,25 @@ __all__ = [
     "pole_form",
 ]
 
+#: deprecated names of the result types (they read like exceptions), kept for one release as
+#: aliases that warn (:func:`__getattr__`)
+_DEPRECATED_NAMES = {"StaticError": "StaticErrorResult", "HarmonicError": "HarmonicErrorResult",
+                     "TransientError": "TransientErrorResult"}
+
+
+def __getattr__(name: str):
+    """A deprecated alias of :data:`_DEPRECATED_NAMES`, with a :class:`DeprecationWarning` (PEP 562)."""
+    new = _DEPRECATED_NAMES.get(name)
+    if new is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    warnings.warn(f"torsionchain.response.{name} is renamed {new} (a result, not an exception); "
+                  f"the old name goes in the next release", DeprecationWarning, stacklevel=2)
+    return globals()[new]
+
 
 # ----------------------------------------------------------------------------- results
 @dataclass
-class StaticError:
+class StaticErrorResult:
     """Static deformation ``theta = C^-1 M`` and its principal coordinates ``z_m0``."""
 
     theta: np.ndarray
@@ -64,7 +84,7 @@ class StaticError:
 
 
 @dataclass
-class HarmonicError:
+class HarmonicErrorResult:
     """Steady-state error ``theta_s(t) = static_s + amplitude_s sin(nu t + phase_s)`` (eq 24).
 
     ``z_amplitude``/``z_phase`` are the principal-coordinate terms ``z~_m`` (decoupled damping only,
@@ -94,7 +114,7 @@ class FrequencyResponse:
     sigma: np.ndarray
 
 
-class TransientError(ChainResponse):
+class TransientErrorResult(ChainResponse):
     """Transient deformation under a prescribed rotor acceleration (eq 26): a
     :class:`~torsionchain.stepper.ChainResponse` of the fixed-end system (``states`` are
     ``theta1..N``, ``dtheta1..N``, the full modal sum) whose ``outputs`` are the first-mode
@@ -156,7 +176,37 @@ def kinematic_transfer(system, nu) -> np.ndarray:
 
 
 def frequency_response(system, nu) -> FrequencyResponse:
-    """``e_sr(j nu)`` and ``sigma_s(j nu)`` on a grid of ``nu`` [rad/s]."""
+    """The dynamic compliances ``e_sr(j nu)`` (eq 22) and kinematic transfers ``sigma_s(j nu)``
+    (eq 23) on a grid of frequencies, by a direct solve: exact for any damping.
+
+    Parameters
+    ----------
+    system : FixedEndSystem or FreeSystem
+        The chain's formulation.
+    nu : float or array_like, shape (k,)
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    FrequencyResponse
+        ``nu`` (k,), ``e`` (k, n, n) [rad/(N m)] (``e[k, s, r]``: coordinate ``s`` per unit
+        torque on ``r``) and ``sigma`` (k, n) [s^2].
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        Where ``C - nu^2 J + j nu B`` is singular: ``nu = 0`` for the free system, or a natural
+        frequency of an undamped one.
+
+    Examples
+    --------
+    At ``nu = 0`` the last mass's compliance is the springs in series, ``1/c1 + 1/c2 + 1/c3``:
+
+    >>> import torsionchain as tc
+    >>> fr = tc.frequency_response(tc.preset_chain("paper").fixed_end(), [0.0, 100.0])
+    >>> fr.e.shape, f"{fr.e[0, 2, 2].real:.6e}"               # rad/(N m)
+    ((2, 3, 3), '2.777778e-06')
+    """
     nu = np.atleast_1d(np.asarray(nu, float))
     e = dynamic_compliance(system, nu)
     return FrequencyResponse(nu, e, e @ np.diag(system.M))
@@ -176,24 +226,89 @@ def _static_solve(system, M) -> np.ndarray:
     return np.linalg.solve(system.K, M)
 
 
-def static_error(system, M) -> StaticError:
-    """Static deformation under generalized torques ``M`` (length n): ``theta = C^-1 M``.
+def static_error(system, M) -> StaticErrorResult:
+    """Static deformation under constant generalized torques: ``theta = C^-1 M``.
 
-    For the fixed-end system and ``M = (0, .., -M30)`` this is ``Delta_s`` of eq 24.
+    For the fixed-end system and ``M = (0, .., -M30)`` this is ``Delta_s`` of eq 24, solved there
+    in closed form (springs in series): exact to rounding for any spread of the stiffnesses.
+
+    Parameters
+    ----------
+    system : FixedEndSystem or FreeSystem
+        The chain's formulation (:meth:`~torsionchain.chain.Chain.fixed_end`).
+    M : array_like, shape (n,)
+        Generalized torques on the system's coordinates [N m], on the motor axis (eq 9); for the
+        fixed-end system on masses 1..N.
+
+    Returns
+    -------
+    StaticErrorResult
+        ``theta`` (n,) [rad] and the principal coordinates ``z`` (n,), ``z_m0 = M^T h_m / gamma_m``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        For the free system: its ``C`` is singular (the rigid-body mode); use the fixed-end system.
+
+    Examples
+    --------
+    The paper's chain under a drag of 10 N m on the last mass; the springs in series give
+    ``theta_3 = -10 (1/c1 + 1/c2 + 1/c3)``:
+
+    >>> import torsionchain as tc
+    >>> res = tc.static_error(tc.preset_chain("paper").fixed_end(), [0.0, 0.0, -10.0])
+    >>> [f"{x:.4e}" for x in res.theta]                       # rad
+    ['-1.2500e-05', '-1.9444e-05', '-2.7778e-05']
     """
     M = np.asarray(M, float)
     theta = _static_solve(system, M)
     modal = modal_analysis(system)
     with np.errstate(divide="ignore", invalid="ignore"):
         z = (modal.H.T @ M) / modal.gamma          # z_m0 = M^T h_m / gamma_m
-    return StaticError(theta, z)
+    return StaticErrorResult(theta, z)
 
 
-def harmonic_error(system, load: Load, body: int | None = None) -> HarmonicError:
-    """Steady-state error under ``M_body = -M30 + M31 sin(nu t)`` (eq 24); default body = last.
+def harmonic_error(system, load: Load, body: int | None = None) -> HarmonicErrorResult:
+    """Steady-state error under the drag ``M_body = -M30 + M31 sin(nu t)`` (eq 24).
 
-    The system's damping is used as it is: for the paper's positional damping build the chain
-    with ``Damping("positional", psi, nu)`` at the same ``nu``.
+    Exact for any damping (a direct solve of eq 22); with decoupled damping also the paper's
+    principal-coordinate terms.
+
+    Parameters
+    ----------
+    system : FixedEndSystem or FreeSystem
+        Its damping is used as it is: for the paper's positional damping build the chain with
+        ``Damping("positional", psi, nu)`` at the load's ``nu``.
+    load : Load
+        ``M30``, ``M31`` [N m] on the motor axis and ``nu`` [rad/s].
+    body : int, optional
+        The loaded coordinate, 0-based (fixed-end: mass ``body + 1``); default the last, the
+        actuating element.
+
+    Returns
+    -------
+    HarmonicErrorResult
+        ``static``, ``amplitude`` [rad] and ``phase`` [rad] of every coordinate (calling it,
+        ``res(t)``, gives ``theta(t)``); ``method`` ``"modal"`` (decoupled damping; ``z_static``,
+        ``z_amplitude``, ``z_phase`` hold the terms ``z~_m``) or ``"direct"`` (those are NaN).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        For the free system: its ``C`` is singular (the rigid-body mode); use the fixed-end system.
+    IndexError
+        ``body`` is not a coordinate of ``system``.
+
+    Examples
+    --------
+    The paper's load case (section 3): positional damping ``psi = 0.4`` at ``nu = 350 rad/s``:
+
+    >>> import torsionchain as tc
+    >>> from torsionchain.params import Damping
+    >>> chain = tc.preset_chain("paper").with_damping(Damping("positional", psi=0.4, nu=350.0))
+    >>> res = tc.harmonic_error(chain.fixed_end(), tc.Load(M30=10.0, M31=50.0, nu=350.0))
+    >>> res.method, [f"{a:.4e}" for a in res.amplitude]      # rad
+    ('modal', ['6.1898e-04', '9.6270e-04', '1.3737e-03'])
     """
     n = system.n_dof
     r = n - 1 if body is None else body
@@ -209,7 +324,7 @@ def harmonic_error(system, load: Load, body: int | None = None) -> HarmonicError
     else:
         z_amp = z_ph = np.full(n, np.nan)
         method = "direct"
-    return HarmonicError(float(load.nu), static, load.M31 * np.abs(e), np.angle(e),
+    return HarmonicErrorResult(float(load.nu), static, load.M31 * np.abs(e), np.angle(e),
                          z_static, z_amp, z_ph, method)
 
 
@@ -277,12 +392,47 @@ def _combine(pf: PoleForm, q: np.ndarray, mask=None):
     return (q @ Cx.T).real, (q @ Cv.T).real
 
 
-def transient_error(system, profile: PiecewiseConstantAcceleration, time, M_N: float = 0.0) -> TransientError:
+def transient_error(system, profile: PiecewiseConstantAcceleration, time, M_N: float = 0.0) -> TransientErrorResult:
     """Deformation of the fixed-end system under a piecewise-constant rotor acceleration (eq 26).
 
     Exact in closed form: each jump ``Delta eps_i`` at ``t_i`` excites every first-order mode with
-    ``q_j(t) = b_j Delta eps_i (e^{p_j (t - t_i)} - 1) / p_j``.  Starts at rest.  ``M_N`` is a constant
-    generalized torque on the last mass from ``t = 0`` (the paper takes external moments as zero here).
+    ``q_j(t) = b_j Delta eps_i (e^{p_j (t - t_i)} - 1) / p_j``.  Starts at rest.
+
+    Parameters
+    ----------
+    system : FixedEndSystem
+        The chain with its rotor's motion prescribed (:meth:`~torsionchain.chain.Chain.fixed_end`);
+        any damping (decoupled: the paper's modes; else complex modes, see ``method``).
+    profile : PiecewiseConstantAcceleration
+        The rotor's acceleration ``phi_0''(t)`` (e.g. :func:`~torsionchain.profiles.trapezoid`).
+    time : array_like, shape (m,)
+        The times [s] to evaluate at.
+    M_N : float
+        A constant generalized torque on the last mass from ``t = 0`` [N m] (the paper takes the
+        external moments as zero here).
+
+    Returns
+    -------
+    TransientErrorResult
+        A :class:`~torsionchain.timeresp.TimeResponse`: ``theta``, ``theta_dot`` (m, n) [rad,
+        rad/s] (the full modal sum), ``theta_first_mode`` (eq 27), ``first_mode_error`` (n,)
+        ``max_t |theta - theta_first_mode|`` and ``method``.
+
+    Examples
+    --------
+    The paper's run-up and braking (section 4) with stiffness-proportional damping
+    ``b = lambda c`` (``lambda = 1.5e-5 s``: first-mode decay ``n1 = lambda k1^2 / 2 = 1 1/s``):
+
+    >>> import numpy as np
+    >>> import torsionchain as tc
+    >>> from torsionchain.params import Damping
+    >>> chain = tc.preset_chain("paper").with_damping(Damping("proportional", lam=1.5e-5))
+    >>> t = np.linspace(0.0, 8.0, 8001)                       # s
+    >>> res = tc.transient_error(chain.fixed_end(), tc.trapezoid(eps0=10.0, tp=3.0), t)
+    >>> res.method, f"{np.abs(res.theta[:, 2]).max():.3e}"    # the last mass's peak [rad]
+    ('modal', '2.204e-04')
+    >>> bool(res.first_mode_error[2] < 1e-3 * np.abs(res.theta[:, 2]).max())   # eq 27 suffices
+    True
     """
     t = np.asarray(time, float)
     pf = pole_form(system)
@@ -295,7 +445,7 @@ def transient_error(system, profile: PiecewiseConstantAcceleration, time, M_N: f
         q += M_N * pf.b[:, 1][None, :] * tau * _phi1(pf.p[None, :] * tau)
     th, thd = _combine(pf, q)
     th1, _ = _combine(pf, q, pf.group == 0)
-    return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method, system)
+    return TransientErrorResult(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method, system)
 
 
 def _half_poles(pf: PoleForm):
@@ -350,7 +500,8 @@ def _real_combine(C, keep, weight, q, mask=None):
 
 
 def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str = "foh"):
-    """The fast batch path: ``theta(t)`` (and ``theta'(t)`` if ``rates``) of a fixed-end system.
+    """The fast batch path: ``theta(t)`` (and ``theta'(t)`` if ``rates``) of a fixed-end system
+    under sampled inputs.
 
     Inputs are sampled on a uniform grid and interpolated linearly (``hold="foh"``) or held over
     each step (``"zoh"``; exact for piecewise-constant inputs switching on the grid), starting at
@@ -366,9 +517,48 @@ def batch_response(system, time, eps, M_N=None, rates: bool = False, hold: str =
     Both add the subnormal guard (``1e-250`` of the inputs' scale, from the block sums) and
     refuse non-finite inputs, naming the field; they agree to ~1e-13 relative.
 
+    Parameters
+    ----------
+    system : FixedEndSystem
+        The chain with its rotor's motion prescribed; any damping.
+    time : array_like, shape (m,)
+        A uniform, increasing grid [s] of at least 2 samples.
+    eps : float or array_like, shape (m,)
+        The rotor's acceleration ``phi_0''`` at the samples [rad/s^2].
+    M_N : float or array_like, shape (m,), optional
+        A generalized torque on the last mass at the samples [N m].
+    rates : bool
+        Also return ``theta'``.
+    hold : {"foh", "zoh"}
+        Linear interpolation of the samples, or each held over its step.
+
     Returns
     -------
-    theta : ndarray (n, dof) [rad], and ``theta'`` [rad/s] if ``rates``.
+    theta : ndarray, shape (m, n)
+        [rad]; with ``rates`` the pair ``(theta, theta_dot)``, ``theta_dot`` [rad/s].
+
+    Raises
+    ------
+    ValueError
+        ``time`` not a uniform increasing 1-D grid of at least 2 samples; an input not finite
+        (the message names ``eps`` or ``M_N``).
+
+    Examples
+    --------
+    The paper's trapezoid switches on the grid, so the held samples give the closed form of
+    :func:`transient_error` (8000 steps of a stable recursion: rounding about
+    ``4 (m + 64) eps k3 / k1``, 6e-10 relative):
+
+    >>> import numpy as np
+    >>> import torsionchain as tc
+    >>> from torsionchain.params import Damping
+    >>> fixed = tc.preset_chain("paper").with_damping(Damping("proportional", lam=1.5e-5)).fixed_end()
+    >>> t = np.linspace(0.0, 8.0, 8001)                       # s
+    >>> move = tc.trapezoid(eps0=10.0, tp=3.0)
+    >>> theta = tc.batch_response(fixed, t, move.eps(t), hold="zoh")
+    >>> exact = tc.transient_error(fixed, move, t).theta
+    >>> theta.shape, bool(np.abs(theta - exact).max() < 1e-9 * np.abs(exact).max())
+    ((8001, 3), True)
     """
     t = np.asarray(time, float)
     if t.ndim != 1 or t.size < 2:
@@ -475,7 +665,7 @@ def _batch_inputs(N: int, eps, M_N):
     return u, (offset if offset > 0 else None)
 
 
-def duhamel(system, time, eps, M_N=None) -> TransientError:
+def duhamel(system, time, eps, M_N=None) -> TransientErrorResult:
     """Duhamel's integral (eq 26) for any sampled rotor acceleration ``eps`` on a uniform grid.
 
     Exact for the piecewise-linear interpolant of the samples: each first-order mode obeys
@@ -494,4 +684,4 @@ def duhamel(system, time, eps, M_N=None) -> TransientError:
         th = _real_combine(pf.Cx, keep, weight, q)
         thd = _real_combine(pf.Cv, keep, weight, q)
         th1 = _real_combine(pf.Cx, keep, weight, q, pf.group[keep] == 0)
-    return TransientError(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method, system)
+    return TransientErrorResult(t, th, thd, th1, np.abs(th - th1).max(axis=0), pf.method, system)
