@@ -472,18 +472,24 @@ REST_OUT = ["q0", "q1", "q2", "q3", "w0", "w1", "w2", "w3", "theta1", "theta2", 
             "dtheta1", "dtheta2", "dtheta3", "T01", "F12", "T23", "err3"]
 
 
-def test_torque_fmu_at_rest_1e5_steps_no_drift(fmus):
-    """10^5 steps (h = 1 ms) at rest, inputs M0 = Mc = 0 set before every step: every output stays 0.0."""
+#: the long campaigns' step counts: 10^4 in the default suite, 10^5 (100 s at 1 ms) with -m slow
+LONG_RUNS = [pytest.param(10_000, id="1e4"), pytest.param(100_000, marks=pytest.mark.slow, id="1e5")]
+
+
+@pytest.mark.parametrize("n_steps", LONG_RUNS)
+def test_torque_fmu_at_rest_no_drift(fmus, n_steps):
+    """n steps (h = 1 ms) at rest, inputs M0 = Mc = 0 set before every step: every output stays 0.0."""
     res = run_rjob({"kind": "drift", "fmu": fmus["torque"], "inputs": {"M0": 0.0, "Mc": 0.0},
-                    "params": PARAMS, "outputs": REST_OUT, "step": 1e-3, "n_steps": 100_000, "every": 100})
-    print(f"\nat rest, 1e5 steps: {res['samples']} samples, {res['differing']} differ, "
+                    "params": PARAMS, "outputs": REST_OUT, "step": 1e-3, "n_steps": n_steps, "every": 100})
+    print(f"\nat rest, {n_steps} steps: {res['samples']} samples, {res['differing']} differ, "
           f"{res['wall_s']:.1f} s")
     assert res["ref"] == [0.0] * len(REST_OUT)
-    assert res["differing"] == 0 and res["last"] == res["ref"] and res["samples"] == 1000
+    assert res["differing"] == 0 and res["last"] == res["ref"] and res["samples"] == n_steps // 100
     assert not res["warnings"]
 
 
-def test_torque_fmu_in_loaded_equilibrium_1e5_steps(fmus):
+@pytest.mark.parametrize("n_steps", LONG_RUNS)
+def test_torque_fmu_in_loaded_equilibrium(fmus, n_steps):
     """Static equilibrium under load (Mc = -30, M0 = -Mc/i12, starting at the static deflection):
     not exactly representable, so it is a measurement: the deformations stay at the static values to
     ~1e-13 relative; the rotor picks up a rounding drift (measured after 100 s: w0 ~ 1e-12 rad/s,
@@ -491,10 +497,10 @@ def test_torque_fmu_in_loaded_equilibrium_1e5_steps(fmus):
     params, inputs, theta = _static_case()
     start = {f"theta{s}_start": float(theta[s - 1]) for s in (1, 2, 3)}
     res = run_rjob({"kind": "drift", "fmu": fmus["torque"], "inputs": inputs["torque"],
-                    "params": {**params, **start}, "outputs": REST_OUT, "step": 1e-3, "n_steps": 100_000,
+                    "params": {**params, **start}, "outputs": REST_OUT, "step": 1e-3, "n_steps": n_steps,
                     "every": 100})
     dev = res["dev"]
-    print("\nloaded equilibrium, 1e5 steps: max |deviation| " +
+    print(f"\nloaded equilibrium, {n_steps} steps: max |deviation| " +
           ", ".join(f"{n} {dev[n]:.2e}" for n in ("q0", "w0", "theta1", "theta3", "dtheta3", "T23")))
     for s in (1, 2, 3):
         assert dev[f"theta{s}"] <= 1e-12 * abs(theta[s - 1]), (s, dev)
@@ -548,8 +554,10 @@ def _van_loan(F, Q, h, scale):
     return W * scale[:, None] * scale[None, :]
 
 
-def test_energy_balance_100s_with_damping(fmus, record_property):
-    """Work in = change of stored energy + dissipated energy, step by step, over 100 s (10^5 steps).
+@pytest.mark.parametrize("n", [pytest.param(20_000, id="20s"), pytest.param(100_000, marks=pytest.mark.slow, id="100s")])
+def test_energy_balance_with_damping(fmus, record_property, n):
+    """Work in = change of stored energy + dissipated energy, step by step, over n steps of 1 ms
+    (20 s in the default suite, 100 s with -m slow).
 
     * reduced chain written out from the physical parameters here (J* = J2/i12^2, c12* = c12 rb1^2,
       ...), matrices from conftest.free_matrices -- nothing from torsionchain's chain or stepper;
@@ -575,7 +583,7 @@ def test_energy_balance_100s_with_damping(fmus, record_property):
     b = lam * c
     params = dict(P, b01=b[0], b12=b[1] / P["rb1"]**2, b23=b[2] * I12**2)
     ratio = np.array([1.0, 1.0, I12, I12])
-    h, n = 1e-3, 100_000
+    h = 1e-3
     t = np.array([k * h for k in range(n + 1)])
     Mc = -20.0 + 10.0 * np.cos(2 * np.pi * 0.7 * t)
     M0 = 20.0 / I12 + 40.0 * np.cos(np.pi * t) + 15.0 * np.sign(np.cos(6 * np.pi * t)) \
@@ -649,7 +657,7 @@ def test_energy_balance_100s_with_damping(fmus, record_property):
                    reference_rel_error=rel_ref, phi0_vs_reference_rad=float(np.max(np.abs(xs[:, 0] - phi[:, 0]))))
     record_property("energy_balance", numbers)
     print("\nenergy balance: " + ", ".join(f"{k} {v:.3g}" for k, v in numbers.items()))
-    assert diss.sum() > 0.005 * E.max()                  # the damping matters
+    assert diss.sum() > 1e-3 * E.max()                   # the damping matters (0.38 J of 30.6 J in 100 s)
     assert rel < 1e-9, numbers
     assert rel_ref < 1e-11, numbers                      # the check closes on an exact trajectory
     # the FMU's deformations agree with the extended-precision trajectory
