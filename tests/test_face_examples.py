@@ -1,8 +1,9 @@
 """The face's functions document themselves: numpydoc sections, and examples that run.
 
 * every function of ``tc.__all__`` has the numpydoc sections ``Parameters`` (where it takes any),
-  ``Returns`` and ``Examples``, and its examples pass under :mod:`doctest` (their printed values
-  are the paper's, or closed forms said beside them: springs in series, ``w = eps0 tp``);
+  ``Returns`` and ``Examples``, and its examples (and those of :data:`CLASSES_WITH_EXAMPLES`) pass
+  under :mod:`doctest` (their printed values are the paper's, or closed forms said beside them:
+  springs in series, ``w = eps0 tp``);
 * the result types' old names (``StaticError``, ``HarmonicError``, ``TransientError``) still
   resolve, to the renamed classes, with a :class:`DeprecationWarning`, and only on request.
 """
@@ -21,6 +22,8 @@ from torsionchain import response
 NO_EXAMPLES_YET = {"simulate", "nonlinear_errors", "build_fmus"}
 
 FUNCTIONS = sorted(n for n in tc.__all__ if n != "__version__" and inspect.isfunction(getattr(tc, n)))
+#: face classes whose docstrings carry examples
+CLASSES_WITH_EXAMPLES = ("Chain", "GearTrain")
 
 
 def _marked(names):
@@ -41,10 +44,10 @@ def test_face_function_has_numpydoc_sections(name):
     assert need <= found, f"{name}: missing {sorted(need - found)}"
 
 
-@pytest.mark.parametrize("name", _marked(FUNCTIONS))
-def test_face_function_examples_run(name):
-    fn = getattr(tc, name)
-    tests = doctest.DocTestFinder(recurse=False).find(fn, name, globs={})
+@pytest.mark.parametrize("name", _marked(FUNCTIONS) + list(CLASSES_WITH_EXAMPLES))
+def test_face_examples_run(name):
+    obj = getattr(tc, name)
+    tests = doctest.DocTestFinder(recurse=False).find(obj, name, globs={})
     runner = doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE)
     for t in tests:
         runner.run(t)

@@ -134,6 +134,20 @@ class Chain:
         (shafts) or m (meshes).
     kinds : tuple of str
         ``"shaft"``/``"mesh"`` per link (``"reduced"`` if given already reduced).
+
+    Examples
+    --------
+    The paper's physical train reduced (eq 1: ``i_0s``; eq 2: the mesh's ``d = rb1``):
+
+    >>> import torsionchain as tc
+    >>> chain = tc.Chain.from_train(tc.preset_train("paper-physical"))
+    >>> chain.kinds, chain.ratio.tolist(), float(chain.link_factor[1])
+    (('shaft', 'mesh', 'shaft'), [1.0, 1.0, 3.0, 3.0], 0.04)
+
+    A chain given on the motor axis, and its fixed-end stiffness matrix ``C`` (eq 14):
+
+    >>> tc.Chain.reduced([0.6, 2.9e-3, 1.5e-2, 2.7], [8e5, 1.44e6, 1.2e6]).fixed_end().K.tolist()
+    [[2240000.0, -1440000.0, 0.0], [-1440000.0, 2640000.0, -1200000.0], [0.0, -1200000.0, 1200000.0]]
     """
 
     J: np.ndarray

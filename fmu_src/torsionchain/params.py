@@ -172,7 +172,19 @@ class GearTrain:
 
     Use :meth:`four_mass` for the paper's aggregate (rotor, gear 1, gear 2,
     actuating element) and :meth:`torsionchain.chain.Chain.from_train` to reduce
-    it to the motor axis.
+    it to the motor axis.  Every field is checked on construction (:data:`RANGES`).
+
+    Examples
+    --------
+    >>> import torsionchain as tc
+    >>> train = tc.GearTrain((0.6, 2.9e-3, 0.135, 24.3), (tc.Link("shaft", 8e5),
+    ...                      tc.Link("mesh", 9e8, 0.0, 0.04, 0.12), tc.Link("shaft", 1.08e7)))
+    >>> train.n_bodies, train.links[1].ratio                  # i12 = rb_out / rb_in
+    (4, 3.0)
+    >>> tc.GearTrain((1.0, -1.0), (tc.Link("shaft", 1e3),))
+    Traceback (most recent call last):
+    ...
+    torsionchain.params.ParameterError: J1 = -1.0: must be > 0
     """
 
     inertias: tuple
