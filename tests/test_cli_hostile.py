@@ -29,6 +29,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from test_isolated import TARGETS as ISOLATED_TARGETS
 from torsionchain.files import MAX_TOML_DEPTH, short_repr, toml_depth
 
 #: the address space of a CLI child that must refuse a huge request before allocating it
@@ -289,16 +290,8 @@ def _wait_until(cond, limit: float) -> bool:
     return True
 
 
-_SLEEPER = '''
-import os, subprocess, sys, time
-def sleeps(spec, workdir):
-    grand = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
-    with open(spec["pidfile"] + ".tmp", "w") as f:
-        f.write(f"{os.getpid()} {grand.pid}")
-    os.replace(spec["pidfile"] + ".tmp", spec["pidfile"])
-    time.sleep(120)
-    return {}
-'''
+#: the isolated targets of test_isolated.py (``sleeps``: a child with a grandchild, both pids in a file)
+_SLEEPER = ISOLATED_TARGETS
 _PARENT = '''
 import sys
 from torsionchain.hosts.isolated import run_isolated
