@@ -35,6 +35,7 @@ HOMES = {
     "NonFiniteInput": "torsionchain.stepper",
     "StateError": "torsionchain.fmu.lifecycle",
     "MotorStateError": "torsionchain.fmu.motor_model",
+    "ServoStateError": "torsionchain.fmu.servo_model",
     "FMUError": "torsionchain.fmu.slave",
     "IsolatedError": "torsionchain.hosts.isolated",
     "HostError": "torsionchain.hosts.fmu_files",

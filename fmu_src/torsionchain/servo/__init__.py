@@ -18,12 +18,12 @@ Only numpy and scipy are imported.
 """
 from __future__ import annotations
 
-from .analysis import (ClosedLoopPoles, HarmonicServoError, ServoAnalysis, ServoResponse, analyze, harmonic_error,
+from .analysis import (ClosedLoopPoles, HarmonicServoErrorResult, ServoAnalysis, ServoResponse, analyze, harmonic_error,
                        poles, static_error, transient_response)
 from .margins import Margins, margins
 from .model import StateSpace, closed_loop, discretize_zoh, loop_at_plant_input, plant
 from .params import ServoParams, servo_from_mapping
 
 __all__ = ["ServoParams", "servo_from_mapping", "StateSpace", "plant", "closed_loop", "loop_at_plant_input",
-           "discretize_zoh", "Margins", "margins", "ClosedLoopPoles", "HarmonicServoError", "ServoResponse",
+           "discretize_zoh", "Margins", "margins", "ClosedLoopPoles", "HarmonicServoErrorResult", "ServoResponse",
            "ServoAnalysis", "analyze", "poles", "static_error", "harmonic_error", "transient_response"]

@@ -37,7 +37,7 @@ from .margins import Margins, margins
 from .model import Plant, StateSpace, closed_loop, discretize_zoh, loop_at_plant_input, plant
 from .params import ServoParams
 
-__all__ = ["ClosedLoopPoles", "HarmonicServoError", "ServoResponse", "ServoAnalysis", "poles", "static_error",
+__all__ = ["ClosedLoopPoles", "HarmonicServoErrorResult", "ServoResponse", "ServoAnalysis", "poles", "static_error",
            "harmonic_error", "transient_response", "analyze", "error_rows"]
 
 
@@ -97,7 +97,7 @@ def poles(chain: Chain, servo: ServoParams, cl: StateSpace | None = None) -> Clo
 
 
 @dataclass
-class HarmonicServoError:
+class HarmonicServoErrorResult:
     """``y(t) = static + amplitude sin(nu t + phase)`` of each error (sampled: at the sample instants).
 
     ``labels`` name the rows: ``e_N`` (actuating element), ``e_0`` (motor), ``theta1..N``, ``M0``.
@@ -149,7 +149,7 @@ def _sampled_harmonic_input(chain: Chain, servo: ServoParams, pl: Plant, cl: Sta
     return G @ np.array([1.0, 1j])
 
 
-def harmonic_error(chain: Chain, servo: ServoParams, load: Load, cl: StateSpace | None = None) -> HarmonicServoError:
+def harmonic_error(chain: Chain, servo: ServoParams, load: Load, cl: StateSpace | None = None) -> HarmonicServoErrorResult:
     """The steady state under ``M_N = -M30 + M31 sin(nu t)`` (eq 24's load on the closed loop)."""
     pl = plant(chain, servo)
     cl = closed_loop(chain, servo, pl) if cl is None else cl
@@ -165,7 +165,7 @@ def harmonic_error(chain: Chain, servo: ServoParams, load: Load, cl: StateSpace 
     else:
         x = np.linalg.solve(1j * nu * np.eye(n) - cl.A, cl.B[:, 3].astype(complex))
         y = (C @ x + D[:, 3]) * load.M31
-    return HarmonicServoError(nu, static, np.abs(y), np.angle(y), labels)
+    return HarmonicServoErrorResult(nu, static, np.abs(y), np.angle(y), labels)
 
 
 class ServoResponse(TimeResponse):
@@ -253,7 +253,7 @@ class ServoAnalysis:
     speed_margins: Margins
     position_margins: Margins
     static: np.ndarray
-    harmonic: HarmonicServoError
+    harmonic: HarmonicServoErrorResult
     transient: ServoResponse
     motion: Motion
     labels: tuple
