@@ -89,17 +89,19 @@ is about 5e-11, LSODA's 2e-8).
 from __future__ import annotations
 
 from .engines import engine_available, run, tbb_library
-from .monolithic import monolithic
+from .monolithic import monolithic, servo_reference
 from .plots import plot_convergence, plot_run
 from .ssp import ssd_text, ssp_bytes, write_ssp, write_ssp_archive
 from .study import ConvergenceStudy, convergence_study, observed_order, relative_error, write_csv
+from .scenario import ensure_fmus, ensure_native_fmus, load_system, system_from_mapping
+from .servo import SERVO_FMU, SERVO_GEAR_SIGNALS, SERVO_SIGNALS, ServoSystem
 from .system import (DEFAULT_LAMBDA, ENGINES, GEAR_FMU, GEAR_SIGNALS, MAX_STEPS, MOTOR_SIGNALS, MOTOR_TYPES,
-                     CosimError, CoupledSystem, ensure_fmus, ensure_native_fmus, fmu_paths, load_system, native_dir,
-                     paper_gear, read_fmus, system_from_mapping)
+                     CosimError, CoupledSystem, fmu_paths, native_dir, paper_gear, read_fmus)
 
 __all__ = ["ENGINES", "MOTOR_TYPES", "GEAR_FMU", "MOTOR_SIGNALS", "GEAR_SIGNALS", "DEFAULT_LAMBDA",
            "CoupledSystem", "CosimError", "ConvergenceStudy", "run", "monolithic", "write_ssp", "write_ssp_archive",
            "ssd_text", "ssp_bytes", "ensure_fmus", "ensure_native_fmus", "native_dir", "fmu_paths", "read_fmus",
            "MAX_STEPS", "convergence_study", "relative_error", "observed_order",
            "system_from_mapping", "load_system", "write_csv", "plot_run", "plot_convergence", "tbb_library",
-           "engine_available", "paper_gear"]
+           "engine_available", "paper_gear", "ServoSystem", "servo_reference", "SERVO_FMU", "SERVO_SIGNALS",
+           "SERVO_GEAR_SIGNALS"]

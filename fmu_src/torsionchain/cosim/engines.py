@@ -19,9 +19,11 @@ import numpy as np
 
 from ..params import ParameterError
 from ..timeresp import TimeResponse
+from .servo import COMMAND_INPUTS, command_source, FEEDBACK_CONNECTIONS, SERVO_GEAR_SIGNALS, SERVO_SIGNALS, is_servo
 from .ssp import ssp_bytes
 from .system import (ENGINES, FMPY_MASTERS, GEAR_FMU, GEAR_SIGNALS, MOTOR_SIGNALS, SSP_PARAMETER_SET, CosimError,
-                     CoupledSystem, ensure_fmus, ensure_native_fmus, native_dir, read_fmus)
+                     CoupledSystem, native_dir, read_fmus)
+from .scenario import ensure_fmus, ensure_native_fmus
 
 __all__ = ["run", "tbb_library", "engine_available"]
 
@@ -71,7 +73,12 @@ def _spec(system: CoupledSystem, engine: str, fmus: dict, native: bool = False) 
                 motor_reals=reals, motor_ints=ints, gear=system.gear_fmu_values(), Mc=system.Mc,
                 stop_time=system.stop_time, step=system.step, n_steps=system.n_steps,
                 tol=system.tol, max_iter=system.max_iter, coupling=system.coupling,
-                motor_signals=list(MOTOR_SIGNALS[system.motor_type]), gear_signals=list(GEAR_SIGNALS))
+                motor_signals=list(MOTOR_SIGNALS[system.motor_type]) if not is_servo(system) else [],
+                gear_signals=list(GEAR_SIGNALS))
+    if is_servo(system):        # the position command is set by the master at each communication point
+        spec.update(kind="servo", motor_signals=list(SERVO_SIGNALS), gear_signals=list(SERVO_GEAR_SIGNALS),
+                    motion=dict(system.motion), command_inputs=list(COMMAND_INPUTS),
+                    feedback=[list(f) for f in FEEDBACK_CONNECTIONS], torque_held=system.servo["T_i"] == 0.0)
     if engine == "ecos-proxy" and not native:
         from ..hosts import fmu_host_env  # noqa: PLC0415
 
@@ -144,9 +151,9 @@ def _child_run(spec: dict, workdir: str) -> TimeResponse:
     """The child process: run ``spec["engine"]``, return its signals as a response."""
     engine = spec["engine"]
     if engine in FMPY_MASTERS:
-        from .masters import co_simulate  # noqa: PLC0415
+        from .masters import co_simulate, servo_co_simulate  # noqa: PLC0415
 
-        time, data, info = co_simulate(spec, workdir)
+        time, data, info = (servo_co_simulate if spec.get("kind") == "servo" else co_simulate)(spec, workdir)
     elif engine in ("ecos", "ecos-proxy"):
         time, data, info = _child_ecos(spec, workdir)
     else:
@@ -180,6 +187,16 @@ def _prepare_proxies(spec: dict, workdir: str, tbb: Path) -> None:
         os.environ[k] = f"{v}{os.pathsep}{old}" if k == "PYTHONPATH" and old else v
 
 
+def _command_setter(spec: dict, set_reals):
+    """``command(t)``: the servo's position command at ``t`` set through ``set_reals(names, values)``
+    (the master's part of a servo run); a no-op for the motor scenarios."""
+    if spec.get("kind") != "servo":
+        return lambda t: None
+    source = command_source(spec["motion"], float(spec["motor_reals"]["Ts"]))
+    names = spec["command_inputs"]
+    return lambda t: set_reals(names, source(t))
+
+
 def _child_ecos(spec: dict, workdir: str) -> tuple:
     tbb = _load_tbb()               # before importing ecospy (its libecosc.so links libtbb.so.12)
     proxy = spec["engine"] == "ecos-proxy"
@@ -194,9 +211,12 @@ def _child_ecos(spec: dict, workdir: str) -> tuple:
     try:
         if sim.init(0.0, SSP_PARAMETER_SET) is False:
             raise CosimError(f"ecos init failed: {EcosLib.get_last_error()}")
+        command = _command_setter(spec, lambda names, vals: [sim.set_real(f"motor::{a}", v)
+                                                             for a, v in zip(names, vals)])
         rows = [[sim.get_real(i) for i in ids]]
         times = [sim.get_time()]
-        for _ in range(n):
+        for k in range(n):
+            command(k * h)
             sim.step(1)
             rows.append([sim.get_real(i) for i in ids])
             times.append(sim.get_time())
@@ -228,7 +248,9 @@ def _child_libcosim(spec: dict, workdir: str) -> tuple:
         idx = execution.slave_index_from_instance_name(inst)
         refs[inst] = (idx, {v.name.decode(): v.reference for v in execution.slave_variables(idx)})
     observe(observer, [(f"{inst}.{name}", refs[inst][0], refs[inst][1][name]) for inst, name in wanted], CosimError)
-    if not execution.simulate_until(target_time=n * step_ns):
+    if spec.get("kind") == "servo":
+        _libcosim_commanded(execution, spec, refs["motor"], n, step_ns)
+    elif not execution.simulate_until(target_time=n * step_ns):
         raise CosimError(f"libcosim simulate_until failed: {get_last_error_message()}")
     check_end(execution, n * step_ns, CosimError)
     cols, times_ns = [], None
@@ -238,3 +260,26 @@ def _child_libcosim(spec: dict, workdir: str) -> tuple:
         times_ns, values = samples(observer, idx, vr[name], n, f"{inst}.{name}", CosimError)
         cols.append(values)
     return np.array(times_ns, dtype=float) / 1e9, np.array(cols).T, {"step_ns": step_ns}
+
+
+def _libcosim_commanded(execution, spec: dict, motor_refs: tuple, n: int, step_ns: int) -> None:
+    """Step libcosim one communication step at a time, the servo's command at ``t_k`` set before each
+    step by an override manipulator (it applies the values to the drive's inputs as the step starts)."""
+    from libcosimpy.CosimManipulator import CosimManipulator  # noqa: PLC0415
+    from libcosimpy._internal import get_last_error_message  # noqa: PLC0415
+
+    idx, vr = motor_refs
+    manipulator = CosimManipulator.create_override()
+    if not execution.add_manipulator(manipulator=manipulator):
+        raise CosimError(f"libcosim add_manipulator failed: {get_last_error_message()}")
+    refs = [vr[name] for name in spec["command_inputs"]]
+
+    def set_reals(_names, values):
+        if not manipulator.slave_real_values(idx, refs, values):
+            raise CosimError(f"libcosim override failed: {get_last_error_message()}")
+
+    command = _command_setter(spec, set_reals)
+    for k in range(n):
+        command(k * step_ns / 1e9)
+        if not execution.step():
+            raise CosimError(f"libcosim step {k} failed: {get_last_error_message()}")

@@ -28,7 +28,7 @@ import numpy as np
 
 from .system import FMPY_MASTERS, CosimError
 
-__all__ = ["Slave", "Coupling", "co_simulate"]
+__all__ = ["Slave", "Coupling", "co_simulate", "ServoCoupling", "servo_co_simulate"]
 
 
 class Slave:
@@ -218,6 +218,125 @@ def co_simulate(spec: dict, workdir: str) -> tuple:
         M, w = c.initialize(spec)
         loop_t0 = _time.perf_counter()
         rows, info = _loop(c, spec, master, M, w)
+        loop_s = _time.perf_counter() - loop_t0
+        for s in c.slaves:
+            s.fmu.terminate()
+    except Exception as e:
+        raise CosimError(f"{spec['engine']}: {e!r}\nFMU messages:\n{c.messages()}") from None
+    info = {"master": master, "coupling": spec["coupling"] if master == "iterative" else "zoh",
+            "loop_s": loop_s, **info}
+    h, n = float(spec["step"]), int(spec["n_steps"])
+    return np.array([k * h for k in range(n + 1)]), np.array(rows), info
+
+
+# ------------------------------------------------------------------------- the servo axis
+class ServoCoupling:
+    """``ServoDrive`` (instance ``motor``) and ``GearTrainTorque`` (``gear``) of a servo run.
+
+    The drive's feedback inputs are the gear train's outputs ``phi0``, ``w0``, ``phi3`` (as ``phiN``)
+    at the communication points, its command inputs the position command there (``spec["motion"]``).
+    """
+
+    def __init__(self, spec: dict, workdir: str):
+        from .servo import command_source  # noqa: PLC0415
+
+        self.motor = Slave(os.path.join(workdir, spec["fmus"]["motor"]), "motor", workdir)
+        self.gear = Slave(os.path.join(workdir, spec["fmus"]["gear"]), "gear", workdir)
+        self.read_motor = self.motor.getter(spec["motor_signals"])
+        self.read_gear = self.gear.getter(spec["gear_signals"])
+        self.iM0 = spec["motor_signals"].index("M0")
+        gs = spec["gear_signals"]
+        self._ifb = [gs.index(g) for g, _ in spec["feedback"]]
+        self._vfb = [self.motor.vr[d] for _, d in spec["feedback"]]
+        self._vcmd = [self.motor.vr[n] for n in spec["command_inputs"]]
+        self._vM0 = [self.gear.vr["M0"]]
+        self.command = command_source(spec["motion"], float(spec["motor_reals"]["Ts"]))
+
+    @property
+    def slaves(self) -> tuple:
+        return self.motor, self.gear
+
+    def set_inputs(self, t: float, gv) -> None:
+        """The drive's command at ``t`` and its feedback from the gear row ``gv`` (values at ``t``)."""
+        self.motor.fmu.setReal(self._vcmd + self._vfb, self.command(t) + [gv[i] for i in self._ifb])
+
+    def set_M0(self, M: float) -> None:
+        self.gear.fmu.setReal(self._vM0, [M])
+
+    def initialize(self, spec: dict) -> tuple:
+        """Parameters, initialization mode, the coupling at t = 0; returns ``(M0, gear row)``."""
+        motor, gear = self.motor, self.gear
+        for s in self.slaves:
+            s.fmu.setupExperiment(startTime=0.0)
+        motor.set(spec["motor_reals"], spec["motor_ints"])
+        gear.set(spec["gear"])
+        for s in self.slaves:
+            s.fmu.enterInitializationMode()
+        gear.set({"Mc": spec["Mc"]})
+        gv = self.read_gear()
+        self.set_inputs(0.0, gv)
+        M = motor.fmu.getReal([motor.vr["M0"]])[0]
+        self.set_M0(M)
+        for s in self.slaves:
+            s.fmu.exitInitializationMode()
+        return M, self.read_gear()
+
+    def messages(self, n: int = 20) -> str:
+        return "\n".join(self.motor.messages[-n:] + self.gear.messages[-n:])
+
+
+def _servo_loop(c: ServoCoupling, spec: dict, master: str, M: float, gv) -> tuple:
+    """The macro steps of a servo run; returns ``(rows, info)``.
+
+    The drive samples its inputs at the sample instants, which are communication points (``h = Ts/m``),
+    so what it reads is the gear train's outputs at the step's start ``t`` whatever the master: the
+    masters differ in the torque the gear train holds over ``[t, t + h]`` -- ``M0(t)`` (jacobi),
+    ``M0(t + h)`` (gauss-seidel; iterative with ``coupling = "end"``), ``(M0(t) + M0(t + h))/2``
+    (iterative, ``"mean"``: the trapezoidal rule of the current lag's torque).  The drive's step does
+    not depend on the gear train's step (its inputs are the values at ``t``), so the iterative master's
+    fixed point is reached by its first sweep: no rollback, one iteration per step.
+
+    With an ideal current loop (``T_i = 0``, ``spec["torque_held"]``) the drive's torque is a sampled
+    signal: constant between communication points, it jumps at the sample instants, and its value
+    read at ``t + h`` is the one acting *after* ``t + h``.  Every master then holds ``M0(t)``, the
+    torque that acts over the step (averaging or taking the end value would mix two samples).
+    """
+    h, n = float(spec["step"]), int(spec["n_steps"])
+    mean = spec["coupling"] == "mean"
+    held = bool(spec["torque_held"])
+    rows = [c.read_motor() + gv]
+    for k in range(n):
+        t, t1 = k * h, (k + 1) * h
+        dt = t1 - t
+        c.set_inputs(t, gv)
+        if master == "jacobi" or held:
+            c.set_M0(M)
+            c.motor.fmu.doStep(t, dt)
+            c.gear.fmu.doStep(t, dt)
+            mv = c.read_motor()
+        else:
+            c.motor.fmu.doStep(t, dt)
+            mv = c.read_motor()
+            M1 = mv[c.iM0]
+            c.set_M0(0.5 * (M + M1) if (master == "iterative" and mean) else M1)
+            c.gear.fmu.doStep(t, dt)
+        gv = c.read_gear()
+        M = mv[c.iM0]
+        rows.append(mv + gv)
+    info = {}
+    if master == "iterative":
+        info.update(iterations=n, mean_iterations=1.0, max_iterations=1, unconverged_steps=0)
+    return rows, info
+
+
+def servo_co_simulate(spec: dict, workdir: str) -> tuple:
+    """:func:`co_simulate` for the servo axis (``spec["kind"] == "servo"``)."""
+    master = FMPY_MASTERS[spec["engine"]]
+    c = ServoCoupling(spec, workdir)
+    try:
+        M, gv = c.initialize(spec)
+        loop_t0 = _time.perf_counter()
+        rows, info = _servo_loop(c, spec, master, M, gv)
         loop_s = _time.perf_counter() - loop_t0
         for s in c.slaves:
             s.fmu.terminate()

@@ -25,8 +25,9 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from ..hosts.fmu_files import archive_bytes
-from .system import (GEAR_FMU, SSP_PARAMETER_SET, CoupledSystem, _motor_fmu_model, ensure_native_fmus, native_dir,
-                     read_fmus)
+from .scenario import ensure_native_fmus
+from .servo import COMMAND_INPUTS, FEEDBACK_CONNECTIONS, SERVO_FMU, is_servo
+from .system import GEAR_FMU, SSP_PARAMETER_SET, CoupledSystem, _motor_fmu_model, native_dir, read_fmus
 
 __all__ = ["ssd_text", "ssp_bytes", "write_ssp", "write_ssp_archive", "UNITS", "OMS_NS", "OSP_NS"]
 
@@ -87,21 +88,49 @@ def _component(name: str, source: str, connectors, params, param_units) -> str:
 
 def ssd_text(system: CoupledSystem, motor_source: str, gear_source: str) -> str:
     """``SystemStructure.ssd`` (SSP 1.0) of the coupled system, parameter values inline."""
+    if is_servo(system):
+        return _servo_ssd_text(system, motor_source, gear_source)
     from ..fmu.model import TorqueModel  # noqa: PLC0415
 
     munits = {v.name: v.unit for v in _motor_fmu_model(system.motor_type).variables()}
     gunits = {v.name: v.unit for v in TorqueModel.variables()}
+    mconn = [("w0", "input", "rad/s"), ("M0", "output", "N.m")]
+    gconn = [("M0", "input", "N.m"), ("Mc", "input", "N.m"), ("w0", "output", "rad/s")]
+    links = [("motor", "M0", "gear", "M0"), ("gear", "w0", "motor", "w0")]
+    return _document(system, munits, gunits, mconn, gconn, links, motor_source, gear_source,
+                     f"{system.motor_type} driving the rotor of {GEAR_FMU}")
+
+
+def _servo_ssd_text(system, motor_source: str, gear_source: str) -> str:
+    """The servo axis: ``ServoDrive`` (instance ``motor``) closing its loops around ``GearTrainTorque``.
+    The command inputs ``phi_ref``, ``w_ref``, ``a_ref`` are declared and left unconnected: the
+    master sets them at each communication point (in another tool: connect a command source)."""
+    from ..fmu.model import TorqueModel  # noqa: PLC0415
+    from ..fmu.servo_model import ServoDriveModel  # noqa: PLC0415
+
+    munits = {v.name: v.unit for v in ServoDriveModel.variables()}
+    gunits = {v.name: v.unit for v in TorqueModel.variables()}
+    mconn = ([(n, "input", munits[n]) for n in COMMAND_INPUTS]
+             + [(d, "input", munits[d]) for _, d in FEEDBACK_CONNECTIONS] + [("M0", "output", "N.m")])
+    gconn = ([("M0", "input", "N.m"), ("Mc", "input", "N.m")]
+             + [(g, "output", gunits[g]) for g, _ in FEEDBACK_CONNECTIONS])
+    links = [("motor", "M0", "gear", "M0")] + [("gear", g, "motor", d) for g, d in FEEDBACK_CONNECTIONS]
+    return _document(system, munits, gunits, mconn, gconn, links, motor_source, gear_source,
+                     f"{SERVO_FMU} (sampled cascade position control) closing its loops around {GEAR_FMU}")
+
+
+def _document(system, munits, gunits, mconn, gconn, links, motor_source, gear_source, description) -> str:
     reals, ints = system.motor_fmu_values()
     mu = {k: munits.get(k) for k in reals}
     gear = system.gear_fmu_values()
     gu = {k: gunits.get(k) for k in gear} | {"Mc": "N.m"}
     motor_params = [_ssv(k, v, mu[k]) for k, v in reals.items()] + [_ssv(k, v) for k, v in ints.items()]
     gear_params = [_ssv(k, v, gu[k]) for k, v in gear.items()] + [_ssv("Mc", system.Mc, "N.m")]
-    mconn = [("w0", "input", "rad/s"), ("M0", "output", "N.m")]
-    gconn = [("M0", "input", "N.m"), ("Mc", "input", "N.m"), ("w0", "output", "rad/s")]
     motor = _component("motor", motor_source, mconn, motor_params, {u for u in mu.values() if u})
     gear = _component("gear", gear_source, gconn, gear_params, {u for u in gu.values() if u})
     used = {u for u in (*mu.values(), *gu.values()) if u} | {u for *_, u in mconn + gconn}
+    conns = "\n".join(f'      <ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" '
+                      f'endConnector="{d}"/>' for a, b, c, d in links)
     h, T = repr(system.step), repr(system.stop_time)
     result = f"MotorGearTrain_{system.motor_type}_res.mat"
     return f"""<?xml version="1.0" encoding="UTF-8"?>
@@ -110,14 +139,13 @@ def ssd_text(system: CoupledSystem, motor_source: str, gear_source: str) -> str:
     xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"
     xmlns:oms="{OMS_NS}" xmlns:osp="{OSP_NS}"
     name="MotorGearTrain" version="1.0" generationTool="torsionchain">
-  <ssd:System name="MotorGearTrain" description="{system.motor_type} driving the rotor of {GEAR_FMU}">
+  <ssd:System name="MotorGearTrain" description="{description}">
     <ssd:Elements>
 {motor}
 {gear}
     </ssd:Elements>
     <ssd:Connections>
-      <ssd:Connection startElement="motor" startConnector="M0" endElement="gear" endConnector="M0"/>
-      <ssd:Connection startElement="gear" startConnector="w0" endElement="motor" endConnector="w0"/>
+{conns}
     </ssd:Connections>
     <ssd:Annotations>
       <ssc:Annotation type="org.openmodelica">

@@ -14,7 +14,8 @@ from ..params import ParameterError
 from ..timeresp import TimeResponse
 from .engines import run
 from .monolithic import monolithic
-from .system import CoupledSystem, ensure_fmus, ensure_native_fmus
+from .scenario import ensure_fmus, ensure_native_fmus
+from .system import CoupledSystem
 
 __all__ = ["ConvergenceStudy", "convergence_study", "relative_error", "observed_order", "write_csv"]
 
