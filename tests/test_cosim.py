@@ -25,6 +25,7 @@ Every FMU run is a fresh process (``torsionchain.cosim.run``); the FMUs come fro
 from __future__ import annotations
 
 import importlib.util
+import io
 import json
 import os
 import shutil
@@ -578,6 +579,31 @@ def test_cli_write_ssp_writes_the_archive_and_does_not_run(fmu_dir, tmp_path, ca
         for n in fmus:
             assert z.read(n) == (fmu_dir / Path(n).name).read_bytes()
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "x.png").exists()
+
+
+def test_cli_native_write_ssp_packs_the_native_fmus(fmu_dir, native_fmu_dir, tmp_path, capsys):
+    """``cosim --native --write-ssp``: the archive carries the C FMUs of ``<fmu-dir>/native`` (no
+    Python needed where it runs), byte-equal to them, and finds them fresh (no rebuild)."""
+    import shutil
+    import zipfile
+
+    from torsionchain.cli import main
+
+    d = tmp_path / "fmus"
+    shutil.copytree(native_fmu_dir, d / "native")
+    before = {p.name: p.stat().st_mtime_ns for p in (d / "native").glob("*.fmu")}
+    rc = main(["cosim", str(DATA / "cosim_dc.toml"), "--fmu-dir", str(d), "--native", "--write-ssp", str(tmp_path / "o")])
+    assert rc == 0
+    (archive,) = list((tmp_path / "o").glob("*.ssp"))
+    with zipfile.ZipFile(archive) as z:
+        fmus = {Path(n).name: z.read(n) for n in z.namelist() if n.endswith(".fmu")}
+    assert set(fmus) == {"DCServoMotor.fmu", "GearTrainTorque.fmu"}
+    for name, data in fmus.items():
+        assert data == (d / "native" / name).read_bytes()
+        with zipfile.ZipFile(io.BytesIO(data)) as inner:
+            assert not [n for n in inner.namelist() if n.endswith(".py")]     # not a pythonfmu FMU
+    assert {p.name: p.stat().st_mtime_ns for p in (d / "native").glob("*.fmu")} == before
+    assert not list(d.glob("*.fmu"))                                        # no pythonfmu build either
 
 
 @pytest.mark.parametrize("engine", ["fmpy-jacobi", "fmpy-iterative", "libcosim", "ecos-proxy"])

@@ -65,8 +65,9 @@ def run(args) -> int:
     if args.write_ssp:
         from ..cosim import ensure_fmus, write_ssp_archive  # noqa: PLC0415
 
-        ensure_fmus(args.fmu_dir, (system.motor_type,))
-        print(f"-> {write_ssp_archive(args.write_ssp, system, args.fmu_dir)}")
+        if not args.native:             # the native FMUs are made ready by write_ssp_archive itself
+            ensure_fmus(args.fmu_dir, (system.motor_type,))
+        print(f"-> {write_ssp_archive(args.write_ssp, system, args.fmu_dir, native=args.native)}")
         return 0
     check_output("--out", args.out)
     check_output("--plot", args.plot)
