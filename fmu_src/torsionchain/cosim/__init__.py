@@ -6,6 +6,13 @@ The coupled system (the paper's chain closed by an engine characteristic)::
                                                <--w0 [rad/s]-- GearTrainTorque.w0
     GearTrainTorque.Mc = the drag torque on the actuating element (constant)
 
+The servo axis (a scenario with ``[servo]``, :mod:`~torsionchain.cosim.servo`): ``ServoDrive``
+(instance ``motor``) closes its position and speed loops around ``GearTrainTorque``
+(``M0`` -> gear; ``phi0``, ``w0``, ``phi3`` -> the drive's ``phi0``, ``w0``, ``phiN``), the position
+command set by the master at each communication point; its reference is the exact sampled closed
+loop (:func:`~torsionchain.cosim.monolithic.servo_reference`).  :mod:`~torsionchain.cosim.scenario`
+reads either kind of scenario and builds the FMUs a system needs.
+
 Neither FMU has direct feedthrough on the coupling (``M0 = kt i`` and the lagged induction
 torque are states, ``w0`` is a state of the chain), so there is no algebraic loop.
 

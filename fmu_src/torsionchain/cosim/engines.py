@@ -19,7 +19,7 @@ import numpy as np
 
 from ..params import ParameterError
 from ..timeresp import TimeResponse
-from .servo import COMMAND_INPUTS, command_source, FEEDBACK_CONNECTIONS, SERVO_GEAR_SIGNALS, SERVO_SIGNALS, is_servo
+from .servo import COMMAND_INPUTS, FEEDBACK_CONNECTIONS, SERVO_GEAR_SIGNALS, SERVO_SIGNALS, command_source, is_servo
 from .ssp import ssp_bytes
 from .system import (ENGINES, FMPY_MASTERS, GEAR_FMU, GEAR_SIGNALS, MOTOR_SIGNALS, SSP_PARAMETER_SET, CosimError,
                      CoupledSystem, native_dir, read_fmus)

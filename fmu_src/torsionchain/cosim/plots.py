@@ -15,7 +15,8 @@ _PANELS = (("gear.w0", 1.0, r"$\omega_0$", "rotor speed [rad/s]"),
 def _title(result: TimeResponse) -> str:
     engine = result.info.get("engine", "")
     system = result.info.get("system") or {}
-    title = f"{system.get('motor_type', '')} + GearTrainTorque, {engine}"
+    drive = system.get("motor_type") or ("ServoDrive" if "servo" in system else "")
+    title = f"{drive} + GearTrainTorque, {engine}"
     return title + (f", h = {system['step']:g} s" if "step" in system else "")
 
 
@@ -62,6 +63,8 @@ def plot_convergence(study, path) -> None:
         ax.set_ylabel(f"max rel. error of {s}")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
-    fig.suptitle("co-simulation vs monolithic solve_ivp", fontsize=10)
+    exact = study.reference.info.get("engine") == "exact-sampled"
+    fig.suptitle("co-simulation vs the exact sampled closed loop" if exact else "co-simulation vs monolithic solve_ivp",
+                 fontsize=10)
     fig.tight_layout()
     save(fig, path)

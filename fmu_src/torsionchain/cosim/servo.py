@@ -25,13 +25,12 @@ command: exact at every point of the grid ``k Ts / m``.  Only numpy is imported 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from ..params import ParameterError, check_finite, check_positive, reject_unknown
-from .system import GEAR_FMU, GEAR_SIGNALS, _check_grid, _gear_section, _gear_values, _run_section, _section
+from .system import GEAR_SIGNALS, _check_grid, _gear_section, _gear_values, _run_section, _section
 
 __all__ = ["SERVO_FMU", "SERVO_SIGNALS", "SERVO_GEAR_SIGNALS", "ServoSystem", "servo_system_from_mapping",
            "is_servo", "command_source", "COMMAND_INPUTS", "FEEDBACK_CONNECTIONS"]
