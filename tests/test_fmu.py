@@ -7,6 +7,7 @@ from an independent scipy matrix exponential -- never from the FMU code.
 """
 from __future__ import annotations
 
+import ast
 import math
 import os
 import subprocess
@@ -111,9 +112,12 @@ def test_build_layout_and_bundled_runtime(fmus):
                 assert f"{pkg}/{f}.py" in names, f
             assert not any("/torsionchain/" in n or n.startswith("resources/torsionchain") for n in names)
             for n in names:
-                if n.startswith(pkg) and n.endswith(".py"):
-                    src = z.read(n).decode()
-                    assert "import torsionchain" not in src and "from torsionchain" not in src, n
+                if n.startswith(pkg) and n.endswith(".py"):   # no import of an installed torsionchain
+                    tree = ast.parse(z.read(n).decode())
+                    mods = [a.name for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names]
+                    mods += [node.module or "" for node in ast.walk(tree)
+                             if isinstance(node, ast.ImportFrom) and node.level == 0]
+                    assert not any(m.split(".")[0] == "torsionchain" for m in mods), n
             req = [ln.strip() for ln in z.read("resources/requirements.txt").decode().splitlines()
                    if ln.strip() and not ln.startswith("#")]
             assert len(req) == 1 and req[0].startswith("numpy")

@@ -160,7 +160,7 @@ def _reducer(variant):
     """A train FMU's runtime model: the two-stage reducer of examples/ (links named after the train)."""
     from pathlib import Path
 
-    from torsionchain.fmu.train import make_models
+    from torsionchain.fmu.model import make_models
     from torsionchain.fmu.train_build import spec_from_file
 
     return make_models(spec_from_file(Path(__file__).resolve().parents[1] / "examples"

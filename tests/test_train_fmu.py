@@ -23,7 +23,8 @@ from hypothesis import strategies as st
 from torsionchain.chain import Chain
 from torsionchain.fmu.model import FixedEndModel, TorqueModel
 from torsionchain.fmu.reference import free_step_response
-from torsionchain.fmu.train import TrainSpec, default_names, make_models, train_variable_names
+from torsionchain.fmu.model import make_models
+from torsionchain.fmu.spec import TrainSpec, default_names, train_variable_names
 from torsionchain.fmu.train_build import build_train_fmus, torque_runup
 from torsionchain.fmu.train_config import read_train_file
 from torsionchain.modal import modal_analysis
@@ -198,11 +199,11 @@ def test_torque_runup_closed_forms_agree(train):
 def test_model_descriptions_validate(tmp_path, train):
     """fmpy's schema, variable-name and model-structure checks on the description of random trains."""
     read_model_description = pytest.importorskip("fmpy.model_description").read_model_description
-    from torsionchain.fmu.train_description import train_description_xml
+    from torsionchain.fmu.description import model_description_xml
 
     for variant, model in make_models(TrainSpec.from_train(train, name="Rnd")).items():
         p = tmp_path / f"{variant}.xml"
-        p.write_text(train_description_xml(model))
+        p.write_text(model_description_xml(model))
         md = read_model_description(str(p), validate=True, validate_variable_names=True,
                                     validate_model_structure=True)
         assert len(md.modelVariables) == len(model.variables())

@@ -46,10 +46,11 @@ __all__ = ["build", "build_all", "build_motor_fmus", "build_all_with_motors", "r
            "MOTOR_FMU_NAMES", "LS_REF_DIR", "REQUIREMENTS", "manifest", "reference_files", "zip_mode"]
 
 _PKG_DIR = Path(__file__).resolve().parents[1]          # .../torsionchain
-#: the core modules and the ``fmu/`` modules every FMU carries (one runtime, one hash, for all four)
+#: the core modules and the ``fmu/`` modules every FMU carries (one runtime, one hash, for every FMU)
 RUNTIME_CORE = ("errors.py", "params.py", "chain.py", "linalg.py", "timeresp.py", "stepper.py", "presets.py", "profiles.py", "motor.py",
                 "nonlinear/links.py", "nonlinear/model.py", "nonlinear/stepper.py")
-RUNTIME_FMU = ("variables.py", "lifecycle.py", "links.py", "model.py", "motor_model.py", "slave.py", "description.py")
+RUNTIME_FMU = ("variables.py", "lifecycle.py", "links.py", "four_mass.py", "spec.py", "model.py", "motor_model.py",
+               "slave.py", "description.py")
 #: the gear-train FMUs :func:`build_all` makes, in order
 FMU_NAMES = ("GearTrainTorque", "GearTrainFixedEnd")
 #: the motor FMUs :func:`build_motor_fmus` makes, in order

@@ -1,7 +1,8 @@
-"""The FMI 2.0 modelDescription.xml of the four pythonfmu FMUs (bundled; the slave's ``to_xml`` calls it).
+"""The FMI 2.0 modelDescription.xml of every pythonfmu FMU (bundled; the slave's ``to_xml`` calls it).
 
 pythonfmu 0.7.0 writes no units, no min/max and no InitialUnknowns; this module
-writes the whole description instead, for every model of :data:`MODELS`:
+writes the whole description instead, for every model of :data:`MODELS` and every train
+(a chain model's :class:`ModelInfo` comes from its spec: :func:`chain_info`):
 
 * UnitDefinitions for the units the model uses (:data:`torsionchain.fmu.variables.UNITS`:
   rad, rad/s, N.m, kg.m2, ..., Ohm, H, A, V, ...) with display units (deg, rev/min, mm, mH, ...);
@@ -17,7 +18,7 @@ writes the whole description instead, for every model of :data:`MODELS`:
 
 :func:`model_description_xml` gives the text pythonfmu writes into the FMU (without pythonfmu
 or a build); the native FMUs copy that interface.  To add a model: a :class:`ModelInfo` in
-:data:`MODELS`, a slave base in :mod:`.slave`, the name in :data:`torsionchain.fmu.build.FMU_MODELS`.
+:data:`MODELS` and the name in :data:`torsionchain.fmu.build.FMU_MODELS` (the slave base follows).
 """
 from __future__ import annotations
 
@@ -29,13 +30,14 @@ from xml.etree.ElementTree import Element, SubElement
 
 from .. import __version__
 from .lifecycle import RUNTIME_ID
-from .model import FixedEndModel, TorqueModel, dependencies
+from .model import FixedEndModel, TorqueModel, dependencies, make_models
+from .spec import TrainSpec
 from .motor_model import DCServoModel, InductionModel, motor_dependencies
 from .variables import UNITS
 
 __all__ = ["MODELS", "ModelInfo", "model_description", "model_description_xml", "write_description",
            "unit_definitions", "model_variables", "model_structure", "guid_of", "log_categories",
-           "CO_SIMULATION", "DEFAULT_EXPERIMENT", "AUTHOR", "LICENSE"]
+           "chain_info", "spec_info", "CO_SIMULATION", "DEFAULT_EXPERIMENT", "AUTHOR", "LICENSE"]
 
 #: capability flags (the builder is called with the same values)
 CO_SIMULATION = {
@@ -83,6 +85,8 @@ class ModelInfo:
         Namespace of the deterministic GUID (one per model family).
     experiment : dict
         The DefaultExperiment attributes.
+    guid_key : str
+        Hashed into the GUID besides the model name and the runtime (a train's spec digest); ``""``: none.
     """
 
     model: type
@@ -91,26 +95,46 @@ class ModelInfo:
     dependencies: Callable
     namespace: uuid.UUID
     experiment: dict
+    guid_key: str = ""
+
+    @property
+    def name(self) -> str:
+        """The FMU's model name."""
+        return self.model.kind
 
 
-_GEAR_NS = uuid.UUID("6c1f0a52-58a4-4b8e-9d0e-2f3c6a1b7d90")
 _MOTOR_NS = uuid.UUID("0b7f3c1e-6a2d-4f51-9e8b-5d4c3a2b1f07")
 _GEAR_INFO = "Informational messages: reduced chain at initialization, runtime package in use."
 _MOTOR_INFO = "Informational messages: motor parameters at initialization, runtime package in use."
 
-#: every pythonfmu FMU, by model name
+
+def chain_info(model_cls) -> ModelInfo:
+    """The :class:`ModelInfo` of a chain model (:func:`torsionchain.fmu.model.make_models`), all from
+    its spec: the description (the naming's, or said from the train), the GUID's namespace and key."""
+    spec, naming = model_cls.SPEC, model_cls.SPEC.naming_table
+    if naming.descriptions:
+        text = naming.descriptions[model_cls.VARIANT]
+    else:
+        what = ("free chain (eq 11), torque-driven (M0, Mc)" if model_cls.VARIANT == "Torque" else
+                "chain with fixed left end (eq 13): prescribed rotor motion (phi0, w0, eps0) and drag Mc in, "
+                "deformations and drive torque M0 out")
+        text = (f"Gear train {spec.name} ({spec.n_bodies} bodies {', '.join(spec.bodies)}; links "
+                f"{'-'.join(spec.kinds)}): {what}; exact zero-order-hold steps")
+        text = f"{spec.description}. {text}" if spec.description else text
+    return ModelInfo(model_cls, text, _GEAR_INFO, dependencies, uuid.UUID(naming.guid_namespace),
+                     DEFAULT_EXPERIMENT, spec.digest() if naming.guid_digest else "")
+
+
+def spec_info(spec, variant: str) -> ModelInfo:
+    """:func:`chain_info` of ``spec``'s ``variant`` model (``spec``: a TrainSpec or its dict)."""
+    spec = spec if isinstance(spec, TrainSpec) else TrainSpec.from_dict(spec)
+    return chain_info(make_models(spec)[variant])
+
+
+#: every registered pythonfmu FMU, by model name (the chain models from their spec)
 MODELS = {
-    "GearTrainTorque": ModelInfo(
-        TorqueModel,
-        "Geared drive with elastic links (Semenov & Semenova), free chain (eq 11): rotor, "
-        "gear pair, actuating element; torque-driven (M0, Mc); exact zero-order-hold steps",
-        _GEAR_INFO, dependencies, _GEAR_NS, DEFAULT_EXPERIMENT),
-    "GearTrainFixedEnd": ModelInfo(
-        FixedEndModel,
-        "Geared drive with elastic links (Semenov & Semenova), chain with fixed left end "
-        "(eq 13): prescribed rotor motion (phi0, w0, eps0) and drag Mc in, deformations "
-        "and drive torque M0 out; exact zero-order-hold steps",
-        _GEAR_INFO, dependencies, _GEAR_NS, DEFAULT_EXPERIMENT),
+    "GearTrainTorque": chain_info(TorqueModel),
+    "GearTrainFixedEnd": chain_info(FixedEndModel),
     "DCServoMotor": ModelInfo(
         DCServoModel,
         "DC servo motor (armature R, L, kt = ke) with a PI speed controller (optional voltage "
@@ -127,21 +151,28 @@ MODELS = {
 }
 
 
-def _info(model_name: str) -> ModelInfo:
+def _info(model) -> ModelInfo:
+    """``model``: a :class:`ModelInfo`, a chain model class or a name of :data:`MODELS`."""
+    if isinstance(model, ModelInfo):
+        return model
+    if isinstance(model, type):
+        return chain_info(model)
     try:
-        return MODELS[model_name]
+        return MODELS[model]
     except KeyError:
-        raise ValueError(f"unknown FMU model {model_name!r}; known: {tuple(MODELS)}") from None
+        raise ValueError(f"unknown FMU model {model!r}; known: {tuple(MODELS)}") from None
 
 
-def log_categories(model_name: str) -> dict:
-    """The LogCategories of an FMU: name -> description."""
-    return dict(_LOG_CATEGORIES, logInfo=_info(model_name).log_info)
+def log_categories(model) -> dict:
+    """The LogCategories of an FMU (``model`` as :func:`model_description`): name -> description."""
+    return dict(_LOG_CATEGORIES, logInfo=_info(model).log_info)
 
 
-def guid_of(model_name: str, runtime_id: str = RUNTIME_ID) -> str:
-    """Deterministic GUID: changes exactly when the bundled runtime code changes."""
-    return "{" + str(uuid.uuid5(_info(model_name).namespace, f"{model_name}/{runtime_id}")) + "}"
+def guid_of(model, runtime_id: str = RUNTIME_ID) -> str:
+    """Deterministic GUID: changes exactly when the bundled runtime code changes (and a train's spec)."""
+    info = _info(model)
+    key = f"{info.name}/{info.guid_key}/{runtime_id}" if info.guid_key else f"{info.name}/{runtime_id}"
+    return "{" + str(uuid.uuid5(info.namespace, key)) + "}"
 
 
 def _num(v: float) -> str:
@@ -152,37 +183,39 @@ def _int(v: float) -> str:
     return str(int(v))
 
 
-def model_description(model_name: str, runtime_id: str = RUNTIME_ID) -> Element:
-    """The complete ``fmiModelDescription`` element of the FMU ``model_name`` (a key of :data:`MODELS`)."""
-    return write_description(model_name, guid=guid_of(model_name, runtime_id), runtime_id=runtime_id)
+def model_description(model, runtime_id: str = RUNTIME_ID) -> Element:
+    """The complete ``fmiModelDescription`` element of the FMU ``model``: a name of :data:`MODELS`, a
+    chain model class (a train's, :func:`torsionchain.fmu.model.make_models`) or a :class:`ModelInfo`."""
+    return write_description(model, guid=guid_of(model, runtime_id), runtime_id=runtime_id)
 
 
-def model_description_xml(model_name: str, runtime_id: str = RUNTIME_ID) -> str:
-    """The modelDescription.xml text of the pythonfmu FMU ``model_name``, as the builder writes it
-    (pythonfmu 0.7.0: ``minidom`` ``toprettyxml``); ``generationDateAndTime`` is now and ``guid``
-    and ``generationTool`` name ``runtime_id`` (default: this runtime's, ``"dev"`` outside an FMU)."""
+def model_description_xml(model, runtime_id: str = RUNTIME_ID) -> str:
+    """The modelDescription.xml text of the pythonfmu FMU ``model`` (as :func:`model_description`), as
+    the builder writes it (pythonfmu 0.7.0: ``minidom`` ``toprettyxml``); ``generationDateAndTime`` is
+    now and ``guid`` and ``generationTool`` name ``runtime_id`` (default: this runtime's, ``"dev"``
+    outside an FMU)."""
     from xml.dom.minidom import parseString  # noqa: PLC0415
     from xml.etree.ElementTree import tostring  # noqa: PLC0415
 
-    root = model_description(model_name, runtime_id)
+    root = model_description(model, runtime_id)
     return parseString(tostring(root, "UTF-8")).toprettyxml(encoding="UTF-8").decode("utf-8")
 
 
-def write_description(model_name: str, *, guid: str, runtime_id: str) -> Element:
-    """The ``fmiModelDescription`` element of ``model_name``; value references are the positions
+def write_description(model, *, guid: str, runtime_id: str) -> Element:
+    """The ``fmiModelDescription`` element of ``model``; value references are the positions
     in ``model.variables()`` (the order the slave registers them with pythonfmu)."""
-    info = _info(model_name)
-    model = info.model
-    variables = model.variables()
-    root = _description_root(model_name, info.description, guid, runtime_id)
+    info = _info(model)
+    cls = info.model
+    variables = cls.variables()
+    root = _description_root(info.name, info.description, guid, runtime_id)
     unit_definitions(root, variables, UNITS)
     cats = SubElement(root, "LogCategories")
-    for cname, text in log_categories(model_name).items():
+    for cname, text in log_categories(info).items():
         SubElement(cats, "Category", name=cname, description=text)
     SubElement(root, "DefaultExperiment", info.experiment)
     index = model_variables(root, variables)
-    step, initial = info.dependencies(model)
-    model_structure(root, model.output_variables(), index, step, initial)
+    step, initial = info.dependencies(cls)
+    model_structure(root, cls.output_variables(), index, step, initial)
     return root
 
 

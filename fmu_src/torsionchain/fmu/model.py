@@ -1,20 +1,23 @@
-"""The runtime model behind the two FMUs, free of pythonfmu (numpy and the bundled core only).
+"""The runtime models of every gear-train FMU, free of pythonfmu (numpy and the bundled core only).
 
-:class:`TorqueModel` (FMU ``GearTrainTorque``) is the free, torque-driven chain of
-eq 11; :class:`FixedEndModel` (FMU ``GearTrainFixedEnd``) is the chain with a
-prescribed rotor motion, eq 13.  Both are stepped with
-:class:`torsionchain.stepper.ExactStepper` under a zero-order hold: the input
+:func:`make_models` turns a :class:`~torsionchain.fmu.spec.TrainSpec` into two models, their
+variables the spec's table (:func:`torsionchain.fmu.spec.chain_variables`): ``Torque``, the free,
+torque-driven chain of eq 11, and ``FixedEnd``, the chain with a prescribed rotor motion, eq 13.
+The four-mass FMUs are the spec :meth:`~torsionchain.fmu.spec.TrainSpec.four_mass`:
+:data:`TorqueModel` (``GearTrainTorque``) and :data:`FixedEndModel` (``GearTrainFixedEnd``).
+Both are stepped with :class:`torsionchain.stepper.ExactStepper` under a zero-order hold: the input
 values set before ``doStep(t, h)`` are held over ``[t, t+h]`` and the state at
 ``t+h`` is exact (matrix exponential) for any ``h``.  Piecewise-constant inputs
-that switch on the communication grid are therefore reproduced exactly.
+that switch on the communication grid are therefore reproduced exactly.  Every value the model
+reads or writes is found by the variable's C role and index, never by its name.
 
 State coordinates
 -----------------
-* Torque model: ``y = (phi0, theta1..3, w0, dtheta1..3)`` with ``theta_s = phi_s - phi0``
+* Torque model: ``y = (phi0, theta_1..N, w0, dtheta_1..N)`` with ``theta_s = phi_s - phi0``
   (motor axis).  Stepping the deformations directly, instead of the absolute
   angles ``phi_s``, keeps their full relative precision after the rotor has
   turned through many radians (``phi_s - phi0`` of two large numbers would not).
-* Fixed-end model: ``x = (theta1..3, dtheta1..3)`` (eq 13).
+* Fixed-end model: ``x = (theta_1..N, dtheta_1..N)`` (eq 13).
 
 Each model keeps *all* of its state in plain attributes (parameters, held inputs,
 lifecycle phase, time, state vector and the step sizes of the discretization
@@ -37,9 +40,9 @@ leaves the new mode pending until :meth:`ModelBase.step` accepts the state (``_c
 outputs the links change (link loads, the fixed end's ``M0``, the modes) are overlaid on the
 linear ones.  :class:`_PrescribedRotor` carries the fixed end's rotor, integrated from ``eps0``.
 
-This module is long because the two models, their variable tables and the private ``_Model``
-base with the exact long-step form and the links' hooks are one class hierarchy; split apart,
-each part would be read only with the others.
+This module is long because the two models and the private ``_Model`` base with the exact
+long-step form and the links' hooks are one class hierarchy; split apart, each part would be read
+only with the others.
 """
 from __future__ import annotations
 
@@ -50,14 +53,15 @@ import numpy as np
 
 from ..chain import Chain
 from ..linalg import expm
-from ..params import FOUR_MASS_DAMPING_KEYS, FOUR_MASS_KEYS, GearTrain, ParameterError, check_finite
-from ..presets import PAPER_PHYSICAL
+from ..params import (GearTrain, Link, ParameterError, check_finite, check_nonnegative, check_positive,
+                      check_range)
 from ..stepper import ExactStepper
 from .lifecycle import RUNTIME_ID, ModelBase, StateError, probe_dependencies
-from .links import FOUR_MASS_LINKS, LINK_PARAMETERS, MODE_OUTPUTS, LinkedChain
+from .links import LinkedChain
+from .spec import TrainSpec, chain_variables
 from .variables import TINY, UNITS, Var
 
-__all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel", "MODELS",
+__all__ = ["Var", "UNITS", "TINY", "StateError", "TorqueModel", "FixedEndModel", "MODELS", "make_models",
            "RUNTIME_ID", "dependencies"]
 
 #: relative tolerance for reusing a cached discretization (masters' step sizes differ in the last bits)
@@ -68,105 +72,9 @@ LONG_STEP_WH = 1e3
 #: largest accepted float64 phase uncertainty ``|lambda| h eps exp(Re(lambda) h)`` of a mode: the
 #: master's ``h`` is itself known to one ulp, so a longer step of an undecayed mode is undetermined
 PHASE_TOL = 1e-4
-
-
-# --------------------------------------------------------------------------- variables
-_BODY = {0: "the engine rotor (body 0)", 1: "gear 1, the driving gear (body 1)",
-         2: "gear 2, the driven gear (body 2)", 3: "the actuating element (body 3)"}
-
-#: unit, quantity and description of each four-mass parameter (:data:`~torsionchain.params.FOUR_MASS_KEYS`)
-_TRAIN_META = {
-    "J0": ("kg.m2", "MomentOfInertia",
-           "Moment of inertia of the engine rotor (body 0) about its axis; must be > 0"),
-    "J1": ("kg.m2", "MomentOfInertia",
-           "Moment of inertia of gear 1 (driving gear, on the motor axis); must be > 0"),
-    "J2": ("kg.m2", "MomentOfInertia",
-           "Moment of inertia of gear 2 (driven gear) about its own axis; must be > 0"),
-    "J3": ("kg.m2", "MomentOfInertia",
-           "Moment of inertia of the actuating element about its own axis; must be > 0"),
-    "c01": ("N.m/rad", "RotationalSpringConstant",
-            "Torsional stiffness of the shaft rotor - gear 1 (link 0-1); must be > 0"),
-    "c12": ("N/m", "TranslationalSpringConstant",
-            "Mesh stiffness of the gear pair 1-2 along the line of action (link 1-2); must be > 0"),
-    "c23": ("N.m/rad", "RotationalSpringConstant",
-            "Torsional stiffness of the shaft gear 2 - actuating element (link 2-3); must be > 0"),
-    "b01": ("N.m.s/rad", "RotationalDampingConstant",
-            "Viscous damping of the shaft rotor - gear 1 (link 0-1); must be >= 0"),
-    "b12": ("N.s/m", "TranslationalDampingConstant",
-            "Viscous mesh damping of the gear pair 1-2 along the line of action; must be >= 0"),
-    "b23": ("N.m.s/rad", "RotationalDampingConstant",
-            "Viscous damping of the shaft gear 2 - actuating element (link 2-3); must be >= 0"),
-    "rb1": ("m", "Length", "Base-circle radius of gear 1 (driving); gear ratio i12 = rb2/rb1; must be > 0"),
-    "rb2": ("m", "Length", "Base-circle radius of gear 2 (driven); gear ratio i12 = rb2/rb1; must be > 0"),
-}
-#: the C role and index (body or link) of each four-mass parameter
-_TRAIN_ROLE = {"J0": ("TC_R_P_J", 0), "J1": ("TC_R_P_J", 1), "J2": ("TC_R_P_J", 2), "J3": ("TC_R_P_J", 3),
-               "c01": ("TC_R_P_C", 0), "c12": ("TC_R_P_C", 1), "c23": ("TC_R_P_C", 2),
-               "b01": ("TC_R_P_B", 0), "b12": ("TC_R_P_B", 1), "b23": ("TC_R_P_B", 2),
-               "rb1": ("TC_R_P_RBIN", 1), "rb2": ("TC_R_P_RBOUT", 1)}
-#: the twelve train parameters, start values the paper's (presets.PAPER_PHYSICAL); ``min`` 0 for
-#: the dampings, the smallest positive double for the others (which must be > 0)
-TRAIN_PARAMETERS = tuple(
-    Var(k, "parameter", *_TRAIN_META[k], PAPER_PHYSICAL[k], 0.0 if k in FOUR_MASS_DAMPING_KEYS else TINY,
-        role=_TRAIN_ROLE[k][0], index=_TRAIN_ROLE[k][1])
-    for k in FOUR_MASS_KEYS)
-TRAIN_NAMES = FOUR_MASS_KEYS
-
-
-def _deformation_starts(fixed: bool):
-    """``theta<s>_start``, ``dtheta<s>_start``; index: the state entry each initializes (torque model
-    ``(phi0, theta1..3, w0, dtheta1..3)``, fixed end ``(theta1..3, dtheta1..3)``)."""
-    out = []
-    for s in (1, 2, 3):
-        out.append(Var(f"theta{s}_start", "parameter", "rad", "Angle",
-                       f"Initial deformation theta{s} = phi{s} - phi0 of {_BODY[s]} relative to the "
-                       "rotor, on the motor axis", 0.0, role="TC_R_P_X0", index=s - 1 if fixed else s))
-    for s in (1, 2, 3):
-        out.append(Var(f"dtheta{s}_start", "parameter", "rad/s", "AngularVelocity",
-                       f"Initial deformation rate d(theta{s})/dt on the motor axis", 0.0, role="TC_R_P_X0",
-                       index=2 + s if fixed else 4 + s))
-    return tuple(out)
-
-
-_MC = Var("Mc", "input", "N.m", "Torque",
-          "External torque on the actuating element (body 3) in its own axis; positive along positive "
-          "q3 (virtual work, eq 9), so a drag on a forward-turning element is negative; generalized "
-          "torque on the motor axis M3 = Mc/i12. Held constant over each communication step", 0.0,
-          role="TC_R_IN_MLAST")
-
-_ABS_ANGLES = tuple(
-    Var(f"q{s}", "output", "rad", "Angle",
-        f"Absolute rotation angle of {_BODY[s]} in its own axis (q{s} = phi{s}/i_0{s})",
-        display_unit="deg", role="TC_R_O_Q", index=s) for s in range(4))
-_DEFORMATIONS = tuple(
-    Var(f"theta{s}", "output", "rad", "Angle",
-        f"Deformation coordinate theta{s} = phi{s} - phi0 of {_BODY[s]}, on the motor axis (eq 12)",
-        role="TC_R_O_TH", index=s) for s in (1, 2, 3))
-_DEFORMATION_RATES = tuple(
-    Var(f"dtheta{s}", "output", "rad/s", "AngularVelocity",
-        f"Deformation rate d(theta{s})/dt on the motor axis", role="TC_R_O_DTH", index=s) for s in (1, 2, 3))
-_LINK_LOADS = (
-    Var("T01", "output", "N.m", "Torque",
-        "Load of the shaft rotor - gear 1 (elastic + damping), T01 = c01 (q1 - q0) + b01 (w1 - w0), "
-        "i.e. stiffness times the deformation theta01 of eq 2; negative while the rotor drives "
-        "the train forward", role="TC_R_O_LOAD", index=0),
-    Var("F12", "output", "N", "Force",
-        "Mesh force of the gear pair 1-2 along the line of action (elastic + damping), "
-        "F12 = c12 (rb2 q2 - rb1 q1) + b12 (rb2 w2 - rb1 w1) (deformation theta12 of eq 2); "
-        "negative while gear 1 drives gear 2 forward", role="TC_R_O_LOAD", index=1),
-    Var("T23", "output", "N.m", "Torque",
-        "Load of the shaft gear 2 - actuating element (elastic + damping), "
-        "T23 = c23 (q3 - q2) + b23 (w3 - w2) (deformation theta23 of eq 2); in static equilibrium "
-        "T23 = Mc", role="TC_R_O_LOAD", index=2),
-)
-_ERRORS = (
-    Var("err3", "output", "rad", "Angle",
-        "Dynamic error of the actuating element against its program motion, in its own axis: "
-        "err3 = q3 - q0/i12 (= theta3/i12)", role="TC_R_O_ERR"),
-    Var("err3_motor", "output", "rad", "Angle",
-        "Dynamic error of the actuating element on the motor axis: err3_motor = theta3 = phi3 - phi0",
-        role="TC_R_O_ERRM"),
-)
+#: the core's range (``params.RANGES``) of each parameter role; ``{}``: the link's kind
+_RANGE_OF_ROLE = {"TC_R_P_J": "inertia", "TC_R_P_C": "{}_stiffness", "TC_R_P_B": "{}_damping",
+                  "TC_R_P_RBIN": "base_radius", "TC_R_P_RBOUT": "base_radius"}
 
 
 # --------------------------------------------------------------------------- models
@@ -245,9 +153,17 @@ class _Model(ModelBase):
     #: the nonlinear chain's system (:class:`~torsionchain.nonlinear.NonlinearChain`)
     LINK_SYSTEM = ""
 
+    #: the spec (:class:`~torsionchain.fmu.spec.TrainSpec`), the variant, and the spec's parameters
+    #: ``J``, ``c``, ``b``, base radii (:func:`make_models` sets them from the variable table)
+    SPEC = None
+    VARIANT = ""
+    PARAMS: tuple = ()
+    #: the roles of the outputs in the order :meth:`_outputs` computes them (the output map's rows)
+    VALUE_ORDER: tuple = ()
+
     @classmethod
     def parameters(cls) -> tuple:
-        return TRAIN_PARAMETERS + cls.STARTS + cls.LINK_PARAMETERS
+        return cls.PARAMS + cls.STARTS + cls.LINK_PARAMETERS
 
     #: the inputs the outputs depend on directly (besides the state), in the order ``_outputs`` takes them
     OUTPUT_INPUTS: tuple = ()
@@ -270,17 +186,36 @@ class _Model(ModelBase):
     # ------------------------------------------------------------------ build
     @classmethod
     def _build(cls, values):
-        """Validate the parameters; return ``(chain, system, x0)``.  Raises ParameterError."""
-        train = GearTrain.four_mass(**{k: values[k] for k in TRAIN_NAMES})
-        chain = Chain.from_train(train)
+        """Validate the parameters (in the table's order, each under its FMU name with its accurate
+        range, ``params.RANGES``); return ``(chain, system, x0)``.  Raises ParameterError."""
+        kinds = cls.SPEC.kinds
+        got, name = {}, {}
+        for v in cls.PARAMS:
+            check = check_nonnegative if v.role == "TC_R_P_B" else check_positive
+            rng = _RANGE_OF_ROLE[v.role].format(kinds[v.index] if v.role in ("TC_R_P_C", "TC_R_P_B") else "")
+            got[v.role, v.index] = check_range(v.name, check(v.name, values[v.name]), rng)
+            name[v.role, v.index] = v.name
+        for s, k in enumerate(kinds):
+            if k == "mesh":
+                check_range(f"{name['TC_R_P_RBOUT', s]}/{name['TC_R_P_RBIN', s]}",
+                            got["TC_R_P_RBOUT", s] / got["TC_R_P_RBIN", s], "gear_ratio")
+        links = tuple(Link(k, got["TC_R_P_C", s], got["TC_R_P_B", s], got.get(("TC_R_P_RBIN", s)),
+                           got.get(("TC_R_P_RBOUT", s))) for s, k in enumerate(kinds))
         for v in cls.STARTS:
             check_finite(v.name, values[v.name])
+        J = tuple(got["TC_R_P_J", s] for s in range(len(kinds) + 1))
+        chain = Chain.from_train(GearTrain(J, links))
         system = cls._system(chain)
         A, Bu = system.state_space()
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(Bu))):
-            raise ParameterError("J0..J3, c01..c23, b01..b23", dict(J=chain.J.tolist(), c=chain.c.tolist()),
+            last = {"TC_R_P_J": len(kinds), "TC_R_P_C": len(kinds) - 1, "TC_R_P_B": len(kinds) - 1}
+            raise ParameterError(", ".join(f"{name[r, 0]}..{name[r, i]}" for r, i in last.items()),
+                                 dict(J=chain.J.tolist(), c=chain.c.tolist()),
                                  "the reduced chain has non-finite coefficients (stiffness/inertia overflow)")
-        return chain, system, cls._initial_state(values)
+        x0 = np.zeros(cls.N_STATE)
+        for v in cls.STARTS:                  # index: the state entry each start value initializes
+            x0[v.index] = values[v.name]
+        return chain, system, x0
 
     @classmethod
     def _assemble(cls, values):
@@ -468,15 +403,29 @@ class _Model(ModelBase):
             cols.append([float(out[k]) for k in names])
         return names, np.array(cols).T
 
-    @staticmethod
-    def _link_outputs(chain, th, dth) -> dict:
+    def _outputs(self, chain, x, u) -> dict:
+        """``{name: value}`` of every output from the state ``x`` and the inputs ``u`` (OUTPUT_INPUTS),
+        each by its role and index: the absolute angles ``q = phi/i_0s`` and speeds, the reduced angles
+        (eq 1), the deformations (eq 12), the link loads (eq 2), the dynamic error, the fixed end's
+        ``M0`` (eq 13)."""
+        phi, w, th, dth = self._kinematics(chain, x, u)
         zero = np.zeros(1)
-        loads = chain.link_forces(np.concatenate([zero, th]), np.concatenate([zero, dth]))
-        i03 = chain.ratio[3]
-        out = {f"theta{s}": th[s - 1] for s in (1, 2, 3)}
-        out.update({f"dtheta{s}": dth[s - 1] for s in (1, 2, 3)})
-        out.update(T01=loads[0], F12=loads[1], T23=loads[2], err3=th[2] / i03, err3_motor=th[2])
-        return out
+        th0, dth0 = np.concatenate([zero, th]), np.concatenate([zero, dth])   # by body, 0 for the rotor
+        value = {"TC_R_O_Q": phi / chain.ratio, "TC_R_O_W": w, "TC_R_O_PHI": phi, "TC_R_O_TH": th0,
+                 "TC_R_O_DTH": dth0, "TC_R_O_LOAD": chain.link_forces(th0, dth0),
+                 "TC_R_O_ERR": (th[-1] / chain.ratio[-1],), "TC_R_O_ERRM": (th[-1],)}
+        if self.VARIANT == "FixedEnd":
+            value["TC_R_O_M0"] = (chain.J[0] * u[2] - chain.b[0] * dth[0] - chain.c[0] * th[0],)   # eq 13
+        return {v.name: value[v.role][v.index] for v in self._value_rows()}
+
+    @classmethod
+    def _value_rows(cls) -> tuple:
+        """The outputs in :attr:`VALUE_ORDER` of their roles (the table's order within a role)."""
+        rows = cls.__dict__.get("_rows")
+        if rows is None:
+            rows = tuple(sorted(cls.OUTPUTS, key=lambda v: cls.VALUE_ORDER.index(v.role)))
+            cls._rows = rows
+        return rows
 
     # ------------------------------------------------------------------ state
     def _snapshot_extra(self) -> dict:
@@ -507,87 +456,47 @@ class _Model(ModelBase):
     def _system(chain):
         """The first-order system the stepper steps (``state_space() -> (A, Bu)``)."""
 
-    @classmethod
-    @abstractmethod
-    def _initial_state(cls, values):
-        """The state vector at the start time from the ``*_start`` parameters."""
-
     @abstractmethod
     def _input_vector(self):
         """The held input vector ``u`` of the system (generalized torques on the motor axis)."""
 
     @abstractmethod
-    def _outputs(self, chain, x, u) -> dict:
-        """``{name: value}`` of every output from the state ``x`` and the inputs ``u`` (OUTPUT_INPUTS)."""
-
-    def _summary_head(self, chain) -> tuple:
-        """``(prefix, name of the overall ratio)`` of :meth:`summary` (the train models say more)."""
-        return "reduced chain ", "i12"
+    def _kinematics(self, chain, x, u) -> tuple:
+        """``(phi, w, theta, dtheta)``: the reduced angles and absolute speeds of every body (eq 1) and
+        the deformations and their rates of bodies 1..N, from the state and the inputs."""
 
     def summary(self) -> str:
         ch = self._chain
         if ch is None:
             return f"{self.kind}: not initialized"
-        head, ratio = self._summary_head(ch)
+        head, ratio = self.SPEC.naming_table.summary
+        head = head.format(kind=self.kind, n=ch.n_bodies)
         f = lambda a: "[" + ", ".join(f"{v:.6g}" for v in a) + "]"  # noqa: E731
         return (f"{head}J* = {f(ch.J)} kg.m2, c* = {f(ch.c)} N.m/rad, "
                 f"b* = {f(ch.b)} N.m.s/rad, {ratio} = {ch.ratio[-1]:.6g}; zero-order hold, exact steps")
 
 
-class TorqueModel(_Model):
-    """Free chain, torque-driven (eq 11).  Inputs ``M0``, ``Mc``; no direct feedthrough."""
+class _Torque(_Model):
+    """Free chain, torque-driven (eq 11): ``y = (phi0, theta_1..N, w0, dtheta_1..N)``; inputs ``M0``,
+    ``Mc``; no direct feedthrough."""
 
-    kind = "GearTrainTorque"
-    N_STATE = 8
-    LINK_PARAMETERS = LINK_PARAMETERS
-    LINKS = FOUR_MASS_LINKS
-    LATE_OUTPUTS = MODE_OUTPUTS
+    VARIANT = "Torque"
     LINK_SYSTEM = "free"
-    RIGID = (0, 4)                      # phi0, w0
-    STARTS = (
-        Var("q0_start", "parameter", "rad", "Angle", "Initial rotor angle q0 = phi0", 0.0, role="TC_R_P_X0"),
-        Var("w0_start", "parameter", "rad/s", "AngularVelocity", "Initial rotor speed w0", 0.0,
-            role="TC_R_P_X0", index=4),
-    ) + _deformation_starts(fixed=False)
-    INPUTS = (
-        Var("M0", "input", "N.m", "Torque",
-            "Drive torque on the engine rotor (body 0), positive along positive q0. Held constant over "
-            "each communication step", 0.0, role="TC_R_IN_M0"),
-        _MC,
-    )
-    OUTPUTS = (
-        _ABS_ANGLES
-        + tuple(Var(f"w{s}", "output", "rad/s", "AngularVelocity",
-                    f"Absolute angular speed of {_BODY[s]} in its own axis", display_unit="rev/min",
-                    role="TC_R_O_W", index=s) for s in range(4))
-        + tuple(Var(f"phi{s}", "output", "rad", "Angle",
-                    f"Rotation angle of {_BODY[s]} reduced to the motor axis, phi{s} = i_0{s} q{s} (eq 1)",
-                    role="TC_R_O_PHI", index=s) for s in range(4))
-        + _DEFORMATIONS + _DEFORMATION_RATES + _LINK_LOADS + _ERRORS
-    )
+    VALUE_ORDER = ("TC_R_O_Q", "TC_R_O_W", "TC_R_O_PHI", "TC_R_O_TH", "TC_R_O_DTH", "TC_R_O_LOAD",
+                   "TC_R_O_ERR", "TC_R_O_ERRM")
 
     @staticmethod
     def _system(chain):
         return _FreeDeformationSystem(chain)
 
-    @classmethod
-    def _initial_state(cls, v):
-        return np.array([v["q0_start"], v["theta1_start"], v["theta2_start"], v["theta3_start"],
-                         v["w0_start"], v["dtheta1_start"], v["dtheta2_start"], v["dtheta3_start"]])
-
     def _input_vector(self, chain=None):
-        return np.array([self.values["M0"], self.values["Mc"] / (chain or self._chain).ratio[3]])
+        return np.array([self.values["M0"], self.values["Mc"] / (chain or self._chain).ratio[-1]])
 
-    def _outputs(self, chain, y, u) -> dict:
-        phi0, th, w0, dth = y[0], y[1:4], y[4], y[5:8]
+    def _kinematics(self, chain, y, u) -> tuple:
+        n = chain.n_bodies
+        phi0, th, w0, dth = y[0], y[1:n], y[n], y[n + 1:]
         phi = np.concatenate([[phi0], phi0 + th])
-        phid = np.concatenate([[w0], w0 + dth])
-        q, w = phi / chain.ratio, phid / chain.ratio
-        out = {f"q{s}": q[s] for s in range(4)}
-        out.update({f"w{s}": w[s] for s in range(4)})
-        out.update({f"phi{s}": phi[s] for s in range(4)})
-        out.update(self._link_outputs(chain, th, dth))
-        return out
+        return phi, np.concatenate([[w0], w0 + dth]) / chain.ratio, th, dth
 
 
 class _PrescribedRotor(_Model):
@@ -647,100 +556,85 @@ class _PrescribedRotor(_Model):
         super()._check_state_values(s)
 
 
-class FixedEndModel(_PrescribedRotor):
-    """Chain with prescribed rotor motion (eq 13).  Inputs ``phi0, w0, eps0, Mc``.
+class _FixedEnd(_PrescribedRotor):
+    """Chain with prescribed rotor motion (eq 13): ``x = (theta_1..N, dtheta_1..N)``; inputs
+    ``phi0, w0, eps0, Mc``.
 
     The deformations are driven by ``eps0`` and ``Mc`` only; ``phi0`` and ``w0`` enter the absolute
     outputs (direct feedthrough), ``eps0`` also the drive torque ``M0`` (eq 13, second line).
     """
 
-    kind = "GearTrainFixedEnd"
-    N_STATE = 6
-    LINK_PARAMETERS = LINK_PARAMETERS
-    LINKS = FOUR_MASS_LINKS
-    LATE_OUTPUTS = MODE_OUTPUTS
+    VARIANT = "FixedEnd"
     LINK_SYSTEM = "fixed-end"
-    STARTS = _deformation_starts(fixed=True)
-    INPUTS = (
-        Var("phi0", "input", "rad", "Angle",
-            "Prescribed rotor angle phi0(t) = q0(t); enters only the absolute outputs (q, phi)", 0.0,
-            role="TC_R_IN_PHI0"),
-        Var("w0", "input", "rad/s", "AngularVelocity",
-            "Prescribed rotor speed d(phi0)/dt; enters only the absolute speed outputs w1..w3", 0.0,
-            role="TC_R_IN_W0"),
-        Var("eps0", "input", "rad/s2", "AngularAcceleration",
-            "Prescribed rotor acceleration d2(phi0)/dt2; drives the deformations (eq 13) and M0. Held "
-            "constant over each communication step", 0.0, role="TC_R_IN_EPS0"),
-        _MC,
-    )
-    OUTPUTS = (
-        _DEFORMATIONS + _DEFORMATION_RATES
-        + tuple(Var(f"phi{s}", "output", "rad", "Angle",
-                    f"Rotation angle of {_BODY[s]} reduced to the motor axis, phi{s} = phi0 + theta{s}",
-                    role="TC_R_O_PHI", index=s) for s in (1, 2, 3))
-        + _ABS_ANGLES
-        + tuple(Var(f"w{s}", "output", "rad/s", "AngularVelocity",
-                    f"Absolute angular speed of {_BODY[s]} in its own axis, (w0 + dtheta{s})/i_0{s} "
-                    "(the rotor speed w0 is the input)", display_unit="rev/min", role="TC_R_O_W", index=s)
-                for s in (1, 2, 3))
-        + _LINK_LOADS
-        + (Var("M0", "output", "N.m", "Torque",
-               "Drive torque the prescribed motion needs, M0 = J0 eps0 - b1 dtheta1 - c1 theta1 "
-               "(eq 13, second line); direct feedthrough from eps0", role="TC_R_O_M0"),)
-        + _ERRORS
-    )
+    OUTPUT_INPUTS = ("phi0", "w0", "eps0")
+    VALUE_ORDER = ("TC_R_O_PHI", "TC_R_O_Q", "TC_R_O_W", "TC_R_O_TH", "TC_R_O_DTH", "TC_R_O_LOAD",
+                   "TC_R_O_ERR", "TC_R_O_ERRM", "TC_R_O_M0")
 
     @staticmethod
     def _system(chain):
         return chain.fixed_end()
 
-    @classmethod
-    def _initial_state(cls, v):
-        return np.array([v["theta1_start"], v["theta2_start"], v["theta3_start"],
-                         v["dtheta1_start"], v["dtheta2_start"], v["dtheta3_start"]])
-
     def _input_vector(self, chain=None):
-        return np.array([self.values["eps0"], self.values["Mc"] / (chain or self._chain).ratio[3]])
+        return np.array([self.values["eps0"], self.values["Mc"] / (chain or self._chain).ratio[-1]])
 
-    OUTPUT_INPUTS = ("phi0", "w0", "eps0")
-
-    def _outputs(self, chain, x, u) -> dict:
-        th, dth = x[:3], x[3:]
-        phi0, w0, eps0 = u
+    def _kinematics(self, chain, x, u) -> tuple:
+        m = chain.n_bodies - 1
+        th, dth = x[:m], x[m:]
+        phi0, w0 = u[0], u[1]
         phi = np.concatenate([[phi0], phi0 + th])
-        q = phi / chain.ratio
-        w = (w0 + dth) / chain.ratio[1:]
-        out = {f"phi{s}": phi[s] for s in (1, 2, 3)}
-        out.update({f"q{s}": q[s] for s in range(4)})
-        out.update({f"w{s}": w[s - 1] for s in (1, 2, 3)})
-        out.update(self._link_outputs(chain, th, dth))
-        out["M0"] = chain.J[0] * eps0 - chain.b[0] * dth[0] - chain.c[0] * th[0]   # eq 13
-        return out
+        return phi, np.concatenate([[w0], w0 + dth]) / chain.ratio, th, dth
 
 
+_BASES = {"Torque": _Torque, "FixedEnd": _FixedEnd}
+
+
+def make_models(spec: TrainSpec) -> dict:
+    """``{"Torque": class, "FixedEnd": class}``: the runtime models of ``spec``, their variables the
+    table's (:func:`torsionchain.fmu.spec.chain_variables`), model names ``spec.model_name(variant)``."""
+    n = spec.n_bodies
+    out = {}
+    for variant, base in _BASES.items():
+        t = chain_variables(spec, variant)
+        name = spec.model_name(variant)
+        out[variant] = type(name, (base,), {
+            "__doc__": f"{base.__doc__}  Train {spec.name!r}: {n} bodies {', '.join(spec.bodies)}.",
+            "kind": name, "SPEC": spec, "PARAMS": t.params, "STARTS": t.starts, "INPUTS": t.inputs,
+            "OUTPUTS": t.outputs, "N_STATE": 2 * n if variant == "Torque" else 2 * (n - 1),
+            "RIGID": (0, n) if variant == "Torque" else (), "LINK_PARAMETERS": t.link_params,
+            "LATE_OUTPUTS": t.link_outputs, "LINKS": t.links, "__module__": __name__})
+    return out
+
+
+#: the four-mass FMUs' models: ``GearTrainTorque`` (eq 11) and ``GearTrainFixedEnd`` (eq 13)
+_FOUR_MASS = make_models(TrainSpec.four_mass())
+TorqueModel, FixedEndModel = _FOUR_MASS["Torque"], _FOUR_MASS["FixedEnd"]
 MODELS = {m.kind: m for m in (TorqueModel, FixedEndModel)}
 
 
+
 def dependencies(model_cls, seed: int = 20200117):
-    """Structural dependencies of the outputs, found by perturbation at a random valid point.
+    """Structural dependencies of a chain model's outputs, found by perturbation at a random valid point.
 
     Returns ``(step, initial)``: ``step[out]`` lists the inputs ``out`` depends on directly in step
     mode (ModelStructure/Outputs); ``initial[out]`` lists the inputs and parameters its initial
     value depends on (ModelStructure/InitialUnknowns).  A quantity a variable does not use gives a
-    bit-identical result, so the test is exact; the random base point avoids accidental zeros.
+    bit-identical result, so the test is exact; the random base point avoids accidental zeros (the
+    dampings made nonzero there: they enter the link loads).
     """
     rng = np.random.default_rng(seed)
-    rng_state = rng.uniform(-1.0, 1.0, model_cls.N_STATE)
+    state = rng.uniform(-1.0, 1.0, model_cls.N_STATE)
     base = {}
+    starts = {v.name for v in model_cls.STARTS}
     for v in model_cls.INPUTS + model_cls.parameters():
-        if v.name in TRAIN_NAMES:
-            base[v.name] = (v.start if v.start else 1.0) * float(rng.uniform(0.5, 2.0))
-        else:
+        if v.causality == "input" or v.name in starts:
             base[v.name] = float(rng.uniform(0.1, 1.0)) * (1 if rng.random() < 0.5 else -1)
-    for k in FOUR_MASS_DAMPING_KEYS:    # damping enters the link loads; make it nonzero
-        base[k] = float(rng.uniform(0.5, 2.0)) * {"b01": 10.0, "b12": 1e4, "b23": 50.0}[k]
+        else:
+            base[v.name] = (v.start if v.start else 1.0) * float(rng.uniform(0.5, 2.0))
+    for v in model_cls.PARAMS:
+        if v.role == "TC_R_P_B":
+            base[v.name] = model_cls.SPEC.c[v.index] * 1e-5 * float(rng.uniform(0.5, 2.0))
     link_base_values(model_cls, base, rng)
-    return link_dependencies(model_cls, *probe_dependencies(model_cls, base, rng_state))
+    return link_dependencies(model_cls, *probe_dependencies(model_cls, base, state))
 
 
 def link_base_values(model_cls, base: dict, rng) -> None:

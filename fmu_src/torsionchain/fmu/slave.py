@@ -7,10 +7,11 @@ concerns, so that one file says what the wrapper does to an instance.
 :class:`TorsionchainSlave` drives a runtime model (:mod:`torsionchain.fmu.model`,
 :mod:`torsionchain.fmu.motor_model`; a :class:`~torsionchain.fmu.lifecycle.ModelBase`) named by
 its ``MODEL`` class variable; the FMU's metadata (description, log categories, the whole
-modelDescription.xml) comes from the table :data:`torsionchain.fmu.description.MODELS`.
-The four bases (``GearTrainTorqueBase``, ``GearTrainFixedEndBase``, ``DCServoMotorBase``,
-``InductionMotorBase``) only plug a model in; the entry module of each FMU derives its class
-from one.  Real and Integer variables are typed: Real access to an Integer (the DC servo's
+modelDescription.xml) comes from its :class:`~torsionchain.fmu.description.ModelInfo`.
+A base per registered model (:data:`SLAVE_BASES`, from :data:`torsionchain.fmu.description.MODELS`:
+``GearTrainTorqueBase``, ``GearTrainFixedEndBase``, ``DCServoMotorBase``, ``InductionMotorBase``)
+and a train's (:func:`chain_slave_base`, from the spec its entry module holds) only plug a model
+in; the entry module of each FMU derives its class from one.  Real and Integer variables are typed: Real access to an Integer (the DC servo's
 ``profile``) and Integer access to a Real are refused with fmi2Fatal and a message naming
 the value reference.
 
@@ -74,13 +75,11 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from .. import __version__
 from ..errors import TorsionchainError
 from ..params import ParameterError
-from .description import AUTHOR, LICENSE, MODELS, log_categories, model_description
+from .description import AUTHOR, LICENSE, MODELS, ModelInfo, log_categories, model_description, spec_info
 from .lifecycle import RUNTIME_ID, ModelBase, StateError
-from .model import FixedEndModel, TorqueModel
-from .motor_model import DCServoModel, InductionModel
 
 __all__ = ["TorsionchainSlave", "GearTrainTorqueBase", "GearTrainFixedEndBase", "DCServoMotorBase",
-           "InductionMotorBase", "SLAVE_BASES", "FMUError", "entry_root"]
+           "InductionMotorBase", "SLAVE_BASES", "FMUError", "entry_root", "slave_base", "chain_slave_base"]
 
 #: objects pythonfmu 0.7.0 releases once too often after an exception; kept alive on purpose
 _PINNED: list = []
@@ -192,11 +191,14 @@ _INITIAL = {"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated}
 
 
 class TorsionchainSlave(Fmi2Slave):
-    """The FMI glue around one runtime model; a subclass sets :attr:`MODEL` and :attr:`NAME`."""
+    """The FMI glue around one runtime model; a base (:func:`slave_base`) sets :attr:`INFO`,
+    :attr:`MODEL` and :attr:`NAME`."""
 
+    #: what the description says (:class:`~torsionchain.fmu.description.ModelInfo`)
+    INFO: ClassVar[ModelInfo]
     #: the runtime model class (a :class:`~torsionchain.fmu.lifecycle.ModelBase`)
     MODEL: ClassVar[type[ModelBase]]
-    #: the model's key in :data:`torsionchain.fmu.description.MODELS`
+    #: the FMU's model name
     NAME: ClassVar[str]
     author: ClassVar[str] = AUTHOR
     license: ClassVar[str] = LICENSE
@@ -206,9 +208,9 @@ class TorsionchainSlave(Fmi2Slave):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        if "NAME" in cls.__dict__:          # a base plugging a model in: its metadata from the table
-            cls.description = MODELS[cls.NAME].description
-            cls.log_categories = log_categories(cls.NAME)
+        if "NAME" in cls.__dict__:          # a base plugging a model in: its metadata from its INFO
+            cls.description = cls.INFO.description
+            cls.log_categories = log_categories(cls.INFO)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -455,7 +457,7 @@ class TorsionchainSlave(Fmi2Slave):
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options=None):
         """The complete modelDescription.xml (the builder calls this; see :mod:`.description`)."""
-        return model_description(self.modelName)
+        return model_description(self.INFO)
 
 
 def _fresh_entry_class(cls):
@@ -514,20 +516,23 @@ def _runtime_location() -> str:
     return str(getattr(pkg, "__file__", "?"))
 
 
-def _plug(name: str, model: type, doc: str) -> type:
-    """The slave base of the FMU ``name``: :class:`TorsionchainSlave` with ``model`` plugged in."""
+def slave_base(info: ModelInfo) -> type:
+    """The slave base of the FMU ``info`` describes: :class:`TorsionchainSlave` with its model plugged in."""
+    name = info.name
     return type(f"{name}Base", (TorsionchainSlave,),
-                {"MODEL": model, "NAME": name, "__doc__": doc, "__module__": __name__,
-                 "__qualname__": f"{name}Base"})
+                {"INFO": info, "MODEL": info.model, "NAME": name, "__module__": __name__,
+                 "__qualname__": f"{name}Base", "__doc__": f"Slave base of the {name} FMU: {info.description}."})
 
 
-GearTrainTorqueBase = _plug("GearTrainTorque", TorqueModel, "Free geared drive, torque-driven (eq 11).")
-GearTrainFixedEndBase = _plug("GearTrainFixedEnd", FixedEndModel,
-                              "Geared drive with prescribed rotor motion (eq 13).")
-DCServoMotorBase = _plug("DCServoMotor", DCServoModel, "PI speed-controlled DC servo motor.")
-InductionMotorBase = _plug("InductionMotor", InductionModel,
-                           "Induction motor: Kloss characteristic with an electromagnetic lag.")
+def chain_slave_base(spec: dict, variant: str) -> type:
+    """The slave base of a chain FMU from its spec (a :class:`~torsionchain.fmu.spec.TrainSpec` dict,
+    the literal in a train FMU's entry module) and variant ("Torque" or "FixedEnd")."""
+    return slave_base(spec_info(spec, variant))
 
-#: model name -> the slave base its entry class derives from
-SLAVE_BASES = {b.NAME: b for b in (GearTrainTorqueBase, GearTrainFixedEndBase, DCServoMotorBase,
-                                   InductionMotorBase)}
+
+#: model name -> the slave base its entry class derives from (``<name>Base``), one per registered model
+SLAVE_BASES = {name: slave_base(info) for name, info in MODELS.items()}
+GearTrainTorqueBase = SLAVE_BASES["GearTrainTorque"]
+GearTrainFixedEndBase = SLAVE_BASES["GearTrainFixedEnd"]
+DCServoMotorBase = SLAVE_BASES["DCServoMotor"]
+InductionMotorBase = SLAVE_BASES["InductionMotor"]

@@ -37,7 +37,7 @@ from pathlib import Path
 from ..config import MAX_BODIES, damping_from_mapping
 from ..files import load_toml
 from ..params import GearTrain, Link, ParameterError, reject_unknown
-from .train import TrainNames, train_variable_names
+from .spec import TrainNames, train_variable_names
 
 __all__ = ["TrainFile", "read_train_file", "train_from_mapping"]
 

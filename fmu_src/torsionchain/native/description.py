@@ -9,7 +9,7 @@ parameters (backlash, friction) declare their guards as ``numberOfEventIndicator
 :func:`model_table` copies every variable's role for the C code (tc_chain.h, motor_fmu.h), which the
 model's :class:`~torsionchain.fmu.variables.Var` carries from where it is made; the C code knows no
 names and no number of bodies, so a chain of any length is a different table (:func:`chain_table`,
-for the four-mass models and a user's train: :mod:`.train`), described with :func:`describe`.
+the same for the four-mass models and a user's train: :mod:`.train`), described with :func:`describe`.
 The GUID is a hash of the sources and the table.
 """
 from __future__ import annotations
@@ -23,7 +23,7 @@ from xml.etree.ElementTree import Element, SubElement, fromstring, tostring
 from .. import __version__
 from .toolchain import FMI_HEADERS, NativeBuildError, c_source_dir, fmi_headers_dir
 
-__all__ = ["NATIVE_MODELS", "CHAIN_SOURCES", "MOTOR_SOURCES", "MOTORS", "model_table", "native_description",
+__all__ = ["NATIVE_MODELS", "CHAIN_SOURCES", "MOTOR_SOURCES", "MOTORS", "CHAIN_KIND", "model_table", "native_description",
            "describe", "variable_rows", "chain_table", "add_derivatives", "link_names"]
 
 #: the native FMUs this module can build
@@ -33,11 +33,10 @@ _COMMON = ("fmi2_common.h", "fmi2_common.c", "tc_expm.h", "tc_expm.c")
 CHAIN_SOURCES = _COMMON + ("tc_chain.h", "chain_fmu.c", "tc_links.h", "tc_links.c")
 MOTOR_SOURCES = _COMMON + ("motors.h", "motors.c", "motor_fmu.h", "motor_fmu.c")
 _NAMESPACE = uuid.UUID("3d0c6f38-2b71-4c55-a1f4-8e0f5b9d2c61")
-_KIND = {"GearTrainTorque": "TC_KIND_TORQUE", "GearTrainFixedEnd": "TC_KIND_FIXED_END",
-         "DCServoMotor": "TC_KIND_DC", "InductionMotor": "TC_KIND_IM"}
+_KIND = {"DCServoMotor": "TC_KIND_DC", "InductionMotor": "TC_KIND_IM"}
+#: the C kind of each chain variant (tc_chain.h)
+CHAIN_KIND = {"Torque": "TC_KIND_TORQUE", "FixedEnd": "TC_KIND_FIXED_END"}
 MOTORS = ("DCServoMotor", "InductionMotor")
-#: the four-mass train: shaft 0-1, mesh 1-2, shaft 2-3
-_FOUR_MASS_LINKS = ("shaft", "mesh", "shaft")
 
 
 # ----------------------------------------------------------------------------- variable table
@@ -97,16 +96,18 @@ def _chain_me_states(rows: list, kind: str, n_bodies: int) -> list:
     return [by_role[p] for p in pairs]
 
 
-def chain_table(model: str, model_cls, base_xml: str, kind: str, link_kinds) -> dict:
-    """The native variable table of a gear-train model (four-mass or a user's train): the rows
-    (:func:`variable_rows`) and the derivatives of the Model Exchange states, the link kinds
-    (``"shaft"``/``"mesh"``), the core's accurate ranges and the links' names in the event log."""
+def chain_table(model_cls, base_xml: str) -> dict:
+    """The native variable table of a chain model (:func:`torsionchain.fmu.model.make_models`: the
+    four-mass models and a user's train): the rows (:func:`variable_rows`) and the derivatives of the
+    Model Exchange states, the C kind of its variant, the link kinds (``"shaft"``/``"mesh"``) of its
+    spec, the core's accurate ranges and the links' names in the event log."""
+    model, kind, link_kinds = model_cls.kind, CHAIN_KIND[model_cls.VARIANT], model_cls.SPEC.kinds
     rows = variable_rows(model, model_cls, base_xml)
     me = add_derivatives(rows, _chain_me_states(rows, kind, len(link_kinds) + 1), "TC_R_O_DER")
     table = {"rows": rows, "me": me, "kind": kind, "motor": False,
              "links": tuple("TC_MESH" if k == "mesh" else "TC_SHAFT" for k in link_kinds)}
     table.update(_ranges(rows, link_kinds))
-    table.update(link_names(getattr(model_cls, "LINKS", None)))
+    table.update(link_names(model_cls.LINKS))
     return table
 
 
@@ -121,7 +122,7 @@ def model_table(model: str, base_xml: str) -> dict:
         raise NativeBuildError(f"no native FMU {model!r} (have {', '.join(NATIVE_MODELS)})")
     model_cls = _model_class(model)
     if model not in MOTORS:
-        return chain_table(model, model_cls, base_xml, _KIND[model], _FOUR_MASS_LINKS)
+        return chain_table(model_cls, base_xml)
     rows = variable_rows(model, model_cls, base_xml)
     if model == "DCServoMotor":                       # the integrator state, a local for ME
         rows.append(("z", "local", "TC_R_M_STATE", 1, 0.0, "rad", "Angle", False))

@@ -8,21 +8,21 @@ train's value) and the accurate range of each parameter (``params.RANGES``, with
 in the messages: ``c_stage1 = 1e+30: outside the accurate range ...``).
 
 The model description is the pythonfmu train FMU's
-(:func:`torsionchain.fmu.train_description.train_description_xml`) with what the native build adds
+(:func:`torsionchain.fmu.description.model_description_xml` of its model) with what the native build adds
 (:func:`torsionchain.native.description.describe`: ModelExchange, the states' derivatives as locals
 after the pythonfmu variables, ``<SourceFiles>``, ``canInterpolateInputs``); ``extra/`` holds the
 pythonfmu train FMU's closed-form reference results
 (:func:`torsionchain.fmu.train_build.train_reference_files`).
 
 * :func:`build_native_train` -- a TOML train file to ``<out_dir>/<Name>_Torque.fmu`` and ``_FixedEnd.fmu``;
-* :func:`build_native_spec` -- the same from a :class:`~torsionchain.fmu.train.TrainSpec`;
+* :func:`build_native_spec` -- the same from a :class:`~torsionchain.fmu.spec.TrainSpec`;
 * :func:`build_native_train_for_cli` -- ``(paths, note)`` for ``torsionchain build --params``;
 * :func:`native_train_description`, :func:`train_table` -- the description, sources and table.
 """
 from __future__ import annotations
 
 from .build import toolchain_note, write_native_fmu
-from .description import chain_table, describe
+from .description import CHAIN_KIND, chain_table, describe
 from .toolchain import NativeBuildError, find_compiler, fmi_headers_dir
 
 __all__ = ["MAX_NATIVE_BODIES", "train_table", "native_train_description", "build_native_spec",
@@ -30,7 +30,6 @@ __all__ = ["MAX_NATIVE_BODIES", "train_table", "native_train_description", "buil
 
 #: the C chain code's Model Exchange buffers hold 512 states: 256 bodies (torque model, 2 N states)
 MAX_NATIVE_BODIES = 256
-_KIND = {"Torque": "TC_KIND_TORQUE", "FixedEnd": "TC_KIND_FIXED_END"}
 
 
 def _check_size(spec) -> None:
@@ -41,28 +40,29 @@ def _check_size(spec) -> None:
 
 def train_table(spec, variant: str, base_xml: str) -> dict:
     """The variable table (as :func:`torsionchain.native.description.model_table`) of ``spec``'s
-    ``variant`` FMU from its pythonfmu description ``base_xml``: the roles the train model's variables
-    carry (:mod:`torsionchain.fmu.train`), a variable without one raises :class:`NativeBuildError`."""
-    if variant not in _KIND:
-        raise NativeBuildError(f"variant {variant!r}: must be one of {tuple(_KIND)}")
-    _check_size(spec)
-    return chain_table(f"{spec.name}_{variant}", _model_class(spec, variant), base_xml, _KIND[variant], spec.kinds)
+    ``variant`` FMU from its pythonfmu description ``base_xml``: the roles the chain model's variables
+    carry (:func:`torsionchain.fmu.spec.chain_variables`), a variable without one raises
+    :class:`NativeBuildError`."""
+    return chain_table(_model_class(spec, variant), base_xml)
 
 
 def _model_class(spec, variant: str):
-    from ..fmu.train import make_models  # noqa: PLC0415
+    from ..fmu.model import make_models  # noqa: PLC0415
 
+    if variant not in CHAIN_KIND:
+        raise NativeBuildError(f"variant {variant!r}: must be one of {tuple(CHAIN_KIND)}")
+    _check_size(spec)
     return make_models(spec)[variant]
 
 
 def native_train_description(spec, variant: str) -> tuple:
     """``(xml_text, sources)``: the native ``<Name>_<variant>`` FMU's modelDescription.xml (the
     pythonfmu train FMU's plus ModelExchange, derivatives and SourceFiles) and its ``sources/``."""
-    from ..fmu.train_description import train_description_xml  # noqa: PLC0415
+    from ..fmu.description import model_description_xml  # noqa: PLC0415
 
-    _check_size(spec)                     # before the pythonfmu description (its dependency probe)
-    base = train_description_xml(_model_class(spec, variant))
-    return describe(f"{spec.name}_{variant}", base, train_table(spec, variant, base))
+    model = _model_class(spec, variant)   # size checked before the pythonfmu description (its dependency probe)
+    base = model_description_xml(model)
+    return describe(model.kind, base, chain_table(model, base))
 
 
 def build_native_spec(spec, out_dir, cc: str | None = None, validate: bool = True) -> list:
