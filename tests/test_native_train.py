@@ -404,6 +404,12 @@ def test_build_params_native_and_no_native(built, tmp_path):
         "Joint_Torque.fmu", "Joint_FixedEnd.fmu", "native/Joint_Torque.fmu", "native/Joint_FixedEnd.fmu"]
     assert fromstring(_xml(tmp_path / "b" / "native" / "Joint_Torque.fmu").encode()).get("modelName") == \
            "Joint_Torque"
+    # one line per native FMU on stderr: the platforms its binaries/ carries (read here from the zip)
+    for name in ("Joint_Torque.fmu", "Joint_FixedEnd.fmu"):
+        with zipfile.ZipFile(tmp_path / "b" / "native" / name) as z:
+            folders = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/") and n.count("/") == 2})
+        assert any(line.startswith(f"{name}: binaries for {', '.join(folders)}") for line in r.stderr.splitlines()), \
+            r.stderr
 
 
 @pytest.mark.slow

@@ -127,6 +127,7 @@ def bench_native_rattle(quick: bool = False, log=print) -> dict:
     from xml.etree.ElementTree import fromstring  # noqa: PLC0415
 
     from ..native.build import NativeBuildError, build_one, c_source_dir, find_compiler, fmi_headers_dir  # noqa: PLC0415
+    from ..hosts.cross import LINUX64  # noqa: PLC0415
     from ..presets import PAPER_PHYSICAL  # noqa: PLC0415
     import subprocess  # noqa: PLC0415
 
@@ -143,7 +144,7 @@ def bench_native_rattle(quick: bool = False, log=print) -> dict:
                                str(c_source_dir() / "links_bench.c"), "-ldl", "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
             raise NativeBuildError(f"compiling links_bench failed:\n{proc.stderr}")
-        fmu = build_one("GearTrainFixedEnd", tmp, validate=False)
+        fmu = build_one("GearTrainFixedEnd", tmp, validate=False, platforms=(LINUX64,))   # the host's binary only
         d = Path(tmp) / "fmu"
         with zipfile.ZipFile(fmu) as z:
             z.extractall(d)

@@ -108,4 +108,7 @@ def build_native_train_for_cli(toml_path, name, out_dir, validate: bool = True) 
     if spec.n_bodies > MAX_NATIVE_BODIES:
         return [], (f"{spec.n_bodies} bodies: the native FMUs take at most {MAX_NATIVE_BODIES}; "
                     "native FMUs not built")
-    return build_native_spec(spec, out_dir, validate=validate), None
+    from .build import platform_note  # noqa: PLC0415
+
+    paths = build_native_spec(spec, out_dir, validate=validate)
+    return paths, "\n".join(platform_note(p) for p in paths)
