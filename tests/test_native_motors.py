@@ -3,7 +3,7 @@
 ``motors.c`` is a second implementation, in another language, of :mod:`torsionchain.motor`
 (the DC servo with PI speed control, voltage limit, anti-windup and sliding mode; the Kloss
 induction motor with its lag) and of the FMU parameters of :mod:`torsionchain.fmu.motor_model`.
-The driver ``test_motors.c`` is compiled here with ``-Wall -Wextra -Werror`` (and once with
+The driver ``tests/c_host/test_motors.c`` is compiled here with ``-Wall -Wextra -Werror`` (and once with
 ``-fsanitize=address,undefined``) and fed step commands; its states and outputs must agree with
 the Python models to 1e-12, relative to each signal's largest magnitude over the run.
 
@@ -33,7 +33,8 @@ from torsionchain.motor import PROFILES, DCServoMotor, InductionMotor
 from torsionchain.params import ParameterError
 
 C_DIR = Path(torsionchain.__file__).resolve().parent / "native" / "c"
-SOURCES = ("motors.c", "tc_expm.c", "test_motors.c")
+SOURCES = ("motors.c", "tc_expm.c")
+DRIVER = Path(__file__).parent / "c_host" / "test_motors.c"
 RTOL = 1e-12
 DC = dict(R=0.2, L=2e-3, kt=4.0, Kp=10.0, Ki=200.0)
 
@@ -41,8 +42,8 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
 
 def _compile(out: Path, extra=()) -> Path:
-    cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", *extra,
-           *[str(C_DIR / s) for s in SOURCES], "-lm", "-o", str(out)]
+    cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{C_DIR}", *extra,
+           *[str(C_DIR / s) for s in SOURCES], str(DRIVER), "-lm", "-o", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     return out

@@ -18,10 +18,18 @@ from pathlib import Path
 from ..errors import TorsionchainError
 from ..hosts.cross import LINUX64, WIN64, Platform, compiler
 
-__all__ = ["NativeBuildError", "CFLAGS", "FMI_HEADERS", "FMU_PLATFORMS", "find_compiler", "fmi_headers_dir",
+__all__ = ["NativeBuildError", "CFLAGS", "FMI_HEADERS", "FMI3_HEADERS", "COMMON_SOURCES", "FMU_PLATFORMS",
+           "find_compiler", "fmi_headers_dir",
            "c_source_dir", "platform_dir", "compile_binary", "compile_binaries", "library_flags"]
 
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
+#: the model-independent C files of every native FMU, by concern: the model interface
+#: (fmi2_common.h, included by the generated table), the registry, lifecycle, variables and the
+#: Co-Simulation step (tc_registry), FMU states and serialization (tc_state.c), Model Exchange
+#: (tc_me), the matrix exponential (tc_expm) and the FMI 2.0 API (fmi2Functions.c)
+COMMON_SOURCES = ("fmi2_common.h", "tc_registry.h", "tc_registry.c", "tc_state.c", "tc_me.h", "tc_me.c",
+                  "tc_expm.h", "tc_expm.c", "fmi2Functions.c")
 CFLAGS = ("-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
 #: the platforms of a native FMU's binaries/ (each where its compiler is found)
 FMU_PLATFORMS = (LINUX64, WIN64)

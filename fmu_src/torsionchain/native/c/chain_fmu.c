@@ -800,7 +800,7 @@ static void chain_report(const tc_model_def *def, void *p, tc_instance *inst)
         const char *change, *what;
         if (e->element == TL_CHATTER) {
             tc_format_double(tb, sizeof tb, e->time);
-            tc_log(inst, fmi2Warning, TC_CAT_WARNING, "t = %s s: more than %d events in one step (chattering); "
+            tc_log(inst, TC_WARNING, TC_CAT_WARNING, "t = %s s: more than %d events in one step (chattering); "
                    "the mode is held for the rest of the step", tb, e->before);
             continue;
         }
@@ -816,7 +816,7 @@ static void chain_report(const tc_model_def *def, void *p, tc_instance *inst)
             snprintf(extra, sizeof extra, " (deflection rate %.6g %s)", e->value,
                      def->link_kinds[e->element] == TC_MESH ? "m/s" : "rad/s");
         }
-        tc_log(inst, fmi2OK, TC_CAT_INFO, "t = %.15g s: %s %s (mode %+d -> %+d)%s", e->time, what, change,
+        tc_log(inst, TC_OK, TC_CAT_INFO, "t = %.15g s: %s %s (mode %+d -> %+d)%s", e->time, what, change,
                e->before, e->after, extra);
     }
     tl_clear_events(m->links);

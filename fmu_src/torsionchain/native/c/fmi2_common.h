@@ -1,25 +1,29 @@
 /*
- * fmi2_common.h -- the model-independent half of torsionchain's native FMI 2.0 FMUs.
+ * fmi2_common.h -- the model interface of torsionchain's native FMUs, independent of the FMI version.
  *
- * fmi2_common.c implements every FMI 2.0 function (Co-Simulation and Model Exchange) once:
- * the lifecycle state machine (a wrong calling sequence gives fmi2Error, never a crash), a
- * registry of live instances and FMU states (a second fmi2FreeInstance or fmi2FreeFMUstate is
- * refused, not a double free), logging through the callbacks with the declared categories,
- * get/set of the Real variables by value reference, FMU state get/set/free and a versioned,
- * checksummed serialization.  The physics comes from one model, a tc_model_ops table that the
- * model's own file defines (TC_MODEL_OPS); the variables from a table the builder generates
- * (TC_MODEL_DEF).  Nothing here knows how many masses a model has.
+ * A model (chain_fmu.c, motor_fmu.c) defines TC_MODEL_OPS, its physics; the builder generates its
+ * variable table TC_MODEL_DEF (tc_model_def.c, which includes this header: hence the name).  The
+ * FMI APIs over it are fmi2Functions.c (FMI 2.0) and fmi3Functions.c (FMI 3.0); what they share is
+ * tc_registry.c (live instances, lifecycle, logging, variables, the Co-Simulation step),
+ * tc_state.c (FMU states and their serialization) and tc_me.c (Model Exchange), declared in
+ * tc_registry.h and tc_me.h.  Nothing here knows how many masses a model has, nor which FMI
+ * version calls it: statuses are TC_OK ... TC_PENDING (the values of fmi2Status and fmi3Status),
+ * interface types TC_ME and TC_CS (the values of fmi2Type).
  */
 #ifndef TC_FMI2_COMMON_H
 #define TC_FMI2_COMMON_H
 
 #include <stddef.h>
 #include <stdint.h>
-#include "fmi2Functions.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+/* statuses (fmi2Status's and fmi3Status's values) and interface types (fmi2Type's values; also
+   the serialized state's) */
+enum { TC_OK = 0, TC_WARNING, TC_DISCARD, TC_ERROR, TC_FATAL, TC_PENDING };
+enum { TC_ME = 0, TC_CS = 1 };
 
 /* causalities of the variable table */
 enum { TC_PARAMETER = 0, TC_INPUT = 1, TC_OUTPUT = 2, TC_LOCAL = 3 };
@@ -61,12 +65,19 @@ enum { TC_INSTANTIATED = 0, TC_INITIALIZATION, TC_STEP, TC_EVENT, TC_CONTINUOUS,
 #define TC_MSG 512
 
 struct tc_state;
+struct tc_instance;
+
+/* how an FMI API passes a log line to the importer's logger (the API's own adapter) */
+typedef void (*tc_emit_fn)(const struct tc_instance *inst, int status, const char *category,
+                           const char *text);
 
 typedef struct tc_instance {
     uint64_t magic;            /* TC_INSTANCE_MAGIC while live (64 bits on LP64 and LLP64 alike) */
     char *name;
-    fmi2Type type;
-    fmi2CallbackFunctions cb;
+    int type;                  /* TC_ME, TC_CS */
+    tc_emit_fn emit;           /* the API's adapter (NULL: no logger) */
+    void (*logger)(void);      /* the importer's logger, cast back by the API that stored it */
+    void *logger_env;          /* ... and its environment (componentEnvironment) */
     int logging_on;
     unsigned categories;       /* bit per category (TC_CAT_*) */
     int phase;
@@ -135,7 +146,7 @@ extern const tc_model_ops TC_MODEL_OPS;
 
 /* helpers for the models */
 void tc_format_double(char *buf, size_t n, double v);   /* shortest text that reads back exactly */
-void tc_log(tc_instance *inst, fmi2Status status, int category, const char *fmt, ...)
+void tc_log(tc_instance *inst, int status, int category, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 4, 5)))
 #endif
