@@ -90,12 +90,14 @@ def _max_rel(result, ref: dict, name: str) -> float:
 
 @pytest.fixture(scope="module")
 def servo_dir(fmu_dir, tmp_path_factory):
-    """GearTrainTorque from the session's build and ServoDrive built by its own builder."""
-    from torsionchain.fmu.servo_build import build_servo_drive
-
+    """GearTrainTorque from the session's build and ServoDrive built by :func:`cosim.ensure_fmus` (the one
+    builder; the copied GearTrainTorque is current, so only ServoDrive is built)."""
     d = tmp_path_factory.mktemp("servo_cosim")
     shutil.copy(fmu_dir / f"{cosim.GEAR_FMU}.fmu", d)
-    build_servo_drive(d)
+    before = (d / f"{cosim.GEAR_FMU}.fmu").stat().st_mtime_ns
+    paths = cosim.ensure_fmus(d, (cosim.SERVO_FMU,))
+    assert paths[cosim.SERVO_FMU] == d / f"{cosim.SERVO_FMU}.fmu" and paths[cosim.SERVO_FMU].is_file()
+    assert (d / f"{cosim.GEAR_FMU}.fmu").stat().st_mtime_ns == before
     return d
 
 

@@ -13,6 +13,8 @@ the new description here (with the placeholders), and say so in the change.
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import zipfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -22,7 +24,9 @@ import pytest
 DATA = Path(__file__).parent / "data" / "model_descriptions"
 #: the checked-in descriptions beside the models, in the package
 PACKAGE = Path(__import__("torsionchain.fmu", fromlist=["fmu"]).__file__).parent / "models"
-MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
+MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor", "ServoDrive")
+#: the models of the session's build (``fmu_dir``); the others are built here, by the same builder
+SESSION_BUILT = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
 #: attributes of fmiModelDescription that differ from build to build (not part of the interface)
 VOLATILE = ("guid", "generationDateAndTime")
 _RUNTIME = re.compile(r"\(runtime [0-9a-z]+\)")
@@ -55,14 +59,27 @@ def assert_same_element(got: ET.Element, want: ET.Element, path: str = ""):
         assert_same_element(gc, wc, here)
 
 
-def _built(fmu_dir: Path, model: str) -> ET.Element:
-    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as z:
+@pytest.fixture(scope="module")
+def built(fmu_dir, tmp_path_factory) -> dict:
+    """``{model: FMU path}``: the session's FMUs and those of :data:`MODELS` it lacks, built here
+    (``torsionchain.fmu.build.build``, in a fresh process as the session's build)."""
+    paths = {m: fmu_dir / f"{m}.fmu" for m in SESSION_BUILT}
+    rest = [m for m in MODELS if m not in SESSION_BUILT]
+    out = tmp_path_factory.mktemp("more_fmus")
+    proc = subprocess.run([sys.executable, "-m", "torsionchain.fmu.build", "--models", *rest, "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, f"fmu build:\n{proc.stdout}{proc.stderr}"
+    return dict(paths, **{m: out / f"{m}.fmu" for m in rest})
+
+
+def _built(built: dict, model: str) -> ET.Element:
+    with zipfile.ZipFile(built[model]) as z:
         return ET.fromstring(z.read("modelDescription.xml"))
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_built_fmu_has_the_checked_in_interface(fmu_dir, model):
-    assert_same_element(_built(fmu_dir, model), ET.parse(PACKAGE / f"{model}.xml").getroot())
+def test_built_fmu_has_the_checked_in_interface(built, model):
+    assert_same_element(_built(built, model), ET.parse(PACKAGE / f"{model}.xml").getroot())
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -83,12 +100,12 @@ def test_the_package_and_test_copies_are_the_same():
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_model_description_xml_is_the_built_text(fmu_dir, model):
+def test_model_description_xml_is_the_built_text(built, model):
     """``model_description_xml`` (what the native FMUs copy) is the text in the built FMU, up to the
     generation time (and, outside an FMU, the runtime hash in ``guid`` and ``generationTool``)."""
     from torsionchain.fmu.description import model_description_xml
 
-    with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as z:
+    with zipfile.ZipFile(built[model]) as z:
         built = z.read("modelDescription.xml").decode("utf-8")
     digest = re.search(r"\(runtime ([0-9a-f]+)\)", built).group(1)
     text = model_description_xml(model, runtime_id=digest)

@@ -25,9 +25,9 @@ HERE = __import__("pathlib").Path(__file__).resolve().parent
 
 @pytest.fixture(scope="module")
 def servo_fmu(tmp_path_factory):
-    from torsionchain.fmu.servo_build import build_servo_drive
+    from torsionchain.fmu.build import build
 
-    return build_servo_drive(tmp_path_factory.mktemp("servo_fmu"))
+    return build(["ServoDrive"], tmp_path_factory.mktemp("servo_fmu"))[0]
 
 
 def _zoh(A, B, h):
@@ -66,3 +66,38 @@ def test_fmu_in_a_master_loop_is_the_exact_sampled_loop(servo_fmu, feedback, m):
         # chain's exponential balanced in one and not the other: 1e3 eps (k_N/k_1)^2 per step bound
         tol = (n * m + 64) * 1e3 * EPS * (29048.0 / 364.6) ** 2 * max(np.abs(prof.phi(t)).max() / scale, 1.0)
         np.testing.assert_allclose(got[:, j], want[name], rtol=0, atol=tol * scale, err_msg=name)
+
+
+def test_shipped_reference_is_replayed_by_fmpy(servo_fmu, tmp_path):
+    """``extra/``: the exact sampled closed loop of torsionchain.servo (matrix recursion of the loop's
+    state) against the FMU's own stepping, its input table replayed by fmpy at the DefaultExperiment's
+    step; the manifest says no output has direct feedthrough, as the ModelStructure."""
+    import zipfile
+
+    from fmpy import read_model_description
+    from fmpy.util import read_csv
+
+    from torsionchain.hosts import run_fmpy
+
+    ls_ref = "extra/org.fmi-standard.fmi-ls-ref"
+    with zipfile.ZipFile(servo_fmu) as z:
+        for f in ("ServoDrive_in.csv", "ServoDrive_out.csv", "fmi-ls-manifest.xml"):
+            z.extract(f"{ls_ref}/{f}", tmp_path)
+    inp, want = (read_csv(str(tmp_path / ls_ref / f"ServoDrive_{k}.csv")) for k in ("in", "out"))
+    md = read_model_description(str(servo_fmu))
+    ex = md.defaultExperiment
+    assert [v.name for v in md.modelVariables if v.causality == "input"] == list(inp.dtype.names[1:])
+    assert all(not u.dependencies for u in md.outputs)
+    assert "no output has direct feedthrough" in (tmp_path / ls_ref / "fmi-ls-manifest.xml").read_text()
+    got = run_fmpy(servo_fmu, input_table=inp, start_time=float(ex.startTime), stop_time=float(ex.stopTime),
+                   step_size=float(ex.stepSize), outputs=["M0", "M_cmd"])
+    np.testing.assert_array_equal(got.time, want["time"])
+    p = {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter"}
+    assert float(ex.stepSize) == p["Ts"] and abs(want["M0"]).max() > 1.0        # a real move, one sample a step
+    n = want.size
+    # M_cmd = Kp (e_w + z / Tn): each sample's e_w rounds by a few eps (Kv max|phi| + max|w0|) in each of the
+    # two computations, the integrator sums n of them (times Ts / Tn); 16 eps per operation chain
+    ew = p["Kv"] * np.abs(inp["phi_ref"]).max() + np.abs(inp["w0"]).max()
+    tol = 16 * EPS * p["Kp"] * ew * (1.0 + n * p["Ts"] / p["Tn"])
+    for name in ("M0", "M_cmd"):
+        np.testing.assert_allclose(got[name], want[name], rtol=0, atol=tol, err_msg=name)

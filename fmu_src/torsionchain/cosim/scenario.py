@@ -3,7 +3,7 @@
 :func:`system_from_mapping` reads a scenario: one with a ``[servo]`` table is the servo axis
 (:class:`~torsionchain.cosim.servo.ServoSystem`, ``ServoDrive`` + ``GearTrainTorque``), any other a
 motor scenario (:class:`~torsionchain.cosim.system.CoupledSystem`).  :func:`ensure_fmus` builds
-what a system needs, ``ServoDrive.fmu`` by its own builder (:func:`torsionchain.fmu.servo_build.build_servo_drive`).
+what a system needs, ``ServoDrive.fmu`` as every drive FMU (:func:`torsionchain.fmu.build.build_motor_fmus`).
 """
 from __future__ import annotations
 
@@ -36,27 +36,18 @@ def load_system(path) -> tuple:
 
 
 def servo_fmu_current(fmu: Path) -> bool:
-    """``ServoDrive.fmu`` carries the entry module of the runtime installed now (its builder's hash)."""
-    from ..fmu.build import entry_module_name, runtime_hash  # noqa: PLC0415
-    from ..fmu.servo_build import servo_runtime_sources  # noqa: PLC0415
+    """``ServoDrive.fmu`` carries the entry module of the runtime installed now (the one runtime every
+    pythonfmu FMU carries, :func:`torsionchain.fmu.build.runtime_sources`)."""
+    from ..fmu.build import entry_module_name, runtime_hash, runtime_sources  # noqa: PLC0415
 
-    return _carries(fmu, entry_module_name(SERVO_FMU, runtime_hash(servo_runtime_sources())))
+    return _carries(fmu, entry_module_name(SERVO_FMU, runtime_hash(runtime_sources())))
 
 
 def ensure_fmus(fmu_dir="build", motor_types=MOTOR_TYPES) -> dict:
-    """:func:`torsionchain.cosim.system.ensure_fmus` for the motors of ``motor_types`` and
-    ``ServoDrive.fmu`` if named (built by :func:`~torsionchain.fmu.servo_build.build_servo_drive`
-    unless it is there and current).  Returns ``{name: path}``."""
-    motors = tuple(m for m in motor_types if m != SERVO_FMU)
-    out = _ensure_motor_fmus(fmu_dir, motors)
-    if SERVO_FMU in motor_types:
-        fmu = Path(fmu_dir) / f"{SERVO_FMU}.fmu"
-        if not servo_fmu_current(fmu):
-            from ..fmu.servo_build import build_servo_drive  # noqa: PLC0415
-
-            build_servo_drive(fmu_dir)
-        out[SERVO_FMU] = fmu
-    return out
+    """:func:`torsionchain.cosim.system.ensure_fmus` for the drives of ``motor_types`` (the motors and
+    ``ServoDrive``: each built by the one builder unless it is there and current).  Returns
+    ``{name: path}``."""
+    return _ensure_motor_fmus(fmu_dir, motor_types)
 
 
 def ensure_native_fmus(fmu_dir="build", motor_types=MOTOR_TYPES) -> dict:

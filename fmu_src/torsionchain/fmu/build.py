@@ -1,8 +1,8 @@
 """Build the pythonfmu FMUs: ``python -m torsionchain.fmu.build [--out DIR] [--models NAME ...]``.
 
-One builder for all four models (:data:`FMU_MODELS`): ``GearTrainTorque``, ``GearTrainFixedEnd``
+One builder for every model (:data:`FMU_MODELS`): ``GearTrainTorque``, ``GearTrainFixedEnd``
 (:func:`build_all`, the default of the command line), ``DCServoMotor``, ``InductionMotor``
-(:func:`build_motor_fmus`); :func:`build_all_with_motors` builds the four.  Each is pythonfmu
+(:func:`build_motor_fmus`), ``ServoDrive``; :func:`build_all_with_motors` builds the five.  Each is pythonfmu
 0.7.0's ``FmuBuilder`` with ``needsExecutionTool=False`` (pythonfmu's ``--no-external-tool``)
 and the capability flags of :data:`torsionchain.fmu.description.CO_SIMULATION`.
 
@@ -43,20 +43,22 @@ from .reference import reference_files as _reference_files
 
 __all__ = ["build", "build_all", "build_motor_fmus", "build_all_with_motors", "runtime_sources",
            "runtime_hash", "motor_runtime_hash", "entry_module_name", "main", "FMU_MODELS", "FMU_NAMES",
-           "MOTOR_FMU_NAMES", "LS_REF_DIR", "REQUIREMENTS", "manifest", "reference_files", "zip_mode"]
+           "MOTOR_FMU_NAMES", "CONTROLLER_FMU_NAMES", "LS_REF_DIR", "REQUIREMENTS", "manifest", "reference_files", "zip_mode"]
 
 _PKG_DIR = Path(__file__).resolve().parents[1]          # .../torsionchain
 #: the core modules and the ``fmu/`` modules every FMU carries (one runtime, one hash, for every FMU)
 RUNTIME_CORE = ("errors.py", "params.py", "chain.py", "linalg.py", "timeresp.py", "stepper.py", "presets.py", "profiles.py", "motor.py",
                 "nonlinear/links.py", "nonlinear/model.py", "nonlinear/stepper.py")
 RUNTIME_FMU = ("variables.py", "lifecycle.py", "links.py", "four_mass.py", "spec.py", "model.py", "motor_model.py",
-               "slave.py", "description.py")
+               "servo_model.py", "slave.py", "description.py")
 #: the gear-train FMUs :func:`build_all` makes, in order
 FMU_NAMES = ("GearTrainTorque", "GearTrainFixedEnd")
 #: the motor FMUs :func:`build_motor_fmus` makes, in order
 MOTOR_FMU_NAMES = ("DCServoMotor", "InductionMotor")
+#: the controller FMUs (the servo drive's sampled cascade controller), built with the others
+CONTROLLER_FMU_NAMES = ("ServoDrive",)
 #: every model the builder knows -> the slave base (in ``fmu/slave.py``) its entry class derives from
-FMU_MODELS = {m: f"{m}Base" for m in FMU_NAMES + MOTOR_FMU_NAMES}
+FMU_MODELS = {m: f"{m}Base" for m in FMU_NAMES + MOTOR_FMU_NAMES + CONTROLLER_FMU_NAMES}
 REQUIREMENTS = "numpy>=1.24\n"
 #: absolute imports the bundled runtime may use (anything else would not be in the FMU)
 _ALLOWED_IMPORTS = {"__future__", "abc", "numpy", "math", "dataclasses", "typing", "json", "hashlib",
@@ -181,7 +183,7 @@ def manifest(model: str) -> str:
 
 
 def reference_files(model: str) -> dict:
-    """``{zip path: bytes}``: the ``extra/`` reference results of ``model`` (any of the four; computed
+    """``{zip path: bytes}``: the ``extra/`` reference results of ``model`` (any of :data:`FMU_MODELS`; computed
     independently of the FMU, see :mod:`.reference`) with their manifest."""
     return _reference_files(model)
 
@@ -283,16 +285,18 @@ def build_all(out_dir="build", validate: bool = True) -> list:
 
 
 def build_motor_fmus(out_dir="build", validate: bool = True, models=MOTOR_FMU_NAMES) -> list:
-    """Build ``DCServoMotor.fmu`` and ``InductionMotor.fmu`` (or those of ``models``) into ``out_dir``."""
-    unknown = [m for m in models if m not in MOTOR_FMU_NAMES]
+    """Build ``DCServoMotor.fmu`` and ``InductionMotor.fmu`` (or those of ``models``, any of the rotor's
+    drives: the motors and ``ServoDrive``) into ``out_dir``."""
+    drives = MOTOR_FMU_NAMES + CONTROLLER_FMU_NAMES
+    unknown = [m for m in models if m not in drives]
     if unknown:
-        raise ValueError(f"unknown motor FMU(s) {unknown}; known: {MOTOR_FMU_NAMES}")
+        raise ValueError(f"unknown drive FMU(s) {unknown}; known: {drives}")
     return build(models, out_dir, validate)
 
 
 def build_all_with_motors(out_dir="build", validate: bool = True) -> list:
-    """The four FMUs: the gear-train ones (:func:`build_all`), then the motors."""
-    return build(FMU_NAMES + MOTOR_FMU_NAMES, out_dir, validate)
+    """Every FMU of :data:`FMU_MODELS`: the gear-train ones (:func:`build_all`), the motors, ``ServoDrive``."""
+    return build(tuple(FMU_MODELS), out_dir, validate)
 
 
 def _validate(fmu: Path):

@@ -12,9 +12,10 @@ writes the whole description instead, for every model of :data:`MODELS` and ever
   rejected at initialization); the DC servo's profile choice as an Integer with ``min``/``max``;
 * ModelStructure with Outputs (their direct dependencies on inputs) and InitialUnknowns
   (dependencies on inputs and parameters), from the model's dependency probe
-  (:func:`torsionchain.fmu.model.dependencies`, :func:`torsionchain.fmu.motor_model.motor_dependencies`);
+  (:func:`torsionchain.fmu.model.dependencies`, :func:`torsionchain.fmu.motor_model.motor_dependencies`,
+  :func:`torsionchain.fmu.servo_model.servo_dependencies`);
 * DefaultExperiment: for the gear train the paper's run-up and braking, 0..8 s, step 1 ms
-  (aligned with the switching times 3 s and 6 s).
+  (aligned with the switching times 3 s and 6 s); for the servo drive 0..1 s at its sample time.
 
 :func:`model_description_xml` gives the text pythonfmu writes into the FMU (without pythonfmu
 or a build); the native FMUs copy that interface.  To add a model: a :class:`ModelInfo` in
@@ -33,6 +34,7 @@ from .lifecycle import RUNTIME_ID
 from .model import FixedEndModel, TorqueModel, dependencies, make_models
 from .spec import TrainSpec
 from .motor_model import DCServoModel, InductionModel, motor_dependencies
+from .servo_model import ServoDriveModel, servo_dependencies
 from .variables import UNITS
 
 __all__ = ["MODELS", "ModelInfo", "model_description", "model_description_xml", "write_description",
@@ -148,6 +150,15 @@ MODELS = {
         "(rotor speed, motor axis), output M0; exact steps for a held speed",
         _MOTOR_INFO, motor_dependencies, _MOTOR_NS,
         {"startTime": "0.0", "stopTime": "4.0", "stepSize": "0.001"}),
+    "ServoDrive": ModelInfo(
+        ServoDriveModel,
+        "Servo drive: sampled cascade position (P, Kv) and speed (PI, Kp, Tn) controller with velocity and torque "
+        "feedforward, one sample of computation delay, zero-order hold and a current lag T_i; inputs the position "
+        "command and the measured motor angle and speed and load angle, output the rotor torque M0; sampled at Ts "
+        "inside whatever the communication step",
+        "Informational messages: controller parameters at initialization, runtime package in use.",
+        servo_dependencies, uuid.UUID("5e7a1c2b-3d4f-4a6b-8c9d-0e1f2a3b4c5d"),
+        {"startTime": "0.0", "stopTime": "1.0", "stepSize": "0.000125"}),
 }
 
 

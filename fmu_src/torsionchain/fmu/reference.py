@@ -1,4 +1,4 @@
-"""Reference results of the four FMUs' default experiments (build time only; not bundled).
+"""Reference results of the pythonfmu FMUs' default experiments (build time only; not bundled).
 
 The reference CSVs shipped in the FMUs (``extra/org.fmi-standard.fmi-ls-ref/``) are computed
 here independently of the FMU code (never by stepping an FMU):
@@ -15,11 +15,14 @@ here independently of the FMU code (never by stepping an FMU):
   ``exp(-R t/L)``); the rotor speed input is the reference trapezoid 20 ms late.
 * ``InductionMotor``: ``T_e M' + M = M_st(w0)``, Kloss ``M_st = 2 M_k/(s/s_k + s_k/s)``, exact
   for the held speed; the speed input is a run-up to 0.95 ``w_sync``, then above synchronous speed.
+* ``ServoDrive``: the exact sampled closed loop of :mod:`torsionchain.servo` (the chain discretized
+  at ``Ts`` by one matrix exponential, the controller as rows of the loop's matrix) under a
+  position move; its measured signals are the FMU's inputs (:func:`servo_default`).
 
 The output algebra (absolute angles and speeds, link loads, errors, ``M0``) is written out here
 again, independently of :mod:`torsionchain.fmu.model`.
 
-How the tables are to be read (the same for all four; :data:`INPUT_READING`,
+How the tables are to be read (the same for every model; :data:`INPUT_READING`,
 :data:`OUTPUT_RECORDING`, stated in the manifest :func:`manifest_xml`):
 
 * inputs: one row per communication point ``t_k = start + k*step``, no time twice; between rows
@@ -50,11 +53,11 @@ from ..presets import PAPER_PHYSICAL
 from ..profiles import PiecewiseConstantAcceleration, trapezoid
 from ..response import transient_error
 
-__all__ = ["START_TIME", "STOP_TIME", "STEP_SIZE", "EPS0", "TP", "DC_LAG", "IM_SPEED", "LS_REF_DIR",
+__all__ = ["START_TIME", "STOP_TIME", "STEP_SIZE", "EPS0", "TP", "DC_LAG", "IM_SPEED", "SERVO_MOVE", "LS_REF_DIR",
            "REFERENCE_MODELS", "FEEDTHROUGH", "INPUT_READING", "OUTPUT_RECORDING", "grid", "in_force",
            "held_levels", "free_step_response", "fixed_end_default", "fixed_end_input_table",
            "torque_default", "torque_input_table", "torque_drive_levels", "dc_servo_input_table",
-           "dc_servo_states", "dc_servo_default", "induction_input_table", "induction_default",
+           "dc_servo_states", "dc_servo_default", "induction_input_table", "induction_default", "servo_default",
            "experiment_grid", "reference_experiment", "manifest_xml", "reference_files", "csv_text"]
 
 START_TIME, STOP_TIME, STEP_SIZE = 0.0, 8.0, 1e-3
@@ -64,13 +67,16 @@ DC_LAG = 0.02
 #: the induction motor reference input: ``w0 = w_sync * r(t)``, ``r`` linear through these (t [s], r)
 IM_SPEED = ((0.0, 0.0), (2.0, 0.95), (3.0, 0.95), (4.0, 1.03))
 LS_REF_DIR = "extra/org.fmi-standard.fmi-ls-ref"
-REFERENCE_MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
+REFERENCE_MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor", "ServoDrive")
+#: the servo drive reference's position command: the paper's trapezoid at these (eps0 [rad/s2], tp [s])
+SERVO_MOVE = (10.0, 0.3)
 #: outputs with direct feedthrough from an input (they follow :data:`OUTPUT_RECORDING`)
 FEEDTHROUGH = {
     "GearTrainTorque": (),
     "GearTrainFixedEnd": ("phi1", "phi2", "phi3", "q0", "q1", "q2", "q3", "w1", "w2", "w3", "M0"),
     "DCServoMotor": ("u", "w_set", "e"),           # w_set: w_ref when profile = 2
     "InductionMotor": ("s", "M_st"),
+    "ServoDrive": (),
 }
 INPUT_READING = (
     "to be sampled at the communication points and held over each step (the FMU holds them: "
@@ -340,9 +346,45 @@ def induction_default(params=None, t=None):
     return table, {"M0": M, "s": s, "M_st": Mst_rec}
 
 
+# ----------------------------------------------------------------------------- servo drive
+def servo_default(params=None, t=None):
+    """``(input table, outputs)`` of ``ServoDrive``'s default experiment: the exact sampled closed loop
+    of :func:`torsionchain.servo.closed_loop` (the paper's chain, the FMU's start values, the position
+    command :data:`SERVO_MOVE` from rest), not the FMU's stepping.
+
+    The loop's state ``[chain, M0, z, d]`` is propagated sample by sample; the inputs at ``t_k`` are
+    the command and the measured ``phi0``, ``w0``, ``phiN`` of the state at ``t_k``, the outputs the
+    current lag's ``M0`` and the held command ``d = M_cmd`` at ``t_k`` (both states: one sample of
+    delay, no feedthrough).  ``t``: a grid from 0 at the step ``Ts``.
+    """
+    from ..servo import ServoParams, closed_loop  # noqa: PLC0415
+
+    p = dict(_start_values("ServoDrive"), **(params or {}))
+    t = experiment_grid("ServoDrive") if t is None else np.asarray(t, float)
+    servo = ServoParams(Kv=p["Kv"], Kp=p["Kp"], Tn=p["Tn"], ff_velocity=p["ff_velocity"],
+                        ff_acceleration=p["ff_acceleration"], T_i=p["T_i"], Ts=p["Ts"],
+                        feedback="load" if int(p["feedback"]) else "motor")
+    chain = _chain(None)
+    if p["ff_acceleration"] and p["J_tot"] != float(np.sum(chain.J)):
+        raise ValueError("servo_default: J_tot must be the chain's whole inertia when ff_acceleration > 0")
+    cl = closed_loop(chain, servo)
+    col = {name: i for i, name in enumerate(cl.state_labels)}
+    move = trapezoid(*SERVO_MOVE)
+    u = np.column_stack([move.phi(t), move.w(t), move.eps(t), np.zeros_like(t)])
+    X = np.zeros((t.size, cl.n_states))
+    for k in range(t.size - 1):
+        X[k + 1] = cl.A @ X[k] + cl.B @ u[k]
+    nb = chain.n_bodies
+    table = {"time": t, "phi_ref": u[:, 0], "w_ref": u[:, 1], "a_ref": u[:, 2],
+             "phi0": X[:, col["phi0"]], "w0": X[:, col["w0"]], "phiN": X[:, col[f"phi{nb - 1}"]]}
+    M0 = X[:, col["M0"]] if servo.T_i > 0.0 else X[:, col["d"]]
+    return table, {"M0": M0, "M_cmd": X[:, col["d"]]}
+
+
 # ----------------------------------------------------------------------------- the files
 _DEFAULTS = {"GearTrainTorque": torque_default, "GearTrainFixedEnd": fixed_end_default,
-             "DCServoMotor": dc_servo_default, "InductionMotor": induction_default}
+             "DCServoMotor": dc_servo_default, "InductionMotor": induction_default,
+             "ServoDrive": servo_default}
 _METHODS = {
     "GearTrainTorque": "modal superposition of the free chain (eq 11), exact step responses of each mode",
     "GearTrainFixedEnd": "eq 26, the exact response to piecewise-constant rotor acceleration",
@@ -350,6 +392,10 @@ _METHODS = {
                     f"w_ref unused), the rotor speed w0 prescribed: the reference {DC_LAG * 1e3:g} ms late",
     "InductionMotor": "closed form of T_e M' + M = M_st(w0) (Kloss) over each step, w0 a run-up to "
                       "0.95 w_sync and then above synchronous speed",
+    "ServoDrive": "the exact sampled closed loop with the paper's chain (eq 11; plant discretized exactly at Ts, "
+                  f"semi-closed loop, the start values), position command the trapezoid eps0 = {SERVO_MOVE[0]:g} "
+                  f"rad/s2, tp = {SERVO_MOVE[1]:g} s from rest; the inputs are that loop's command and measured "
+                  "signals at the sample instants",
 }
 
 

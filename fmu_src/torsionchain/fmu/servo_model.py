@@ -20,21 +20,20 @@ sampled closed loop of :func:`torsionchain.servo.model.closed_loop`.
 
 State ``x = (z, c_pending, M_cmd, M0, k_switch, k_comp)``: the next sample whose switch and whose
 computation are due.  The outputs depend on the state only (the delay):
-no direct feedthrough.  The FMU is built by :func:`torsionchain.fmu.servo_build.build_servo_drive`.
+no direct feedthrough.  Registered as ``ServoDrive`` in :data:`torsionchain.fmu.description.MODELS`
+(built by :func:`torsionchain.fmu.build.build` like every pythonfmu FMU).
 """
 from __future__ import annotations
 
 import math
-import uuid
 
 import numpy as np
 
 from ..params import ParameterError, check_finite
-from .description import ModelInfo
 from .lifecycle import ModelBase, StateError
 from .variables import TINY, Var
 
-__all__ = ["ServoDriveModel", "SERVO_DRIVE_INFO", "servo_dependencies"]
+__all__ = ["ServoDriveModel", "ServoStateError", "servo_dependencies"]
 
 #: sample instants within this fraction of Ts of a communication point are taken at that point
 _ON_GRID = 1e-9
@@ -163,13 +162,3 @@ def servo_dependencies(model_cls):
     names = [v.name for v in model_cls.OUTPUTS]
     return {n: [] for n in names}, {n: [] for n in names}
 
-
-SERVO_DRIVE_INFO = ModelInfo(
-    ServoDriveModel,
-    "Servo drive: sampled cascade position (P, Kv) and speed (PI, Kp, Tn) controller with velocity and torque "
-    "feedforward, one sample of computation delay, zero-order hold and a current lag T_i; inputs the position "
-    "command and the measured motor angle and speed and load angle, output the rotor torque M0; sampled at Ts "
-    "inside whatever the communication step",
-    "Informational messages: controller parameters at initialization, runtime package in use.",
-    servo_dependencies, uuid.UUID("5e7a1c2b-3d4f-4a6b-8c9d-0e1f2a3b4c5d"),
-    {"startTime": "0.0", "stopTime": "1.0", "stepSize": "0.000125"})

@@ -9,7 +9,8 @@ concerns, so that one file says what the wrapper does to an instance.
 its ``MODEL`` class variable; the FMU's metadata (description, log categories, the whole
 modelDescription.xml) comes from its :class:`~torsionchain.fmu.description.ModelInfo`.
 A base per registered model (:data:`SLAVE_BASES`, from :data:`torsionchain.fmu.description.MODELS`:
-``GearTrainTorqueBase``, ``GearTrainFixedEndBase``, ``DCServoMotorBase``, ``InductionMotorBase``)
+``GearTrainTorqueBase``, ``GearTrainFixedEndBase``, ``DCServoMotorBase``, ``InductionMotorBase``,
+``ServoDriveBase``)
 and a train's (:func:`chain_slave_base`, from the spec its entry module holds) only plug a model
 in; the entry module of each FMU derives its class from one.  Real and Integer variables are typed: Real access to an Integer (the DC servo's
 ``profile``) and Integer access to a Real are refused with fmi2Fatal and a message naming
@@ -79,7 +80,8 @@ from .description import AUTHOR, LICENSE, MODELS, ModelInfo, log_categories, mod
 from .lifecycle import RUNTIME_ID, ModelBase, StateError
 
 __all__ = ["TorsionchainSlave", "GearTrainTorqueBase", "GearTrainFixedEndBase", "DCServoMotorBase",
-           "InductionMotorBase", "SLAVE_BASES", "FMUError", "entry_root", "slave_base", "chain_slave_base"]
+           "InductionMotorBase", "ServoDriveBase", "SLAVE_BASES", "FMUError", "entry_root", "slave_base",
+           "chain_slave_base"]
 
 #: objects pythonfmu 0.7.0 releases once too often after an exception; kept alive on purpose
 _PINNED: list = []
@@ -536,3 +538,4 @@ GearTrainTorqueBase = SLAVE_BASES["GearTrainTorque"]
 GearTrainFixedEndBase = SLAVE_BASES["GearTrainFixedEnd"]
 DCServoMotorBase = SLAVE_BASES["DCServoMotor"]
 InductionMotorBase = SLAVE_BASES["InductionMotor"]
+ServoDriveBase = SLAVE_BASES["ServoDrive"]
