@@ -38,7 +38,7 @@ from .description import NATIVE_MODELS, model_table, native_description
 from .toolchain import (CFLAGS, COMMON_SOURCES, FMU_PLATFORMS, NativeBuildError, c_source_dir, compile_binaries,
                         compile_binary, find_compiler, fmi_headers_dir, platform_dir)
 
-__all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_for_cli", "build_one",
+__all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_for_cli", "build_one", "build_fmi3_one",
            "write_native_fmu", "toolchain_note", "fmu_platforms", "platform_note", "binary_member",
            "find_compiler", "fmi_headers_dir", "c_source_dir", "compile_binary", "native_description",
            "model_table", "reference_files", "CFLAGS"]
@@ -169,6 +169,15 @@ def build_native(out_dir, models=None, validate: bool = True, cc: str | None = N
         raise NativeBuildError("no C compiler found (set CC, or install gcc); native FMUs not built")
     fmi_headers_dir()
     return [build_one(m, out_dir, cc=cc, validate=validate) for m in models]
+
+
+def build_fmi3_one(model: str, out_dir, validate: bool = True, platforms=None) -> Path:
+    """The FMI 3.0 native FMU of ``model`` in ``out_dir`` (``build/fmi3``): :mod:`.fmi3`, the same
+    C model and core as :func:`build_one`'s with the FMI 3.0 API; binaries for x86_64-linux and,
+    where their compilers are found, x86_64-windows and aarch64-linux."""
+    from .fmi3 import build_fmi3  # noqa: PLC0415
+
+    return build_fmi3(out_dir, models=[model], validate=validate, platforms=platforms)[0]
 
 
 def toolchain_note() -> str | None:
