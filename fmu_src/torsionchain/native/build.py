@@ -33,9 +33,8 @@ from xml.etree.ElementTree import fromstring
 
 from ..hosts.cross import LINUX64, compiler, missing
 from ..hosts.fmu_files import archive_bytes
-import torsionchain.native.description as _description
 from .description import NATIVE_MODELS, model_table, native_description
-from .toolchain import (CFLAGS, COMMON_SOURCES, FMU_PLATFORMS, NativeBuildError, c_source_dir, compile_binaries,
+from .toolchain import (CFLAGS, FMU_PLATFORMS, NativeBuildError, c_source_dir, compile_binaries,
                         compile_binary, find_compiler, fmi_headers_dir, platform_dir)
 
 __all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_for_cli", "build_one", "build_fmi3_one",
@@ -44,23 +43,6 @@ __all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_fo
            "model_table", "reference_files", "CFLAGS"]
 
 LS_REF_DIR = "extra/org.fmi-standard.fmi-ls-ref"
-#: the model-independent C files description.py listed before they were split by concern
-_OLD_COMMON = ("fmi2_common.h", "fmi2_common.c", "tc_expm.h", "tc_expm.c")
-
-
-def _ship_split_sources() -> None:
-    """Make :mod:`.description`'s file lists (``CHAIN_SOURCES``, ``MOTOR_SOURCES``: what ``sources/``
-    carries, what the GUID hashes and what cosim's staleness check compares) name the split C files,
-    :data:`~.toolchain.COMMON_SOURCES`, before each family's own files.  Idempotent; a no-op once
-    description.py builds its lists from ``COMMON_SOURCES`` itself."""
-    for name in ("CHAIN_SOURCES", "MOTOR_SOURCES"):
-        family = tuple(f for f in getattr(_description, name) if f not in _OLD_COMMON + COMMON_SOURCES)
-        setattr(_description, name, COMMON_SOURCES + family)
-
-
-_ship_split_sources()
-
-
 # ----------------------------------------------------------------------------- reference results
 def reference_files(model: str, output_names=None) -> dict:
     """``{zip path: bytes}`` of ``extra/``: the same reference results as the pythonfmu FMU of

@@ -21,17 +21,16 @@ from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, fromstring, tostring
 
 from .. import __version__
-from .toolchain import FMI_HEADERS, NativeBuildError, c_source_dir, fmi_headers_dir
+from .toolchain import COMMON_SOURCES, FMI_HEADERS, NativeBuildError, c_source_dir, fmi_headers_dir
 
 __all__ = ["NATIVE_MODELS", "CHAIN_SOURCES", "MOTOR_SOURCES", "MOTORS", "CHAIN_KIND", "model_table", "native_description",
            "describe", "variable_rows", "chain_table", "add_derivatives", "link_names"]
 
 #: the native FMUs this module can build
 NATIVE_MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
-_COMMON = ("fmi2_common.h", "fmi2_common.c", "tc_expm.h", "tc_expm.c")
 #: the C files of each family (besides the generated tc_model_def.c)
-CHAIN_SOURCES = _COMMON + ("tc_chain.h", "chain_fmu.c", "tc_links.h", "tc_links.c")
-MOTOR_SOURCES = _COMMON + ("motors.h", "motors.c", "motor_fmu.h", "motor_fmu.c")
+CHAIN_SOURCES = COMMON_SOURCES + ("tc_chain.h", "chain_fmu.c", "tc_links.h", "tc_links.c")
+MOTOR_SOURCES = COMMON_SOURCES + ("motors.h", "motors.c", "motor_fmu.h", "motor_fmu.c")
 _NAMESPACE = uuid.UUID("3d0c6f38-2b71-4c55-a1f4-8e0f5b9d2c61")
 _KIND = {"DCServoMotor": "TC_KIND_DC", "InductionMotor": "TC_KIND_IM"}
 #: the C kind of each chain variant (tc_chain.h)
