@@ -138,21 +138,39 @@ def test_model_exchange_equals_fmi2(builds, model):
 
 
 def test_a_train_builds_and_validates(tmp_path):
-    """A train spec (the four-mass train as a TrainSpec) as FMI 3.0 FMUs of both variants: fmpy validates them
-    and their variables are the FMI 2.0 train FMU's."""
+    """A user's train (tests/data/two_mesh_train.toml) as FMI 3.0 FMUs of both variants
+    (native.build_fmi3_spec): fmpy validates them and their variables are the FMI 2.0 train FMU's."""
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
-    from torsionchain.native.fmi3 import write_fmi3_fmu
-    from torsionchain.native.train import native_train_description
-    from torsionchain.fmu.spec import TrainSpec
+    from torsionchain.fmu.train_build import spec_from_file
+    from torsionchain.native.train import build_fmi3_spec, native_train_description
 
-    spec = TrainSpec.four_mass()
-    for variant in ("Torque", "FixedEnd"):
-        xml2, sources2 = native_train_description(spec, variant)
-        model = fromstring(xml2.encode()).find("CoSimulation").get("modelIdentifier")
-        fmu = write_fmi3_fmu(model, xml2, sources2, {}, tmp_path, platforms=(LINUX64,))
+    spec = spec_from_file(Path(__file__).parent / "data" / "two_mesh_train.toml", "TwoMesh")
+    paths = build_fmi3_spec(spec, tmp_path, platforms=(LINUX64,))
+    assert [p.name for p in paths] == [f"{spec.name}_Torque.fmu", f"{spec.name}_FixedEnd.fmu"]
+    for variant, fmu in zip(("Torque", "FixedEnd"), paths):
+        xml2, _ = native_train_description(spec, variant)
         assert validate_fmu(str(fmu)) == []
         (tmp_path / "md2.xml").write_text(xml2)
         names2 = [v.name for v in read_model_description(str(tmp_path / "md2.xml")).modelVariables]
-        names3 = [v.name for v in read_model_description(str(fmu)).modelVariables]
-        assert names3[:len(names2)] == names2
+        md3 = read_model_description(str(fmu))
+        assert md3.fmiVersion == "3.0" and [v.name for v in md3.modelVariables][:len(names2)] == names2
+
+
+@pytest.mark.slow
+def test_build_fmi3_switch_of_the_cli(tmp_path):
+    """``torsionchain build --params F --no-native --fmi3``: the train's pythonfmu FMUs and its two FMI 3.0
+    FMUs (OUT/fmi3), printed, each FMI 3.0 with its x86_64-linux binary."""
+    import subprocess
+    import sys
+
+    data = Path(__file__).parent / "data" / "two_mesh_train.toml"
+    r = subprocess.run([sys.executable, "-m", "torsionchain.cli", "build", "--params", str(data), "--name", "T",
+                        "--no-native", "--fmi3", "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    printed = [Path(p).relative_to(tmp_path).as_posix() for p in r.stdout.split()]
+    assert printed == ["T_Torque.fmu", "T_FixedEnd.fmu", "fmi3/T_Torque.fmu", "fmi3/T_FixedEnd.fmu"]
+    for name in printed[2:]:
+        with zipfile.ZipFile(tmp_path / name) as z:
+            assert f"binaries/x86_64-linux/{Path(name).stem}.so" in z.namelist()
+            assert 'fmiVersion="3.0"' in z.read("modelDescription.xml").decode()

@@ -1,9 +1,10 @@
 """``torsionchain build``: build the FMUs (gear trains and motors) and print their paths.
 
-The four pythonfmu FMUs go to ``--out``; their native (C) builds to ``--out/native`` when a C
-compiler is found (``--no-native`` skips them; with no compiler one line says so and the
-command still exits 0).  With ``--params`` the train's two FMUs are built instead (and their native
-builds into ``--out/native``, with the same switch and note)."""
+The five pythonfmu FMUs (the two gear trains, the two motors, the servo drive) go to ``--out``;
+the native (C) builds of the gear trains and motors to ``--out/native`` when a C compiler is found
+(``--no-native`` skips them; with no compiler one line says so and the command still exits 0), and
+with ``--fmi3`` their FMI 3.0 builds to ``--out/fmi3``.  With ``--params`` the train's two FMUs are
+built instead (and their native and FMI 3.0 builds, with the same switches and note)."""
 from __future__ import annotations
 
 import sys
@@ -22,6 +23,8 @@ def register(subparsers) -> None:
                     help="base name of the train FMUs (default: train.name in the file, else the file's stem)")
     sp.add_argument("--no-native", action="store_true",
                     help="do not build the native (C) FMUs into OUT/native")
+    sp.add_argument("--fmi3", action="store_true",
+                    help="also build the native FMUs as FMI 3.0 (Co-Simulation and Model Exchange) into OUT/fmi3")
     sp.set_defaults(func=run)
 
 
@@ -37,6 +40,22 @@ def _check_folder(flag: str, value: str) -> Path:
                 raise ParameterError(flag, value, f"{what}; give a folder")
             break
     return p
+
+
+def _build_fmi3(args, out_dir) -> list:
+    """The FMI 3.0 native FMUs of the models (or of the train of ``--params``) in ``out_dir``."""
+    from ..native import build_fmi3_spec  # noqa: PLC0415
+    from ..native.build import NATIVE_MODELS, build_fmi3_one, toolchain_note  # noqa: PLC0415
+
+    note = toolchain_note()
+    if note:
+        print(f"--fmi3: {note}", file=sys.stderr)
+        return []
+    if args.params is None:
+        return [build_fmi3_one(m, out_dir) for m in NATIVE_MODELS]
+    from ..fmu.train_build import spec_from_file  # noqa: PLC0415
+
+    return build_fmi3_spec(spec_from_file(args.params, args.name), out_dir)
 
 
 def run(args) -> int:
@@ -63,6 +82,8 @@ def run(args) -> int:
             paths = list(paths) + list(native)
             if note:
                 print(note, file=sys.stderr)
+        if args.fmi3:
+            paths = list(paths) + _build_fmi3(args, out / "fmi3")
     except (FileExistsError, NotADirectoryError, PermissionError) as exc:
         raise ParameterError("--out", args.out, f"cannot write the FMUs there: {exc.strerror or exc}") from None
     for p in paths:

@@ -24,11 +24,11 @@ from the installed fmpy package at build time.  Importing this package compiles 
 """
 from .build import (NATIVE_MODELS, NativeBuildError, build_native, build_native_for_cli, c_source_dir,
                     compile_binary, find_compiler, fmi_headers_dir, native_description)
-from .train import build_native_spec, build_native_train, build_native_train_for_cli
+from .train import build_fmi3_spec, build_native_spec, build_native_train, build_native_train_for_cli
 
 __all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_for_cli", "c_source_dir",
            "compile_binary", "find_compiler", "fmi_headers_dir", "native_description", "native_fmu",
-           "build_native_train", "build_native_spec", "build_native_train_for_cli"]
+           "build_native_train", "build_native_spec", "build_fmi3_spec", "build_native_train_for_cli"]
 
 
 def native_fmu(model: str, build_dir="build"):

@@ -25,7 +25,7 @@ from .build import toolchain_note, write_native_fmu
 from .description import CHAIN_KIND, chain_table, describe
 from .toolchain import NativeBuildError, find_compiler, fmi_headers_dir
 
-__all__ = ["MAX_NATIVE_BODIES", "train_table", "native_train_description", "build_native_spec",
+__all__ = ["MAX_NATIVE_BODIES", "train_table", "native_train_description", "build_native_spec", "build_fmi3_spec",
            "build_native_train", "build_native_train_for_cli"]
 
 #: the C chain code's Model Exchange buffers hold 512 states: 256 bodies (torque model, 2 N states)
@@ -81,6 +81,23 @@ def build_native_spec(spec, out_dir, cc: str | None = None, validate: bool = Tru
         paths.append(write_native_fmu(f"{spec.name}_{variant}", xml, sources,
                                       train_reference_files(spec, variant), out_dir, cc=cc, validate=validate))
     return paths
+
+
+def build_fmi3_spec(spec, out_dir, validate: bool = True, platforms=None) -> list:
+    """The FMI 3.0 native FMUs of a train (``<out_dir>/<spec.name>_Torque.fmu``, ``_FixedEnd.fmu``):
+    the FMI 2.0 native description and sources rewritten by :func:`~torsionchain.native.fmi3.write_fmi3_fmu`,
+    the same reference results in ``extra/``; their paths."""
+    from ..fmu.train_build import train_reference_files  # noqa: PLC0415
+    from .fmi3 import write_fmi3_fmu  # noqa: PLC0415
+
+    _check_size(spec)
+    if find_compiler() is None:
+        raise NativeBuildError("no C compiler found (set CC, or install gcc); native FMUs not built")
+    fmi_headers_dir()
+    return [write_fmi3_fmu(f"{spec.name}_{variant}", *native_train_description(spec, variant),
+                           dict(train_reference_files(spec, variant)), out_dir, platforms=platforms,
+                           validate=validate)
+            for variant in ("Torque", "FixedEnd")]
 
 
 def build_native_train(toml_path, name: str | None = None, out_dir="build/native", validate: bool = True) -> list:
