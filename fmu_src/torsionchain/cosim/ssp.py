@@ -24,6 +24,7 @@ from __future__ import annotations
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from ..fmu.variables import UNITS as FMU_UNITS
 from ..hosts.fmu_files import archive_bytes
 from .scenario import ensure_native_fmus
 from .servo import COMMAND_INPUTS, FEEDBACK_CONNECTIONS, SERVO_FMU, is_servo
@@ -33,16 +34,9 @@ __all__ = ["ssd_text", "ssp_bytes", "write_ssp", "write_ssp_archive", "UNITS", "
 
 OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-#: SI base exponents (kg, m, s, A, rad) of every unit the FMUs' connectors and parameters use
-UNITS = {"1": {}, "s": {"s": 1}, "m": {"m": 1}, "rad": {"rad": 1}, "A": {"A": 1},
-         "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2},
-         "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
-         "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
-         "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
-         "kg.m2": {"kg": 1, "m": 2}, "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
-         "V": {"kg": 1, "m": 2, "s": -3, "A": -1}, "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
-         "H": {"kg": 1, "m": 2, "s": -2, "A": -2}, "V/rad": {"kg": 1, "m": 2, "s": -3, "A": -1, "rad": -1},
-         "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}}
+#: SI base exponents (kg, m, s, A, rad) of every unit the FMUs' connectors and parameters use: the
+#: FMUs' own unit table (torsionchain.fmu.variables.UNITS), so an FMU unit is always defined here
+UNITS = {name: dict(base) for name, (base, _display) in FMU_UNITS.items()}
 
 
 def _units_xml(prefix: str, used, indent: str) -> str:

@@ -55,7 +55,7 @@ SERVO_OUTPUTS = (
 )
 _SP = dict(Kv=50.0, Kp=600.0, Tn=0.02, T_i=2e-4, Ts=1.25e-4)
 SERVO_PARAMETERS = (
-    Var("Kv", "parameter", None, None, "Position loop gain Kv in 1/s (w_cmd = Kv (phi_ref - y_p)); >= 0",
+    Var("Kv", "parameter", "1/s", None, "Position loop gain (w_cmd = Kv (phi_ref - y_p)); >= 0",
         _SP["Kv"], 0.0),
     Var("Kp", "parameter", "N.m.s/rad", None, "Speed loop gain; > 0", _SP["Kp"], TINY),
     Var("Tn", "parameter", "s", "Time", "Speed integrator time (0: P speed controller); >= 0", _SP["Tn"], 0.0),

@@ -32,6 +32,9 @@
 			<BaseUnit/>
 			<DisplayUnit name="%" factor="100.0"/>
 		</Unit>
+		<Unit name="1/s">
+			<BaseUnit s="-1"/>
+		</Unit>
 	</UnitDefinitions>
 	<LogCategories>
 		<Category name="logStatusWarning" description="Log messages with fmi2Warning status."/>
@@ -67,8 +70,8 @@
 		<ScalarVariable name="M_cmd" valueReference="7" description="Torque command held over the current sample (the current loop's input, computed one sample earlier)" causality="output" variability="continuous" initial="calculated">
 			<Real quantity="Torque" unit="N.m"/>
 		</ScalarVariable>
-		<ScalarVariable name="Kv" valueReference="8" description="Position loop gain Kv in 1/s (w_cmd = Kv (phi_ref - y_p)); &gt;= 0" causality="parameter" variability="fixed" initial="exact">
-			<Real min="0.0" start="50.0"/>
+		<ScalarVariable name="Kv" valueReference="8" description="Position loop gain (w_cmd = Kv (phi_ref - y_p)); &gt;= 0" causality="parameter" variability="fixed" initial="exact">
+			<Real unit="1/s" min="0.0" start="50.0"/>
 		</ScalarVariable>
 		<ScalarVariable name="Kp" valueReference="9" description="Speed loop gain; &gt; 0" causality="parameter" variability="fixed" initial="exact">
 			<Real unit="N.m.s/rad" min="2.2250738585072014e-308" start="600.0"/>
