@@ -31,7 +31,6 @@ import argparse
 import ast
 import hashlib
 import shutil
-import stat
 import sys
 import tempfile
 import zipfile
@@ -39,12 +38,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..files import atomic_write_bytes
+from ..hosts.fmu_files import zip_entry
 from .reference import LS_REF_DIR, manifest_xml
 from .reference import reference_files as _reference_files
 
 __all__ = ["build", "build_jobs", "EntryJob", "model_job", "entry_script", "build_all", "build_motor_fmus", "build_all_with_motors", "runtime_sources",
            "runtime_hash", "motor_runtime_hash", "entry_module_name", "main", "FMU_MODELS", "FMU_NAMES",
-           "MOTOR_FMU_NAMES", "CONTROLLER_FMU_NAMES", "LS_REF_DIR", "REQUIREMENTS", "manifest", "reference_files", "zip_mode"]
+           "MOTOR_FMU_NAMES", "CONTROLLER_FMU_NAMES", "LS_REF_DIR", "REQUIREMENTS", "manifest", "reference_files"]
 
 _PKG_DIR = Path(__file__).resolve().parents[1]          # .../torsionchain
 #: the core modules and the ``fmu/`` modules every FMU carries (one runtime, one hash, for every FMU)
@@ -229,21 +229,10 @@ def reference_files(model: str) -> dict:
     return _reference_files(model)
 
 
-def zip_mode(name: str) -> int:
-    """The ``external_attr`` of an FMU entry: a regular file (``S_IFREG``), 0755 for what lies under
-    ``binaries/`` (the shared libraries), 0644 for everything else; a folder entry 0755."""
-    if name.endswith("/"):
-        return (stat.S_IFDIR | 0o755) << 16 | 0x10          # 0x10: the MS-DOS directory flag
-    return (stat.S_IFREG | (0o755 if name.startswith("binaries/") else 0o644)) << 16
-
-
 def _entry(name: str, like: zipfile.ZipInfo | None = None) -> zipfile.ZipInfo:
-    """A deflated zip entry named ``name`` with the usual modes (:func:`zip_mode`), Unix-made."""
-    info = zipfile.ZipInfo(name, date_time=like.date_time if like is not None else (1980, 1, 1, 0, 0, 0))
-    info.compress_type = zipfile.ZIP_DEFLATED
-    info.create_system = 3
-    info.external_attr = zip_mode(name)
-    return info
+    """A deflated zip entry named ``name`` with the usual modes
+    (:func:`torsionchain.hosts.fmu_files.zip_entry`), dated as ``like`` (else 1980-01-01)."""
+    return zip_entry(name, like.date_time if like is not None else (1980, 1, 1, 0, 0, 0))
 
 
 def _finish_zip(raw: Path, final: Path, extra: dict):

@@ -20,7 +20,7 @@ import numpy as np
 from .isolated import IsolatedError
 
 __all__ = ["HostError", "extract_fmu", "model_description", "resolve", "default_outputs",
-           "input_table_rows", "run_spec", "archive_bytes", "entry_mode"]
+           "input_table_rows", "run_spec", "archive_bytes", "entry_mode", "zip_entry"]
 
 
 class HostError(IsolatedError):
@@ -40,19 +40,28 @@ def entry_mode(name: str) -> int:
     return 0o755 if name.startswith("binaries/") else 0o644
 
 
+def zip_entry(name: str, date_time=None) -> zipfile.ZipInfo:
+    """A deflated archive entry ``name`` made on Unix (so that unzip and Python's zipfile apply its
+    mode): a regular file (``S_IFREG``) with the mode of :func:`entry_mode`, or for a name ending in
+    ``/`` a folder 0755 (with the MS-DOS directory flag 0x10); ``date_time`` default now (local)."""
+    info = zipfile.ZipInfo(name, date_time=time.localtime(time.time())[:6] if date_time is None else date_time)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.create_system = 3                                       # Unix: external_attr holds st_mode
+    if name.endswith("/"):
+        info.external_attr = (stat.S_IFDIR | 0o755) << 16 | 0x10
+    else:
+        info.external_attr = (stat.S_IFREG | entry_mode(name)) << 16
+    return info
+
+
 def archive_bytes(members: dict) -> bytes:
-    """The deflated zip of ``members`` (``{name: bytes}``, in that order), each entry a regular
-    file (``S_IFREG``) with the mode of :func:`entry_mode`, made on Unix (so that unzip and
-    Python's zipfile apply the mode), stamped with the current local time (as ``writestr``)."""
+    """The deflated zip of ``members`` (``{name: bytes}``, in that order), each entry a
+    :func:`zip_entry` stamped with the current local time (as ``writestr``)."""
     buf = io.BytesIO()
     now = time.localtime(time.time())[:6]
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         for name, data in members.items():
-            info = zipfile.ZipInfo(name, date_time=now)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.create_system = 3                                   # Unix: external_attr holds st_mode
-            info.external_attr = (stat.S_IFREG | entry_mode(name)) << 16
-            z.writestr(info, data)
+            z.writestr(zip_entry(name, now), data)
     return buf.getvalue()
 
 
