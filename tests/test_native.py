@@ -572,10 +572,12 @@ def test_build_command_native_switches(tmp_path):
     r = subprocess.run(exe + ["--out", str(tmp_path / "a"), "--no-native"], capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, r.stderr
-    assert not (tmp_path / "a" / "native").exists() and len(list((tmp_path / "a").glob("*.fmu"))) == 4
+    pythonfmu = {"GearTrainTorque.fmu", "GearTrainFixedEnd.fmu", "DCServoMotor.fmu", "InductionMotor.fmu",
+                 "ServoDrive.fmu"}
+    assert not (tmp_path / "a" / "native").exists() and {p.name for p in (tmp_path / "a").glob("*.fmu")} == pythonfmu
     env = {k: v for k, v in os.environ.items() if k != "CC"}
     env["PATH"] = str(Path(sys.executable).parent)          # python, but no gcc/cc/clang
     r = subprocess.run(exe + ["--out", str(tmp_path / "b")], capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stderr
     assert r.stderr.strip().splitlines() == ["no C compiler found (set CC or install gcc): native FMUs not built"]
-    assert len(list((tmp_path / "b").glob("*.fmu"))) == 4 and not list((tmp_path / "b").glob("native/*.fmu"))
+    assert {p.name for p in (tmp_path / "b").glob("*.fmu")} == pythonfmu and not list((tmp_path / "b").glob("native/*.fmu"))

@@ -25,7 +25,7 @@ dynamic errors (linear)                :func:`static_error`, :func:`harmonic_err
 motion profiles                        :func:`trapezoid`, :class:`PiecewiseConstantAcceleration`
 backlash and friction                  :class:`NonlinearChain`, :class:`Backlash`, :class:`Friction`,
                                        :func:`simulate`, :func:`nonlinear_errors`
-FMUs                                   :func:`build_fmus` (the four pythonfmu FMUs, as ``torsionchain build``)
+FMUs                                   :func:`build_fmus` (the five pythonfmu FMUs, as ``torsionchain build``)
 errors                                 :class:`TorsionchainError` (the base of all), :class:`ParameterError`
 =====================================  ===============================================
 
