@@ -26,7 +26,7 @@ for s in "${settings[@]}"; do
         *) echo "unknown setting: $s" >&2; exit 2 ;;
     esac
     start=$(date +%s)
-    env "${envs[@]}" .venv/bin/python -m pytest -q -p no:cacheprovider > "$log" 2>&1
+    env "${envs[@]}" .venv/bin/python -m pytest -q -n 2 --dist loadfile -p no:cacheprovider > "$log" 2>&1
     rc=$?
     end=$(date +%s)
     [ ${#burners[@]} -gt 0 ] && kill "${burners[@]}" 2>/dev/null

@@ -51,9 +51,43 @@ FMU_BUILD = ("-m", "torsionchain.fmu.build", "--models", "GearTrainTorque", "Gea
 
 
 # ------------------------------------------------------------------ the FMUs, built once a session
+def built_once(tmp_path_factory, name: str, build) -> Path:
+    """The folder ``name`` filled by ``build(folder)`` once per test run.
+
+    Run serially, a session builds it in its own temporary folder.  Under pytest-xdist (the README's
+    ``-n 2``) the workers of one run share the base folder's parent: the first worker to take the
+    lock builds, the others wait for it and use its folder (a ``.done`` mark says it is complete; a
+    build that failed leaves none, and the next worker tries again and fails the same way).
+    """
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        out = tmp_path_factory.mktemp(name)
+        build(out)
+        return out
+    import fcntl  # noqa: PLC0415 (POSIX; the suite runs on Linux)
+    import shutil  # noqa: PLC0415
+
+    root = tmp_path_factory.getbasetemp().parent
+    out = root / name
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / ".done").exists():
+            shutil.rmtree(out, ignore_errors=True)
+            out.mkdir()
+            build(out)
+            (out / ".done").write_text("built\n")
+    return out
+
+
+def _build_fmus(out: Path) -> None:
+    proc = subprocess.run([sys.executable, *FMU_BUILD, "--out", str(out)], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, f"fmu build:\n{proc.stdout}{proc.stderr}"
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
-    """A folder with every FMU of the package (gear-train and motor FMUs), built once per session.
+    """A folder with every FMU of the package (gear-train and motor FMUs), built once per run
+    (:func:`built_once`).
 
     The builder runs in its own process (pythonfmu caches the slave modules of a process).
     Every test that needs an FMU takes this fixture (or :func:`fmus`).  ``TORSIONCHAIN_TEST_FMUS``
@@ -63,25 +97,19 @@ def fmu_dir(tmp_path_factory) -> Path:
     pytest.importorskip("fmpy")
     if os.environ.get("TORSIONCHAIN_TEST_FMUS"):
         return Path(os.environ["TORSIONCHAIN_TEST_FMUS"])
-    out = tmp_path_factory.mktemp("fmus")
-    proc = subprocess.run([sys.executable, *FMU_BUILD, "--out", str(out)], capture_output=True, text=True,
-                          timeout=600)
-    assert proc.returncode == 0, f"fmu build:\n{proc.stdout}{proc.stderr}"
-    return out
+    return built_once(tmp_path_factory, "fmus", _build_fmus)
 
 
 @pytest.fixture(scope="session")
 def native_fmu_dir(tmp_path_factory) -> Path:
-    """The four native (C) FMUs, built once per session (skipped without a C compiler).
+    """The four native (C) FMUs, built once per run (:func:`built_once`; skipped without a C compiler).
     ``TORSIONCHAIN_NATIVE_FMUS`` names a folder of native FMUs built beforehand to use instead."""
     if os.environ.get("TORSIONCHAIN_NATIVE_FMUS"):
         return Path(os.environ["TORSIONCHAIN_NATIVE_FMUS"])
     native = pytest.importorskip("torsionchain.native")
     if native.find_compiler() is None:
         pytest.skip("no C compiler: the native FMUs cannot be built")
-    out = tmp_path_factory.mktemp("native_fmus")
-    native.build_native(out)
-    return out
+    return built_once(tmp_path_factory, "native_fmus", native.build_native)
 
 
 @pytest.fixture(scope="session")
