@@ -344,8 +344,8 @@ static long_form *long_form_of(chain *m)
         double *Add = L->Add;
         for (i = 0; i < nd; i++)
             for (j = 0; j < nd; j++) Add[(size_t)i * nd + j] = m->A[(size_t)L->D[i] * n2 + L->D[j]];
-        for (i = 0; i < h2; i++) w = fmax(w, fabs(Add[(size_t)(h2 + i) * nd + i]));
-        w = w > 0.0 ? sqrt(w) : 1.0;              /* tc_discretize's velocity scale */
+        for (i = 0; i < h2; i++) w = tc_fmax(w, fabs(Add[(size_t)(h2 + i) * nd + i]));
+        w = w > 0.0 ? tc_sqrt(w) : 1.0;           /* tc_discretize's velocity scale */
         if (!(isfinite(w) && w > 0.0)) w = 1.0;
         for (i = 0; i < nd; i++) L->sc[i] = i < h2 ? 1.0 : 1.0 / w;
         for (i = 0; i < nd; i++)
@@ -380,21 +380,23 @@ static long_form *long_form_of(chain *m)
 }
 
 /* the spectral radius of M (n x n, destroyed) from the norm of its power M^256 (an upper bound,
-   within a factor cond^(1/256) of it: 0.5 % for an eigenvector condition of 3); work n^2 doubles */
+   within a factor cond^(1/256) of it: 0.5 % for an eigenvector condition of 3); work n^2 doubles.
+   With nu_p the 1-norm of the p-th normalized square, |M^256|^(1/256) = prod_p nu_p^(2^-p)
+   = nu_0 sqrt(nu_1 sqrt(nu_2 ... sqrt(nu_8))): eight square roots, no logarithm */
 static double spectral_radius(int n, double *M, double *work)
 {
     size_t nn = (size_t)n * n, e;
-    double lg = 0.0, norm = 0.0;
+    double nu[9], norm = 0.0, r;
     int i, j, k, p;
-    for (p = 0; p <= 8; p++) {              /* M <- (M / |M|)^2, lg: log |M^(2^p)| (1-norm) */
+    for (p = 0; p <= 8; p++) {              /* M <- (M / |M|)^2, nu[p] = |M^(2^p)| (1-norm) */
         norm = 0.0;
         for (j = 0; j < n; j++) {
             double col = 0.0;
             for (i = 0; i < n; i++) col += fabs(M[(size_t)i * n + j]);
-            norm = fmax(norm, col);
+            norm = tc_fmax(norm, col);
         }
         if (!(norm > 0.0) || !isfinite(norm)) return norm > 0.0 ? INFINITY : 0.0;
-        lg = 2.0 * lg + log(norm);
+        nu[p] = norm;
         if (p == 8) break;
         for (e = 0; e < nn; e++) M[e] /= norm;
         for (i = 0; i < n; i++)
@@ -405,7 +407,8 @@ static double spectral_radius(int n, double *M, double *work)
             }
         memcpy(M, work, nn * sizeof(double));
     }
-    return exp(lg / 256.0);
+    for (r = nu[8], p = 7; p >= 0; p--) r = nu[p] * tc_sqrt(r);
+    return r;
 }
 
 /* the cached part of a split step of h: Phi_d = e^{A_dd h} (nd x nd), r1 = a A_dd^-1 (Phi_d - I)
@@ -563,7 +566,7 @@ static const disc *lookup(chain *m, double h, char *msg, size_t n)
     for (k = 0; k < m->n_cache; k++) {
         double key = m->cache[k].h;
         /* a split step is reused for its own h only (its undecayed modes' phase is h's) */
-        if (m->cache[k].split ? key == h : fabs(key - h) <= TC_STEP_RTOL * fmax(fabs(h), fabs(key))) {
+        if (m->cache[k].split ? key == h : fabs(key - h) <= TC_STEP_RTOL * tc_fmax(fabs(h), fabs(key))) {
             m->last = k;
             m->last_h = h;
             return &m->cache[k];
@@ -1033,5 +1036,5 @@ const tc_model_ops TC_MODEL_OPS = {
     chain_get_me, chain_set_me, chain_me_derivatives, NULL,
     chain_save_extra, TC_MAX_CACHE, chain_restore_extra, chain_summary,
     chain_report, chain_check_state,
-    chain_n_indicators, chain_indicators, chain_me_event,
+    chain_n_indicators, chain_indicators, chain_me_event, 1,
 };

@@ -236,8 +236,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
     ENTER(fmi2GetDirectionalDerivative);
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return FAIL(inst, TC_ERROR, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative=false)");
+    return (fmi2Status)tc_directional(inst, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown,
+                                      "fmi2GetDirectionalDerivative");
 }
 
 /* ------------------------------------------------------------------ FMU state */

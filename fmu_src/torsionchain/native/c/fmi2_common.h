@@ -140,6 +140,11 @@ typedef struct {
                       double t, double *ind);
     int (*me_event)(const tc_model_def *def, void *model, const double *values, double *x, double t,
                     int *changed);
+    /* 1: in the current mode (the discrete entries of x held) every output, local and derivative
+       is an affine function of the Model Exchange states and the inputs, evaluated by `output`
+       as a sum of products, so that its directional derivatives are those of the mode's A, B,
+       C, D (tc_directional); 0: no directional derivatives */
+    int affine_in_mode;
 } tc_model_ops;
 
 extern const tc_model_ops TC_MODEL_OPS;

@@ -14,6 +14,7 @@
  * as they are (FMI 3.0 loggers take a message, not a format).
  */
 #include <math.h>
+#include <stdlib.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -406,9 +407,13 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
                                         const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
                                         size_t nSensitivity)
 {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return not_provided(instance, "fmi3GetDirectionalDerivative", "providesDirectionalDerivatives=false");
+    ENTER(fmi3GetDirectionalDerivative);
+    if (nSeed != nKnowns || nSensitivity != nUnknowns)
+        return (fmi3Status)TC_FAIL(inst, TC_ERROR, "fmi3GetDirectionalDerivative: nSeed = %lu must be nKnowns = %lu "
+                                   "and nSensitivity = %lu nUnknowns = %lu", (unsigned long)nSeed,
+                                   (unsigned long)nKnowns, (unsigned long)nSensitivity, (unsigned long)nUnknowns);
+    return (fmi3Status)tc_directional(inst, unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity,
+                                      "fmi3GetDirectionalDerivative");
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
@@ -416,9 +421,24 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
                                     const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
                                     size_t nSensitivity)
 {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return not_provided(instance, "fmi3GetAdjointDerivative", "providesAdjointDerivatives=false");
+    size_t i, j;
+    int st = TC_OK;
+    double *col;
+    ENTER(fmi3GetAdjointDerivative);
+    if (nSeed != nUnknowns || nSensitivity != nKnowns)
+        return (fmi3Status)TC_FAIL(inst, TC_ERROR, "fmi3GetAdjointDerivative: nSeed = %lu must be nUnknowns = %lu "
+                                   "and nSensitivity = %lu nKnowns = %lu", (unsigned long)nSeed,
+                                   (unsigned long)nUnknowns, (unsigned long)nSensitivity, (unsigned long)nKnowns);
+    if (!(col = (double *)calloc(nUnknowns + 1, sizeof(double))))
+        return (fmi3Status)TC_FAIL(inst, TC_ERROR, "fmi3GetAdjointDerivative: out of memory");
+    for (j = 0; j < nKnowns && st == TC_OK; j++) {      /* column j of the Jacobian, then seed^T col */
+        const double one = 1.0;
+        st = tc_directional(inst, unknowns, nUnknowns, knowns + j, 1, &one, col, "fmi3GetAdjointDerivative");
+        sensitivity[j] = 0.0;
+        for (i = 0; i < nUnknowns && st == TC_OK; i++) sensitivity[j] += seed[i] * col[i];
+    }
+    free(col);
+    return (fmi3Status)st;
 }
 
 /* ------------------------------------------------------------------ configuration, clocks: none */

@@ -202,5 +202,5 @@ static void motor_summary(const tc_model_def *def, const void *p, char *msg, siz
 const tc_model_ops TC_MODEL_OPS = {
     motor_n_state, motor_build, free_motor, motor_step, motor_output,
     motor_copy_states, motor_copy_states, motor_derivatives, motor_next_event,
-    motor_save_extra, 0, motor_restore_extra, motor_summary, NULL, NULL, NULL, NULL, NULL,
+    motor_save_extra, 0, motor_restore_extra, motor_summary, NULL, NULL, NULL, NULL, NULL, 0,
 };

@@ -393,7 +393,7 @@ static int quadratic_roots(double a, double b, double c, double r[2])
     }
     disc = b * b - 4.0 * a * c;
     if (disc < 0.0) return 0;
-    q = -0.5 * (b + copysign(sqrt(disc), b));
+    q = -0.5 * (b + copysign(tc_sqrt(disc), b));
     r[0] = q / a;
     if (q == 0.0) return 1;
     r[1] = c / q;
@@ -604,7 +604,7 @@ int tc_im_step(const TcImParams *p, TcImState *x, double t, double h, double w0,
     if (!isfinite(t)) return step_error_t(msg, n, t);
     if (step_error_inputs(msg, n, t, 1, names, &w0)) return TC_STEP_BAD_INPUT;
     Mst = tc_kloss_torque(p, w0);
-    Mnew = M + (Mst - M) * -expm1(-h / p->T_e);
+    Mnew = M + (Mst - M) * -tc_expm1(-h / p->T_e);
     if (!isfinite(Mnew)) return step_error_state(msg, n, t, h);
     x->M = Mnew;
     return TC_STEP_OK;

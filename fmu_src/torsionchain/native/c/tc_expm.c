@@ -125,7 +125,7 @@ static int squarings_of(int n, const double *A, int *m)
     for (k = 0; k < 4; k++)
         if (norm1 <= THETA[k]) { *m = DEGREES[k]; break; }
     if (*m == 13 && norm1 > 0.0) {
-        s = (int)ceil(log2(norm1 / THETA[4]));
+        s = tc_ceil_log2(norm1 / THETA[4]);
         if (s < 0) s = 0;
     }
     return s;
@@ -176,7 +176,7 @@ int tc_discretize_max(int n2, int m, const double *A, const double *B, double h,
         double d = fabs(A[(size_t)(n + i) * n2 + i]);
         if (d > w) w = d;
     }
-    w = w > 0.0 ? sqrt(w) : 1.0;
+    w = w > 0.0 ? tc_sqrt(w) : 1.0;
     if (!(isfinite(w) && w > 0.0)) w = 1.0;
     for (i = 0; i < n2; i++) s[i] = i < n ? 1.0 : 1.0 / w;
     memset(big, 0, sizeof(double) * (size_t)N * N);
@@ -235,4 +235,121 @@ int tc_inverse(int n, const double *A, double *X, double *work, int *piv)
     memset(X, 0, nn * sizeof(double));
     for (i = 0; i < n; i++) X[(size_t)i * n + i] = 1.0;
     return solve(n, work, X, piv);
+}
+
+/* ----------------------------------------------------------------------------- scalar functions */
+/* double-double arithmetic: a value hi + lo with |lo| <= ulp(hi) / 2 (Dekker 1971; products
+   exact by fma where the processor fuses, else by Veltkamp's splitting) */
+typedef struct { double hi, lo; } dd;
+
+static dd fast_two_sum(double a, double b)         /* |a| >= |b| */
+{
+    dd r;
+    r.hi = a + b;
+    r.lo = b - (r.hi - a);
+    return r;
+}
+
+static dd two_sum(double a, double b)
+{
+    dd r;
+    double bb;
+    r.hi = a + b;
+    bb = r.hi - a;
+    r.lo = (a - (r.hi - bb)) + (b - bb);
+    return r;
+}
+
+static dd two_prod(double a, double b)
+{
+    dd r;
+    r.hi = a * b;
+#if defined(__FP_FAST_FMA)
+    r.lo = __builtin_fma(a, b, -r.hi);
+#else
+    {
+        double ca = 134217729.0 * a, cb = 134217729.0 * b;   /* 2^27 + 1 */
+        double ah = ca - (ca - a), al = a - ah, bh = cb - (cb - b), bl = b - bh;
+        r.lo = ((ah * bh - r.hi) + ah * bl + al * bh) + al * bl;   /* partial products exact */
+    }
+#endif
+    return r;
+}
+
+static dd dd_mul(dd a, dd b)
+{
+    dd p = two_prod(a.hi, b.hi);
+    return fast_two_sum(p.hi, p.lo + (a.hi * b.lo + a.lo * b.hi));
+}
+
+static dd dd_div_d(dd a, double d)
+{
+    double q1 = a.hi / d;
+    dd p = two_prod(q1, d);
+    return fast_two_sum(q1, (((a.hi - p.hi) - p.lo) + a.lo) / d);
+}
+
+static dd dd_add_d(dd a, double b)
+{
+    dd s = two_sum(a.hi, b);
+    return fast_two_sum(s.hi, s.lo + a.lo);
+}
+
+int tc_ceil_log2(double q)
+{
+    int e;
+    double f = frexp(q, &e);
+    return f == 0.5 ? e - 1 : e;
+}
+
+/* x = k ln 2 + r, |r| <= ln 2 / 2 (r in double-double: ln 2 = LN2_1 + LN2_2 + LN2_3 to 2^-140,
+   LN2_1 with 21 trailing zero bits so that k LN2_1 is exact for |k| < 2^21), and
+   e^r - 1 = r (1 + r/2 (1 + r/3 (1 + ...))) to 23 terms (|r|^24 / 24! < 2^-110 |r|) */
+static dd expm1_reduced(double x, int *k)
+{
+    static const double LN2_1 = 6.93147180369123816490e-01, LN2_2 = 1.90821492927058770002e-10,
+                        LN2_3 = 1.1612227229362532e-26;
+    double kd = x * 1.44269504088896338700 + (x < 0.0 ? -0.5 : 0.5), rh;
+    dd r, p, t;
+    int j;
+    *k = (int)kd;                             /* (truncation: the nearest integer to x / ln 2) */
+    kd = (double)*k;
+    rh = x - kd * LN2_1;                      /* exact (Sterbenz: k LN2_1 within a factor 2 of x) */
+    p = two_prod(kd, LN2_2);
+    r = two_sum(rh, -p.hi);
+    r = fast_two_sum(r.hi, r.lo - p.lo - kd * LN2_3);
+    t.hi = 1.0;
+    t.lo = 0.0;
+    for (j = 23; j >= 2; j--) t = dd_add_d(dd_div_d(dd_mul(r, t), (double)j), 1.0);
+    return dd_mul(r, t);
+}
+
+double tc_expm1(double x)
+{
+    int k;
+    dd e, s;
+    if (x != x) return x + x;
+    if (x > 709.782712893384) return HUGE_VAL;   /* log(DBL_MAX) */
+    if (x < -38.0) return -1.0;             /* e^x < 2^-54: -1 + e^x rounds to -1 */
+    if (x == 0.0) return x;                 /* (the sign of zero) */
+    e = expm1_reduced(x, &k);
+    if (k == 0) return e.hi + e.lo;
+    s = dd_add_d(e, 1.0);                   /* 2^k (1 + E) - 1, 2^k exact */
+    s.hi = ldexp(s.hi, k);
+    s.lo = ldexp(s.lo, k);
+    s = dd_add_d(s, -1.0);
+    return s.hi + s.lo;
+}
+
+double tc_exp(double x)
+{
+    int k;
+    dd e, s;
+    if (x != x) return x + x;
+    if (x > 709.782712893384) return HUGE_VAL;
+    if (x < -745.2) return 0.0;
+    if (x == 0.0) return 1.0;
+    e = expm1_reduced(x, &k);
+    s = dd_add_d(e, 1.0);
+    return ldexp(s.hi + s.lo, k);           /* (subnormal results: rounded twice) */
 }

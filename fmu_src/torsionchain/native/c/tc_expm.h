@@ -9,9 +9,38 @@
  * tc_discretize: Phi = e^{Ah}, Gamma = int_0^h e^{As} ds B, Lambda = int_0^h e^{As} (1 - s/h) ds B
  * from one exponential of the Van Loan block matrix [[A h, B h, 0], [0, 0, I], [0, 0, 0]], after
  * scaling the velocities by the highest uncoupled frequency -- torsionchain.stepper.discretize.
+ *
+ * The scalar functions the native FMUs take from libm elsewhere are here instead (tc_sqrt,
+ * tc_fmax, tc_fmin, tc_ceil_log2, tc_expm1, tc_exp), so that a library compiled from the FMU's
+ * sources/ with an importer's plain command (no -lm) has no unresolved libm symbol: the square
+ * root is the processor's instruction (IEEE 754, correctly rounded: the same bits as libm's);
+ * tc_expm1 and tc_exp are evaluated in double-double arithmetic and rounded once, so they are
+ * the correctly rounded values (libm's where libm rounds correctly, on every platform alike).
  */
 #ifndef TC_EXPM_H
 #define TC_EXPM_H
+
+#if defined(__x86_64__) || defined(_M_X64)
+#include <emmintrin.h>
+/* the square root (sqrtsd, inline at every optimization level; no errno, no libm) */
+static inline double tc_sqrt(double x) { return _mm_cvtsd_f64(_mm_sqrt_sd(_mm_setzero_pd(), _mm_set_sd(x))); }
+#elif defined(__aarch64__) || defined(_M_ARM64)
+#include <arm_neon.h>
+static inline double tc_sqrt(double x) { return vget_lane_f64(vsqrt_f64(vdup_n_f64(x)), 0); }
+#else
+#include <math.h>
+static inline double tc_sqrt(double x) { return sqrt(x); }   /* other processors: libm's */
+#endif
+
+/* C99 fmax / fmin (a NaN argument gives the other one; x86-64 maxsd/minsd order otherwise) */
+static inline double tc_fmax(double a, double b) { return a != a ? b : (b != b ? a : (a > b ? a : b)); }
+static inline double tc_fmin(double a, double b) { return a != a ? b : (b != b ? a : (a < b ? a : b)); }
+
+/* ceil(log2(q)) of a finite q > 0, exactly (frexp: q = f 2^e, 1/2 <= f < 1) */
+int tc_ceil_log2(double q);
+/* e^x - 1 and e^x, correctly rounded (to within 2^-100 relative before the one rounding) */
+double tc_expm1(double x);
+double tc_exp(double x);
 
 /* e^A into E (n x n); work needs 8 n^2 doubles, piv n ints.  Returns the number of squarings,
    or -1 for a non-finite or singular case. */

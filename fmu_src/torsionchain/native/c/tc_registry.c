@@ -19,6 +19,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "tc_expm.h"
 #include "tc_registry.h"
 
 /* the registry lock: a POSIX mutex, or on Windows a slim reader/writer lock (static init,
@@ -445,7 +446,7 @@ int tc_do_step(tc_instance *inst, double t, double h, const char *fname)
     int i;
     if (!(isfinite(h) && h > 0.0)) return discard(inst, fname, "the step size must be > 0 and finite", "", t, h);
     if (!isfinite(t)) return discard(inst, fname, "currentCommunicationPoint is not finite", "", t, h);
-    if (fabs(t - inst->time) > 1e-9 * h + 1e-14 * fmax(fabs(t), fabs(inst->time))) {
+    if (fabs(t - inst->time) > 1e-9 * h + 1e-14 * tc_fmax(fabs(t), fabs(inst->time))) {
         char tb[32];
         tc_format_double(tb, sizeof tb, inst->time);
         return discard(inst, fname, "the step does not start at the FMU's time ", tb, t, h);
@@ -480,5 +481,76 @@ int tc_do_step(tc_instance *inst, double t, double h, const char *fname)
     inst->time = t + h;
     inst->last_step_status = TC_OK;
     if (TC_MODEL_OPS.report) TC_MODEL_OPS.report(&TC_MODEL_DEF, inst->model, inst);
+    return TC_OK;
+}
+
+/* ------------------------------------------------------------------ directional derivatives */
+static int me_state_index(unsigned int vr)
+{
+    int s;
+    for (s = 0; s < TC_MODEL_DEF.n_me_states; s++)
+        if ((unsigned int)TC_MODEL_DEF.me_state_vrs[s] == vr) return s;
+    return -1;
+}
+
+/* the unknowns at the mode's point (ME states z, the inputs of vals; the discrete entries of x
+   held from the instance), into out */
+static void mode_values(tc_instance *inst, const double *z, const double *vals, double *xv,
+                        const unsigned int unknown[], size_t nu, double *out)
+{
+    size_t i;
+    memcpy(xv, inst->x, sizeof(double) * (size_t)inst->n_state);
+    TC_MODEL_OPS.set_me_states(&TC_MODEL_DEF, inst->model, z, xv);
+    for (i = 0; i < nu; i++)
+        out[i] = TC_MODEL_OPS.output(&TC_MODEL_DEF, inst->model, vals, xv, inst->time, (int)unknown[i]);
+}
+
+/* J seed = F(seed) - F(0), F the mode's affine map with every input and state 0 but the seeded:
+   for a linear mode F(0) = 0 and F(seed) is the sum of products A seed (a unit seed: a column
+   of A, B, C, D exactly); a state as unknown is its own seed */
+int tc_directional(tc_instance *inst, const unsigned int unknown[], size_t nu, const unsigned int known[],
+                   size_t nk, const double seed[], double sens[], const char *fname)
+{
+    int nz = TC_MODEL_DEF.n_me_states, nv = TC_MODEL_DEF.n_vars, k;
+    size_t i, j;
+    double *buf, *z, *vals, *xv, *f0;
+    if (!TC_MODEL_OPS.affine_in_mode)
+        return TC_FAIL(inst, TC_ERROR, "%s: not provided by this model (it is not affine in a mode)", fname);
+    if (!inst->model || inst->phase == TC_INSTANTIATED || inst->phase == TC_INITIALIZATION ||
+        inst->phase == TC_FAILED)
+        return TC_FAIL(inst, TC_ERROR, "%s: only after the initialization mode (the model is built then)", fname);
+    if ((nu && (!unknown || !sens)) || (nk && (!known || !seed)))
+        return TC_FAIL(inst, TC_ERROR, "%s: NULL array", fname);
+    for (j = 0; j < nk; j++)
+        if (known[j] >= (unsigned int)nv ||
+            (me_state_index(known[j]) < 0 && TC_MODEL_DEF.vars[known[j]].causality != TC_INPUT))
+            return TC_FAIL(inst, TC_ERROR, "%s: known value reference %u is neither a continuous state nor an "
+                           "input", fname, (unsigned)known[j]);
+    for (i = 0; i < nu; i++)
+        if (unknown[i] >= (unsigned int)nv || TC_MODEL_DEF.vars[unknown[i]].causality == TC_PARAMETER ||
+            TC_MODEL_DEF.vars[unknown[i]].causality == TC_INPUT)
+            return TC_FAIL(inst, TC_ERROR, "%s: unknown value reference %u is not an output, local or state",
+                           fname, (unsigned)unknown[i]);
+    buf = (double *)calloc((size_t)nz + 2 * (size_t)nv + (size_t)inst->n_state + nu + 1, sizeof(double));
+    if (!buf) return TC_FAIL(inst, TC_ERROR, "%s: out of memory", fname);
+    z = buf;
+    vals = z + nz;
+    xv = vals + nv;
+    f0 = xv + inst->n_state;
+    memcpy(vals, inst->values, sizeof(double) * (size_t)nv);
+    for (k = 0; k < nv; k++)
+        if (TC_MODEL_DEF.vars[k].causality == TC_INPUT) vals[k] = 0.0;
+    mode_values(inst, z, vals, xv, unknown, nu, f0);
+    for (j = 0; j < nk; j++) {
+        int s = me_state_index(known[j]);
+        if (s >= 0) z[s] += seed[j];
+        else vals[known[j]] += seed[j];
+    }
+    mode_values(inst, z, vals, xv, unknown, nu, sens);
+    for (i = 0; i < nu; i++) {
+        int s = me_state_index(unknown[i]);
+        sens[i] = s >= 0 ? z[s] : sens[i] - f0[i];
+    }
+    free(buf);
     return TC_OK;
 }

@@ -61,6 +61,12 @@ int tc_set_input_derivatives(tc_instance *inst, const unsigned int vr[], size_t 
                              const double value[], const char *fname);
 int tc_do_step(tc_instance *inst, double t, double h, const char *fname);
 
+/* directional derivatives of the current mode: sens[i] = sum_j d unknown_i / d known_j seed[j]
+   (knowns: Model Exchange states and inputs; unknowns: outputs, locals (the derivatives among
+   them) and states), after initialization, for a model with TC_MODEL_OPS.affine_in_mode */
+int tc_directional(tc_instance *inst, const unsigned int unknown[], size_t nu, const unsigned int known[],
+                   size_t nk, const double seed[], double sens[], const char *fname);
+
 /* FMU states (tc_state.c): handles are tc_state pointers owned by their instance */
 int tc_get_state(tc_instance *inst, void **handle, const char *fname);
 int tc_set_state(tc_instance *inst, void *handle, const char *fname);
