@@ -112,3 +112,34 @@ def _differences(fmu, fmi3, nx, fvrs, ivrs, get, put, rel):
         put(fmu, [vr], [u0])
         cols.append(((f[0] - f[1]) / (2 * h)).tolist())
     return np.array(cols).T.tolist()
+
+
+def refusals(spec, workdir):
+    """Whether ``fmi2GetDirectionalDerivative`` refuses (fmi2Error) a known that is an output, an
+    unknown that is an input, and a model that is not affine in a mode; and a valid call's value."""
+    import fmpy  # noqa: PLC0415
+    from fmpy.fmi2 import FMU2Model  # noqa: PLC0415
+
+    md = fmpy.read_model_description(spec["fmu"])
+    states, ders, outputs, inputs = _interface(md)
+    fmu = FMU2Model(guid=md.guid, unzipDirectory=fmpy.extract(spec["fmu"], unzipdir=str(Path(workdir) / "u")),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="jac")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+
+    def refused(unknown, known):
+        try:
+            fmu.getDirectionalDerivative([unknown], [known], [1.0])
+        except Exception:  # noqa: BLE001 -- fmpy's FMICallException: status fmi2Error
+            return True
+        return False
+
+    plain = next(v for v in outputs if v not in states)   # (the torque model's q, w are states)
+    out = {"output_as_known": refused(ders[0].valueReference, plain.valueReference),
+           "input_as_unknown": refused(inputs[0].valueReference, states[0].valueReference),
+           "state_by_state": refused(ders[0].valueReference, states[0].valueReference)}
+    fmu.terminate()
+    fmu.freeInstance()
+    return out

@@ -164,3 +164,16 @@ def test_co_simulation_has_the_same_jacobian(fmus, version):
     params = _params()
     r = _run(fmus("GearTrainTorque", version), "CoSimulation", params)
     _check_state_space("GearTrainTorque", r, params)
+
+
+@pytest.mark.parametrize("model,affine", [("GearTrainTorque", True), ("DCServoMotor", False)])
+def test_refusals(fmus, model, affine):
+    """A known that is no state or input, an unknown that is an input: fmi2Error; a motor (not
+    affine in a mode) refuses every call, a chain answers a valid one."""
+    import os  # noqa: PLC0415
+
+    tests = str(Path(__file__).resolve().parent)
+    r = run_isolated("jacobian_target:refusals", {"fmu": str(fmus(model, 2))}, timeout=300,
+                     env={"PYTHONPATH": os.pathsep.join([PACKAGE_PARENT, tests])})
+    assert r["output_as_known"] and r["input_as_unknown"]
+    assert r["state_by_state"] is not affine
