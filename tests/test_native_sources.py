@@ -69,7 +69,7 @@ def sources(tmp_path_factory) -> dict:
     return {m: _sources(m, tmp_path_factory.mktemp(m)) for m in NATIVE_MODELS}
 
 
-@pytest.mark.parametrize("opt", ["-O0", "-O2"])
+@pytest.mark.parametrize("opt", ["-O0", pytest.param("-O2", marks=pytest.mark.slow)])   # -O0: importers' default
 def test_each_c_file_but_the_links_calls_no_libm(sources, libm_only, opt, tmp_path):
     files = {p.name: p for src in sources.values() for p in src.glob("*.c")}
     calls = {}
@@ -176,3 +176,15 @@ def test_ceil_log2_exact(scalar, q):
     while e > -1100 and Fraction(2) ** (e - 1) >= Fraction(q):
         e -= 1
     assert scalar.tc_ceil_log2(q) == e
+
+
+def test_expm1_correctly_rounded_on_a_sample(scalar):
+    """3000 arguments of the motors' lag factor e^(-h/T) - 1 (h/T in (0, 1]: glibc's expm1 is one
+    ulp off for 8 % of them, measured) and of the whole range: every one the rounded value."""
+    import mpmath  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
+
+    rng = np.random.default_rng(12)
+    xs = np.concatenate([-rng.random(2000), rng.uniform(-40.0, 40.0, 1000)])
+    wrong = [x for x in map(float, xs) if scalar.tc_expm1(x) != _rounded(mpmath.expm1, x)]
+    assert not wrong, wrong[:5]
