@@ -36,8 +36,9 @@ REF = "extra/org.fmi-standard.fmi-ls-ref"
 #: measured on the 8000-step reference experiments: pythonfmu vs closed form 9.0e-12 (torque,
 #: q outputs) and ~4e-12; native vs closed form 4.5e-12; native vs pythonfmu 9.0e-12 / 4.0e-12
 LONG_RUN_RTOL = 2e-11
-#: ME through fmpy's CVode (rtol 1e-10, 1e-12) against the exact CS steps, damped chain, 0.5 s
-ME_RTOL = (5e-5, 2e-6)
+#: ME through fmpy's CVode (rtol 1e-8, 1e-10) against the exact CS steps, damped chain, 0.5 s; with
+#: the states' nominals (abstol = rtol x nominal) rtol 1e-12 needs more than CVode's 500 steps per 1 ms
+ME_RTOL = (1e-2, 1e-4)
 
 
 # ------------------------------------------------------------------ fixtures
@@ -106,14 +107,15 @@ def test_description_equals_pythonfmu(native_dir, fmu_dir, model):
         assert units_nat[u.get("name")] == [e.attrib for e in u.iter()]
     py_vars, nat_vars = list(py.find("ModelVariables")), list(nat.find("ModelVariables"))
     for a, b in zip(py_vars, nat_vars):             # names, vrs, causality, units, start, min/max
-        assert a.attrib == b.attrib
-        assert [e.attrib for e in a] == [e.attrib for e in b]
+        assert a.attrib == b.attrib                 # (+ the ME states' nominals: tests/test_native_me.py)
+        assert [e.attrib for e in a] == [{k: v for k, v in e.attrib.items() if k != "nominal"} for e in b]
     extra = nat_vars[len(py_vars):]                  # the ME states and derivatives, locals, after them
     assert extra and all(v.get("causality") == "local" for v in extra)
     ders = [v for v in extra if v.find("Real").get("derivative")]
     assert all(v.get("name").startswith("der(") for v in ders)
     ms_py, ms_nat = py.find("ModelStructure"), nat.find("ModelStructure")
-    assert [u.attrib for u in ms_py.find("Outputs")] == [u.attrib for u in ms_nat.find("Outputs")]
+    # the same outputs; their ME dependencies on states added (checked in tests/test_native_me.py)
+    assert [u.get("index") for u in ms_py.find("Outputs")] == [u.get("index") for u in ms_nat.find("Outputs")]
     init_py = [u.attrib for u in ms_py.find("InitialUnknowns")]
     assert [u.attrib for u in ms_nat.find("InitialUnknowns")][:len(init_py)] == init_py
     assert len(ms_nat.find("Derivatives")) == len(ders)
@@ -253,13 +255,14 @@ def test_model_exchange_agrees_with_co_simulation(native_dir, model, drive, valu
                 start_values={"b01": 10.0, "b12": 1e4, "b23": 50.0})   # damped: the solver's error stays bounded
     cs = run_isolated("torsionchain.native.runners:simulate", spec)
     worst = {}
-    for rtol in (1e-10, 1e-12):
+    for rtol in (1e-8, 1e-10):
         me = run_isolated("torsionchain.native.runners:simulate", dict(spec, fmi_type="ModelExchange", rtol=rtol))
         worst[rtol] = max(_rel(np.interp(cs["time"], me["time"], me[n]), cs[n]) for n in cs
                           if isinstance(cs[n], list) and n not in ("time", drive) and np.any(cs[n]))
-    # measured: 3.5e-6 / 7e-8 (fixed end), 9.7e-6 / 3.2e-7 (torque); the error follows the tolerance
-    assert worst[1e-10] <= ME_RTOL[0] and worst[1e-12] <= ME_RTOL[1]
-    assert worst[1e-12] < worst[1e-10] / 5
+    # measured: 4.5e-6 / 9.9e-8 (fixed end), 1.4e-3 / 1.7e-5 (torque: absolute-angle states); the error
+    # follows the tolerance: CVode's global error ~ rtol^(q/(q+1)), q >= 1, so >= 10x per 100x
+    assert worst[1e-8] <= ME_RTOL[0] and worst[1e-10] <= ME_RTOL[1]
+    assert worst[1e-10] < worst[1e-8] / 10
 
 
 #: (model, parameters, constant inputs) of the motor runs; native vs pythonfmu measured <= 1.7e-12

@@ -126,8 +126,8 @@ def test_description_equals_pythonfmu(built, train, variant):
     py_vars, nat_vars = list(py.find("ModelVariables")), list(nat.find("ModelVariables"))
     assert len(nat_vars) > len(py_vars)
     for a, b in zip(py_vars, nat_vars):             # names, vrs, causality, units, start, min/max, text
-        assert a.attrib == b.attrib
-        assert [e.attrib for e in a] == [e.attrib for e in b]
+        assert a.attrib == b.attrib                 # (+ the ME states' nominals: tests/test_native_me.py)
+        assert [e.attrib for e in a] == [{k: v for k, v in e.attrib.items() if k != "nominal"} for e in b]
     extra = nat_vars[len(py_vars):]                  # the ME derivatives, locals, after them
     names = [v.get("name") for v in py_vars]
     bodies = built[0][train][0].bodies
@@ -137,7 +137,8 @@ def test_description_equals_pythonfmu(built, train, variant):
     assert [int(v.find("Real").get("derivative")) for v in extra] == [names.index(s) + 1 for s in states]
     assert all(v.get("causality") == "local" for v in extra)
     ms_py, ms_nat = py.find("ModelStructure"), nat.find("ModelStructure")
-    assert [u.attrib for u in ms_py.find("Outputs")] == [u.attrib for u in ms_nat.find("Outputs")]
+    # the same outputs; their ME dependencies on states added (checked in tests/test_native_me.py)
+    assert [u.get("index") for u in ms_py.find("Outputs")] == [u.get("index") for u in ms_nat.find("Outputs")]
     init_py = [u.attrib for u in ms_py.find("InitialUnknowns")]
     assert [u.attrib for u in ms_nat.find("InitialUnknowns")][:len(init_py)] == init_py
     assert [int(u.get("index")) for u in ms_nat.find("Derivatives")] == \

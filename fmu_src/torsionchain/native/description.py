@@ -24,7 +24,8 @@ from .. import __version__
 from .toolchain import COMMON_SOURCES, FMI_HEADERS, NativeBuildError, c_source_dir, fmi_headers_dir
 
 __all__ = ["NATIVE_MODELS", "CHAIN_SOURCES", "MOTOR_SOURCES", "MOTORS", "CHAIN_KIND", "model_table", "native_description",
-           "describe", "variable_rows", "chain_table", "add_derivatives", "link_names"]
+           "describe", "variable_rows", "chain_table", "add_derivatives", "link_names", "chain_nominals",
+           "motor_nominals", "me_dependencies"]
 
 #: the native FMUs this module can build
 NATIVE_MODELS = ("GearTrainTorque", "GearTrainFixedEnd", "DCServoMotor", "InductionMotor")
@@ -105,6 +106,7 @@ def chain_table(model_cls, base_xml: str) -> dict:
     me = add_derivatives(rows, _chain_me_states(rows, kind, len(link_kinds) + 1), "TC_R_O_DER")
     table = {"rows": rows, "me": me, "kind": kind, "motor": False,
              "links": tuple("TC_MESH" if k == "mesh" else "TC_SHAFT" for k in link_kinds)}
+    table.update(chain_nominals(model_cls, rows, me))
     table.update(_ranges(rows, link_kinds))
     table.update(link_names(model_cls.LINKS))
     return table
@@ -126,7 +128,68 @@ def model_table(model: str, base_xml: str) -> dict:
     if model == "DCServoMotor":                       # the integrator state, a local for ME
         rows.append(("z", "local", "TC_R_M_STATE", 1, 0.0, "rad", "Angle", False))
     me = add_derivatives(rows, _MOTOR_ME_STATES[model], "TC_R_M_DER")
-    return {"rows": rows, "me": me, "kind": _KIND[model], "links": (), "motor": True}
+    table = {"rows": rows, "me": me, "kind": _KIND[model], "links": (), "motor": True}
+    table.update(motor_nominals(model, rows, me))
+    return table
+
+
+# ----------------------------------------------------------------------------- nominals
+def _positive(value: float) -> float:
+    """A nominal must be finite and > 0 (FMI 2.0 2.2.7): 1 where the model's scale is not."""
+    return float(value) if math.isfinite(value) and value > 0.0 else 1.0
+
+
+def chain_nominals(model_cls, rows: list, me: list) -> dict:
+    """``{"nominals": [...], "der_nominals": [...]}``: the scale of each Model Exchange state of a
+    chain and of its derivative, from the parameters' and inputs' start values (build time).
+
+    ``eps`` is the rigid-body acceleration of the rated drive: the start of ``eps0`` (fixed end) or
+    ``M0 / sum(J*)`` (torque model, eq 11), the paper's 10 rad/s2 where that start is 0.  A link's
+    deflection is the static one under the inertial load of the bodies behind it, ``theta_s =
+    sum_{k<s} eps sum_{j>k} J*_j / c*_k`` (eqs 4, 6 reduced); a deflection rate is ``theta_s w_1``
+    with ``w_1`` the smallest nonzero ``|lambda|`` of the chain's state matrix; an absolute angle
+    ``eps tp^2 / 2 / i_0s`` and speed ``eps tp / i_0s``: the end of the paper's run-up (tp = 3 s).
+    The derivative of a state has the nominal of the state it equals (``der(theta) = dtheta``), else
+    the state's times ``w_1`` (``eps / i_0s`` for a speed)."""
+    import numpy as np  # noqa: PLC0415
+
+    from ..fmu.reference import EPS0, TP  # noqa: PLC0415
+
+    values = {r[0]: r[4] for r in rows}
+    chain, system, _ = model_cls._build(values)
+    J, c, ratio = chain.J, chain.c, chain.ratio
+    start = {r[2]: r[4] for r in rows if r[1] == "input"}
+    eps = start.get("TC_R_IN_EPS0", start.get("TC_R_IN_M0", 0.0) / float(np.sum(J)))
+    eps = abs(eps) or EPS0
+    theta = np.concatenate(([0.0], np.cumsum([eps * np.sum(J[k + 1:]) / c[k] for k in range(len(c))])))
+    lam = np.abs(np.linalg.eigvals(system.state_space()[0]))
+    w1 = float(np.min(lam[lam > 1e-9 * np.max(lam)]))
+    scale = {"TC_R_O_TH": lambda s: (theta[s], theta[s] * w1),
+             "TC_R_O_DTH": lambda s: (theta[s] * w1, theta[s] * w1 ** 2),
+             "TC_R_O_Q": lambda s: (eps * TP ** 2 / 2 / ratio[s], eps * TP / ratio[s]),
+             "TC_R_O_PHI": lambda s: (eps * TP ** 2 / 2, eps * TP),
+             "TC_R_O_W": lambda s: (eps * TP / ratio[s], eps / ratio[s])}
+    pairs = [scale[rows[vr][2]](rows[vr][3]) for vr in me]
+    return {"nominals": [_positive(a) for a, _ in pairs], "der_nominals": [_positive(b) for _, b in pairs]}
+
+
+def motor_nominals(model: str, rows: list, me: list) -> dict:
+    """``{"nominals": [...], "der_nominals": [...]}`` of a motor's Model Exchange states, from its
+    parameters' start values.  DC servo: the voltage scale ``U`` is ``U_max`` (``kt w_end``, the
+    back-EMF at the speed ``w_end = eps0 tp`` of the end of the run-up, where ``U_max = 0``: no
+    limit); the current ``U / R`` (``U`` on the resistance) and its derivative over ``L / R``, the PI
+    integrator ``z`` ``U / Ki`` (its part of the voltage reaching ``U``) and ``der(z) = e``
+    ``w_end``.  Induction motor: the torque ``M_k`` (Kloss's breakdown torque), its derivative over
+    ``T_e``."""
+    p = {r[0]: abs(r[4]) for r in rows if r[1] == "parameter"}
+    if model == "DCServoMotor":
+        w_end = p["eps0"] * p["tp"]
+        u = p["U_max"] or p["kt"] * w_end
+        scales = {"i": (u / p["R"], u / p["L"]), "z": (u / p["Ki"], w_end)}
+    else:
+        scales = {"M0": (p["M_k"], p["M_k"] / p["T_e"])}
+    pairs = [scales[rows[vr][0]] for vr in me]
+    return {"nominals": [_positive(a) for a, _ in pairs], "der_nominals": [_positive(b) for _, b in pairs]}
 
 
 def _model_class(model: str):
@@ -176,7 +239,7 @@ def _table_c(model: str, guid: str, table: dict) -> str:
     caus = {"parameter": "TC_PARAMETER", "input": "TC_INPUT", "output": "TC_OUTPUT", "local": "TC_LOCAL"}
     header = "motor_fmu.h" if table["motor"] else "tc_chain.h"
     lines = [f"/* tc_model_def.c -- the variable table of {model} (generated by torsionchain.native.build) */",
-             '#include "fmi2_common.h"', f'#include "{header}"', "",
+             '#include "fmi2_common.h"', '#include "tc_me.h"', f'#include "{header}"', "",
              "static const tc_var VARS[] = {"]
     ranges = table.get("ranges", {})
     for name, c, role, index, start, _, _, *integer in table["rows"]:
@@ -185,7 +248,9 @@ def _table_c(model: str, guid: str, table: dict) -> str:
         lines.append(f"    {{{_c_string(name)}, {caus[c]}, {role}, {index}, {start!r}, "
                      f"{int(bool(integer and integer[0]))}, {tail}}},")
     lines += ["};", f"static const int LINKS[] = {{{', '.join(table['links']) or '0'}}};",
-              f"static const int ME_STATES[] = {{{', '.join(str(v) for v in table['me'])}}};", "",
+              f"static const int ME_STATES[] = {{{', '.join(str(v) for v in table['me'])}}};",
+              "/* the Model Exchange states' nominal values (fmi2GetNominalsOfContinuousStates) */",
+              f"const double TC_ME_NOMINALS[] = {{{', '.join(map(repr, _nominals(table))) or '1.0'}}};", "",
               *(["static const char *const LINK_NAMES[] = {" + ", ".join(_c_string(e) for e in table["elements"])
                  + "};"] if table.get("elements") else []),
               "const tc_model_def TC_MODEL_DEF = {",
@@ -196,6 +261,80 @@ def _table_c(model: str, guid: str, table: dict) -> str:
               f"    {'LINK_NAMES' if table.get('elements') else 'NULL'}, "
               f"{_c_string(table['body']) if table.get('body') else 'NULL'},", "};", ""]
     return "\n".join(lines)
+
+
+def _nominals(table: dict) -> list:
+    """The ME states' nominals of ``table`` (1 each for a table without them)."""
+    return [float(v) for v in table.get("nominals", [1.0] * len(table["me"]))]
+
+
+# ----------------------------------------------------------------------------- ME dependencies
+#: each chain output as a linear form in tc_chain.h's state (``phi0``, ``theta_s``, ``w0``, ``dtheta_s``;
+#: ``theta_0 = 0``; the fixed end's ``phi0``, ``w0`` are inputs) up to its factors (a ratio, a
+#: stiffness), by role and body/link index ``s``: ``{symbol: sign}``; a link's load ``c (theta_{s+1} -
+#: theta_s) + b (dtheta_{s+1} - dtheta_s)``, the fixed end's ``M0`` eq 13
+_CHAIN_OUTPUT_OF = {
+    "TC_R_O_PHI": lambda s, last: {"phi0": 1, ("th", s): 1}, "TC_R_O_Q": lambda s, last: {"phi0": 1, ("th", s): 1},
+    "TC_R_O_W": lambda s, last: {"w0": 1, ("dth", s): 1}, "TC_R_O_TH": lambda s, last: {("th", s): 1},
+    "TC_R_O_DTH": lambda s, last: {("dth", s): 1},
+    "TC_R_O_LOAD": lambda s, last: {("th", s + 1): 1, ("th", s): -1, ("dth", s + 1): 1, ("dth", s): -1},
+    "TC_R_O_ERR": lambda s, last: {("th", last): 1}, "TC_R_O_ERRM": lambda s, last: {("th", last): 1},
+    "TC_R_O_M0": lambda s, last: {("th", 1): -1, ("dth", 1): -1}}
+#: the motors' outputs as functions of their Model Exchange states (motors.c: M0 = kt i, u(z, e))
+_MOTOR_OUTPUT_OF = {"DCServoMotor": {"M0": {"i"}, "i": {"i"}, "u": {"z"}}, "InductionMotor": {"M0": {"M0"}}}
+
+
+def _chain_form(role: str, s: int, last: int, fixed_end: bool) -> dict:
+    """The output's linear form without the zero ``theta_0`` and (fixed end) the inputs ``phi0``, ``w0``."""
+    form = _CHAIN_OUTPUT_OF.get(role, lambda s, last: {})(s, last)
+    return {k: v for k, v in form.items()
+            if not (k in ("phi0", "w0") and fixed_end) and not (k not in ("phi0", "w0") and k[1] == 0)}
+
+
+def _chain_dependencies(table: dict, outputs: list) -> dict:
+    """The chain's outputs' Model Exchange states: each output's form times the inverse of the map
+    from the state to the ME states (the torque model's ``q_s = (phi0 + theta_s) / i_0s``), its
+    nonzero pattern; the ratios, one per ME state, scale rows and so do not change that pattern."""
+    import numpy as np  # noqa: PLC0415
+
+    rows, me = table["rows"], table["me"]
+    fixed_end, last = table["kind"] == "TC_KIND_FIXED_END", len(table["links"])
+    forms = {vr: _chain_form(rows[vr][2], rows[vr][3], 0, fixed_end) for vr in me}
+    symbols = sorted({k for f in forms.values() for k in f}, key=str)
+    if len(symbols) != len(me):
+        raise NativeBuildError(f"{len(me)} Model Exchange states over {len(symbols)} state entries")
+    T = np.array([[forms[vr].get(k, 0) for k in symbols] for vr in me], dtype=float)
+    inv = np.linalg.inv(T)                          # state entries from the ME states
+    deps = {}
+    for vr in outputs:
+        form = _chain_form(rows[vr][2], rows[vr][3], last, fixed_end)
+        c = np.array([form.get(k, 0) for k in symbols], dtype=float) @ inv
+        deps[vr] = {me[j] for j in np.flatnonzero(np.abs(c) > 1e-12)}
+    return deps
+
+
+def me_dependencies(model: str, table: dict) -> dict:
+    """``{output vr: Model Exchange state vrs}``: the continuous states each continuous output is a
+    function of in Model Exchange (where the states are knowns), added to the outputs' input
+    dependencies of Co-Simulation in the one ModelStructure FMI 2.0 has (2.2.8)."""
+    rows, me = table["rows"], table["me"]
+    outputs = [vr for vr, r in enumerate(rows) if r[1] == "output" and not r[7]]
+    if table["motor"]:
+        by_name = {rows[vr][0]: vr for vr in me}
+        fn = _MOTOR_OUTPUT_OF.get(model, {})
+        return {vr: {by_name[n] for n in fn.get(rows[vr][0], ())} for vr in outputs}
+    return _chain_dependencies(table, outputs)
+
+
+def _add_state_dependencies(ms: Element, deps: dict) -> None:
+    """Extend each output's ``dependencies`` (1-based indices, sorted) by its Model Exchange states."""
+    for u in ms.find("Outputs"):
+        vr = int(u.get("index")) - 1
+        if deps.get(vr):
+            have = {int(i) for i in (u.get("dependencies") or "").split()}
+            u.set("dependencies", " ".join(str(i) for i in sorted(have | {v + 1 for v in deps[vr]})))
+            if u.get("dependenciesKind") is not None:
+                raise NativeBuildError(f"output {vr}: dependenciesKind is not extended here")
 
 
 # ----------------------------------------------------------------------------- description
@@ -272,13 +411,18 @@ def describe(model: str, base_xml: str, table: dict) -> tuple:
             state = table["rows"][table["me"][index]][0]
             text = f"Time derivative of the continuous state {state} (Model Exchange)"
             attrs["derivative"] = str(table["me"][index] + 1)
+            if "der_nominals" in table:
+                attrs["nominal"] = repr(float(table["der_nominals"][index]))
         else:
             text = f"Continuous state {name} (Model Exchange; the integral of the speed error e)"
         sv = SubElement(mv, "ScalarVariable", dict(
             name=name, valueReference=str(vr), description=text,
             causality="local", variability="continuous", initial="calculated"))
         SubElement(sv, "Real", attrs)
+    for vr, nominal in zip(table["me"], _nominals(table)):     # the states' scales (chain_nominals)
+        mv[vr][0].set("nominal", repr(nominal))
     ms = root.find("ModelStructure")
+    _add_state_dependencies(ms, me_dependencies(model, table))
     ders = Element("Derivatives")
     for vr in ders_vr:
         SubElement(ders, "Unknown", index=str(vr + 1))

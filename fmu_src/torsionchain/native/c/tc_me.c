@@ -140,6 +140,6 @@ int tc_me_nominals(tc_instance *inst, double nominal[], size_t nx, const char *f
 {
     size_t i;
     if (check_nx(inst, nominal, nx, fname) != TC_OK) return TC_ERROR;
-    for (i = 0; i < nx; i++) nominal[i] = 1.0;
+    for (i = 0; i < nx; i++) nominal[i] = TC_ME_NOMINALS[i];
     return TC_OK;
 }

@@ -17,6 +17,10 @@
 extern "C" {
 #endif
 
+/* the nominal value of each Model Exchange state (TC_MODEL_DEF.n_me_states of them), generated in
+   the table tc_model_def.c from the model's own scales (torsionchain.native.description) */
+extern const double TC_ME_NOMINALS[];
+
 int tc_me_n_indicators(void);
 /* the event update: the model's discrete update (state events) and the next time event
    (*next_defined = 0: none); *changed = 1 when the continuous states moved */
