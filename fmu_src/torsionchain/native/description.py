@@ -10,6 +10,10 @@ parameters (backlash, friction) declare their guards as ``numberOfEventIndicator
 model's :class:`~torsionchain.fmu.variables.Var` carries from where it is made; the C code knows no
 names and no number of bodies, so a chain of any length is a different table (:func:`chain_table`,
 the same for the four-mass models and a user's train: :mod:`.train`), described with :func:`describe`.
+Every Model Exchange state and derivative gets a ``nominal`` from the model's own scales
+(:func:`chain_nominals`, :func:`motor_nominals`; the C table's ``TC_ME_NOMINALS[]`` for
+``fmi2GetNominalsOfContinuousStates``), and every output's dependencies list, besides its
+Co-Simulation inputs, the ME states it is a function of (:func:`me_dependencies`).
 The GUID is a hash of the sources and the table.
 """
 from __future__ import annotations
