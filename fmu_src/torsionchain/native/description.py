@@ -395,7 +395,7 @@ def describe(model: str, base_xml: str, table: dict) -> tuple:
         modelIdentifier=cs.get("modelIdentifier"), needsExecutionTool="false",
         completedIntegratorStepNotNeeded="true", canBeInstantiatedOnlyOncePerProcess="false",
         canNotUseMemoryManagementFunctions="true", canGetAndSetFMUstate="true",
-        canSerializeFMUstate="true", providesDirectionalDerivative="false"))
+        canSerializeFMUstate="true", providesDirectionalDerivative="false" if table["motor"] else "true"))
     for el in (me, cs):
         sf = SubElement(el, "SourceFiles")
         for f in files:

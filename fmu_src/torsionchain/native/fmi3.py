@@ -139,7 +139,8 @@ def fmi3_description(xml2: str, token: str) -> str:
     root.set("generationTool", f"torsionchain {__version__} native C FMU (sources/, FMI 3.0 CS + ME)")
     model = root2.find("CoSimulation").get("modelIdentifier")
     common = dict(modelIdentifier=model, canGetAndSetFMUState="true", canSerializeFMUState="true",
-                  providesDirectionalDerivatives="false", providesAdjointDerivatives="false")
+                  providesDirectionalDerivatives=root2.find("ModelExchange").get("providesDirectionalDerivative", "false"),
+                  providesAdjointDerivatives=root2.find("ModelExchange").get("providesDirectionalDerivative", "false"))
     SubElement(root, "ModelExchange", dict(common, needsCompletedIntegratorStep="false"))
     SubElement(root, "CoSimulation", dict(common, canHandleVariableCommunicationStepSize="true",
                                           hasEventMode="false", maxOutputDerivativeOrder="0"))
