@@ -30,8 +30,8 @@ if native.find_compiler() is None or shutil.which("nm") is None:
 from torsionchain.native.description import NATIVE_MODELS, native_description  # noqa: E402
 
 CC = native.find_compiler()
-#: the files still calling libm, and why: tc_links.c (sqrt, fmax, fmin, exp) is not converted yet
-LIBM_USERS = {"tc_links.c"}
+#: the files still calling libm (none: every C file uses tc_expm.h's replacements)
+LIBM_USERS: set = set()
 CHAIN = ("GearTrainTorque", "GearTrainFixedEnd")
 
 
@@ -70,7 +70,7 @@ def sources(tmp_path_factory) -> dict:
 
 
 @pytest.mark.parametrize("opt", ["-O0", pytest.param("-O2", marks=pytest.mark.slow)])   # -O0: importers' default
-def test_each_c_file_but_the_links_calls_no_libm(sources, libm_only, opt, tmp_path):
+def test_no_c_file_calls_libm(sources, libm_only, opt, tmp_path):
     files = {p.name: p for src in sources.values() for p in src.glob("*.c")}
     calls = {}
     for name, path in sorted(files.items()):
@@ -81,9 +81,7 @@ def test_each_c_file_but_the_links_calls_no_libm(sources, libm_only, opt, tmp_pa
     assert {n for n, c in calls.items() if c} == LIBM_USERS & set(files), calls
 
 
-@pytest.mark.parametrize("model", [pytest.param(m, marks=pytest.mark.xfail(
-    strict=True, reason="tc_links.c still calls libm (sqrt, fmax, fmin, exp)")) if m in CHAIN else m
-    for m in NATIVE_MODELS])
+@pytest.mark.parametrize("model", NATIVE_MODELS)
 def test_importer_build_leaves_no_libm_symbol(sources, libm_only, model, tmp_path):
     src = sources[model]
     lib = tmp_path / f"{model}.so"
@@ -100,6 +98,8 @@ SHIM = """#include "tc_expm.h"
 double shim_sqrt(double x) { return tc_sqrt(x); }
 double shim_fmax(double a, double b) { return tc_fmax(a, b); }
 double shim_fmin(double a, double b) { return tc_fmin(a, b); }
+double shim_floor(double x) { return tc_floor(x); }
+double shim_ceil(double x) { return tc_ceil(x); }
 """
 
 
@@ -113,7 +113,7 @@ def scalar(request, tmp_path_factory):
     subprocess.run([*CC.split(), request.param, "-shared", "-fPIC", "-Wall", "-Wextra", "-Werror", f"-I{src}",
                     "-o", str(lib), str(d / "shim.c"), str(src / "tc_expm.c")], check=True)
     dll = ctypes.CDLL(str(lib))
-    for name in ("tc_expm1", "tc_exp", "shim_sqrt"):
+    for name in ("tc_expm1", "tc_exp", "shim_sqrt", "shim_floor", "shim_ceil"):
         getattr(dll, name).restype = ctypes.c_double
         getattr(dll, name).argtypes = [ctypes.c_double]
     for name in ("shim_fmax", "shim_fmin"):
@@ -165,6 +165,17 @@ def test_fmax_fmin_follow_c99(scalar, a, b):
         return
     nums = [v for v in (a, b) if not math.isnan(v)]
     assert scalar.shim_fmax(a, b) == max(nums) and scalar.shim_fmin(a, b) == min(nums)
+
+
+@given(st.floats(allow_nan=True) | st.floats(-1e6, 1e6) | st.sampled_from([-0.5, 0.5, -1.0, 2.0 ** 52 - 0.5,
+                                                                          -(2.0 ** 52) + 0.5, 2.0 ** 53]))
+def test_floor_and_ceil_are_exact(scalar, x):
+    if math.isnan(x):
+        assert math.isnan(scalar.shim_floor(x)) and math.isnan(scalar.shim_ceil(x))
+    elif math.isinf(x):
+        assert scalar.shim_floor(x) == x and scalar.shim_ceil(x) == x
+    else:
+        assert scalar.shim_floor(x) == math.floor(x) and scalar.shim_ceil(x) == math.ceil(x)   # Python's exact ints
 
 
 @given(st.floats(1e-300, 1e300) | st.sampled_from([2.0 ** k for k in range(-60, 60)]) |

@@ -11,7 +11,7 @@
  * scaling the velocities by the highest uncoupled frequency -- torsionchain.stepper.discretize.
  *
  * The scalar functions the native FMUs take from libm elsewhere are here instead (tc_sqrt,
- * tc_fmax, tc_fmin, tc_ceil_log2, tc_expm1, tc_exp), so that a library compiled from the FMU's
+ * tc_fmax, tc_fmin, tc_floor, tc_ceil, tc_ceil_log2, tc_expm1, tc_exp), so that a library compiled from the FMU's
  * sources/ with an importer's plain command (no -lm) has no unresolved libm symbol: the square
  * root is the processor's instruction (IEEE 754, correctly rounded: the same bits as libm's);
  * tc_expm1 and tc_exp are evaluated in double-double arithmetic and rounded once, so they are
@@ -35,6 +35,23 @@ static inline double tc_sqrt(double x) { return sqrt(x); }   /* other processors
 /* C99 fmax / fmin (a NaN argument gives the other one; x86-64 maxsd/minsd order otherwise) */
 static inline double tc_fmax(double a, double b) { return a != a ? b : (b != b ? a : (a > b ? a : b)); }
 static inline double tc_fmin(double a, double b) { return a != a ? b : (b != b ? a : (a < b ? a : b)); }
+
+/* floor and ceil, exact: below 2^52 in magnitude through the 64-bit integer (truncation toward
+   zero, corrected by one); at or above it (and for inf and NaN) x is already its own value */
+static inline double tc_floor(double x)
+{
+    double t;
+    if (!(x > -4503599627370496.0 && x < 4503599627370496.0)) return x;
+    t = (double)(long long)x;
+    return t > x ? t - 1.0 : t;
+}
+static inline double tc_ceil(double x)
+{
+    double t;
+    if (!(x > -4503599627370496.0 && x < 4503599627370496.0)) return x;
+    t = (double)(long long)x;
+    return t < x ? t + 1.0 : t;
+}
 
 /* ceil(log2(q)) of a finite q > 0, exactly (frexp: q = f 2^e, 1/2 <= f < 1) */
 int tc_ceil_log2(double q);

@@ -399,7 +399,7 @@ tl_chain *tl_new(int fixed_end, int n, const double *J, const double *c, const d
     for (i = 0; i < n - 1; i++) kk[i] += c[i];
     for (i = 1; i < n; i++) kk[i] += c[i - 1];
     for (i = 0; i < n; i++) if (kk[i] / J[i] > wmax) wmax = kk[i] / J[i];
-    ch->w = sqrt(wmax);
+    ch->w = tc_sqrt(wmax);
     /* NonlinearChain.damping_rate: (b_{s-1} + b_s + bv on the last body) / J; the grid interval
        over the faster of w and a quarter of it (PiecewiseStepper.dt_sub) */
     for (i = 0; i < n; i++) kk[i] = 0.0;
@@ -407,7 +407,7 @@ tl_chain *tl_new(int fixed_end, int n, const double *J, const double *c, const d
     for (i = 1; i < n; i++) kk[i] += b[i - 1];
     kk[n - 1] += ch->bv;
     for (i = 0; i < n; i++) if (kk[i] / J[i] > drate) drate = kk[i] / J[i];
-    ch->dt_sub = SUB_FACTOR / fmax(ch->w, 0.25 * drate);
+    ch->dt_sub = SUB_FACTOR / tc_fmax(ch->w, 0.25 * drate);
     ch->piece = TL_MAX_SUBGRID * ch->dt_sub;
     for (i = 0; i < nz; i++) ch->sc[i] = (i >= n && i < 2 * n) ? 1.0 / ch->w : 1.0;
     return ch;
@@ -473,7 +473,7 @@ static int flow_taylor(tl_chain *ch, const msys *ms, const double *z, double tau
     double sig = tau / ch->dt_sub, a, term, y[nz], v[nz], w[nz];
     const double *s = ch->sc;
     if (!(sig >= 0.0)) return -1;
-    p = (int)ceil(sig * ms->theta / FLOW_SPLIT);
+    p = (int)tc_ceil(sig * ms->theta / FLOW_SPLIT);
     if (p < 1) p = 1;
     a = sig * ms->theta / p;
     for (m = 0, term = 1.0; m < FLOW_TERMS; m++) {        /* term = a^{m+1} / (m+1)! */
@@ -546,7 +546,7 @@ static void weights(const tl_chain *ch, const double *Z, double *W, int *mask)
     }
     for (i = 0; i < 3; i++) {
         double mx = 0.0;
-        for (r = 0; r < n2; r++) mx = fmax(mx, fabs(Z[(size_t)r * nz + n2 + i]) * W[r]);
+        for (r = 0; r < n2; r++) mx = tc_fmax(mx, fabs(Z[(size_t)r * nz + n2 + i]) * W[r]);
         W[n2 + i] = mx > 0.0 ? mx / ch->w : 1.0;
         W[n2 + 3 + i] = W[n2 + i] / ch->w;
     }
@@ -584,7 +584,7 @@ static int build_search(tl_chain *ch, msys *ms)
             ms->P[(size_t)i * nz + j] = v;
             acc += fabs(v);
         }
-        ms->theta = fmax(ms->theta, acc);
+        ms->theta = tc_fmax(ms->theta, acc);
     }
     for (q = 0, f = 0; q < ms->ng; q++) {
         ms->g0[q] = f;
@@ -612,7 +612,7 @@ static int build_search(tl_chain *ch, msys *ms)
         if (!mask[i]) continue;
         for (j = 0; j < nz; j++)
             if (mask[j]) acc += (i == j ? ms->Z[(size_t)i * nz + j] : fabs(W[i] * ms->Z[(size_t)i * nz + j] / W[j]));
-        mu = fmax(mu, acc);
+        mu = tc_fmax(mu, acc);
     }
     for (i = 0; i < nz; i++) ms->W[i] = mask[i] ? W[i] : 0.0;
     for (f = 0; f < nf; f++) {
@@ -633,7 +633,7 @@ static int build_search(tl_chain *ch, msys *ms)
                 nxt[j] = acc * (dt / Q);
             }
             for (j = 0; j < nz; j++) if (mask[j]) lead += fabs(nxt[j]) / W[j];
-            tailc[f] = (double)Q * (Q - 1) * (Q - 2) / 6.0 * lead * exp(mu * dt);
+            tailc[f] = (double)Q * (Q - 1) * (Q - 2) / 6.0 * lead * tc_exp(mu * dt);
             done &= tailc[f] <= TAIL_RTOL * scale[f];
             first &= tailc[f] <= FIRST_RTOL * scale[f];
         }
@@ -903,8 +903,8 @@ static int first_event(tl_chain *ch, msys *ms, const double *z, double H, int at
                 return 1;
             }
         if (!(H / dt < (double)MAX_K)) return -1;
-        K = (int)floor(H / dt);
-        r = fmax(H - K * dt, 0.0);
+        K = (int)tc_floor(H / dt);
+        r = tc_fmax(H - K * dt, 0.0);
         memcpy(zk, z, sizeof(double) * (size_t)nz);
         for (k = 0; k <= K; k++) {
             double L = k < K ? 1.0 : r / dt, best = -1.0;
@@ -1001,7 +1001,7 @@ static int fail(char *msg, size_t n, const char *what)
 static int step1(tl_chain *ch, double *x, int *mode, const double *u0, const double *u1, double h, double t0,
                  char *msg, size_t n)
 {
-    int nz = ch->nz, frozen = 0, nev = 0, cap = (int)fmin((double)MAX_EVENTS, 8.0 + ceil(MAX_RATE * h));
+    int nz = ch->nz, frozen = 0, nev = 0, cap = (int)tc_fmin((double)MAX_EVENTS, 8.0 + tc_ceil(MAX_RATE * h));
     double du[2], t = 0.0, z[nz], ze[nz], zn[nz];
     const char *bad = "the exponential of a link mode failed (non-finite, or out of memory)";
     du[0] = (u1[0] - u0[0]) / h;
@@ -1046,7 +1046,7 @@ int tl_advance(tl_chain *ch, double *x, int *mode, const double *u, const double
                char *msg, size_t n)
 {
     /* LinkedChain.step: equal pieces of at most TL_MAX_SUBGRID sub-grid intervals */
-    double kk = fmax(1.0, ceil(h / ch->piece - 1e-9)), d;
+    double kk = tc_fmax(1.0, tc_ceil(h / ch->piece - 1e-9)), d;
     int k, j, foh = du[0] != 0.0 || du[1] != 0.0;
     if (!(kk <= TL_MAX_PIECES)) {
         snprintf(msg, n, "the step is too long for the event search with links (%.3g pieces of %.3g s, at "
@@ -1082,8 +1082,8 @@ int tl_flow(tl_chain *ch, const int *mode, double *x, const double *u, const dou
         matvec(nz, ch->bufE, z, zn);
     } else {
         if (!(tau / ch->dt_sub < (double)MAX_K)) return 1;
-        K = (int)floor(tau / ch->dt_sub);
-        r = fmax(tau - K * ch->dt_sub, 0.0);
+        K = (int)tc_floor(tau / ch->dt_sub);
+        r = tc_fmax(tau - K * ch->dt_sub, 0.0);
         for (k = 0; k < K; k++) {
             matvec(nz, ms->E0, z, zn);
             memcpy(z, zn, sizeof z);
