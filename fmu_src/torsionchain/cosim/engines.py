@@ -151,9 +151,9 @@ def _child_run(spec: dict, workdir: str) -> TimeResponse:
     """The child process: run ``spec["engine"]``, return its signals as a response."""
     engine = spec["engine"]
     if engine in FMPY_MASTERS:
-        from .masters import co_simulate, servo_co_simulate  # noqa: PLC0415
+        from .masters import co_simulate  # noqa: PLC0415
 
-        time, data, info = (servo_co_simulate if spec.get("kind") == "servo" else co_simulate)(spec, workdir)
+        time, data, info = co_simulate(spec, workdir)
     elif engine in ("ecos", "ecos-proxy"):
         time, data, info = _child_ecos(spec, workdir)
     else:

@@ -28,7 +28,7 @@ import numpy as np
 
 from .system import FMPY_MASTERS, CosimError
 
-__all__ = ["Slave", "Coupling", "co_simulate", "ServoCoupling", "servo_co_simulate"]
+__all__ = ["Slave", "Coupling", "co_simulate", "ServoCoupling"]
 
 
 class Slave:
@@ -206,18 +206,20 @@ def _loop(c: Coupling, spec: dict, master: str, M: float, w: float) -> tuple:
 
 
 def co_simulate(spec: dict, workdir: str) -> tuple:
-    """Run the master ``FMPY_MASTERS[spec["engine"]]`` on the spec's two FMUs.
+    """Run the master ``FMPY_MASTERS[spec["engine"]]`` on the spec's two FMUs (a servo spec,
+    ``kind == "servo"``: :class:`ServoCoupling` and its loop).
 
     Returns ``(time, rows, info)``: the communication points, one row per point (motor
     signals then gear signals, as ``spec["motor_signals"]``/``["gear_signals"]``) and what
     the master reports (``master``, ``coupling``, ``loop_s``; iteration counts for ``iterative``).
     """
     master = FMPY_MASTERS[spec["engine"]]
-    c = Coupling(spec, workdir)
+    servo = spec.get("kind") == "servo"              # the servo axis: ServoDrive + GearTrainTorque
+    c = (ServoCoupling if servo else Coupling)(spec, workdir)
     try:
         M, w = c.initialize(spec)
         loop_t0 = _time.perf_counter()
-        rows, info = _loop(c, spec, master, M, w)
+        rows, info = (_servo_loop if servo else _loop)(c, spec, master, M, w)
         loop_s = _time.perf_counter() - loop_t0
         for s in c.slaves:
             s.fmu.terminate()
@@ -328,21 +330,3 @@ def _servo_loop(c: ServoCoupling, spec: dict, master: str, M: float, gv) -> tupl
         info.update(iterations=n, mean_iterations=1.0, max_iterations=1, unconverged_steps=0)
     return rows, info
 
-
-def servo_co_simulate(spec: dict, workdir: str) -> tuple:
-    """:func:`co_simulate` for the servo axis (``spec["kind"] == "servo"``)."""
-    master = FMPY_MASTERS[spec["engine"]]
-    c = ServoCoupling(spec, workdir)
-    try:
-        M, gv = c.initialize(spec)
-        loop_t0 = _time.perf_counter()
-        rows, info = _servo_loop(c, spec, master, M, gv)
-        loop_s = _time.perf_counter() - loop_t0
-        for s in c.slaves:
-            s.fmu.terminate()
-    except Exception as e:
-        raise CosimError(f"{spec['engine']}: {e!r}\nFMU messages:\n{c.messages()}") from None
-    info = {"master": master, "coupling": spec["coupling"] if master == "iterative" else "zoh",
-            "loop_s": loop_s, **info}
-    h, n = float(spec["step"]), int(spec["n_steps"])
-    return np.array([k * h for k in range(n + 1)]), np.array(rows), info
