@@ -71,8 +71,9 @@ class Slave:
         return lambda: self.fmu.getReal(vrs)
 
 
-class Coupling:
-    """The motor and gear-train slaves of a run, and the two coupling variables."""
+class _Pair:
+    """The two slaves of a run (instances ``motor`` and ``gear``), their recorded signals and the
+    torque ``M0`` the gear train takes from the motor side."""
 
     def __init__(self, spec: dict, workdir: str):
         # spec["fmus"]: file names in the run's folder (engines.run copies the FMUs there)
@@ -81,18 +82,29 @@ class Coupling:
         self.read_motor = self.motor.getter(spec["motor_signals"])
         self.read_gear = self.gear.getter(spec["gear_signals"])
         self.iM0 = spec["motor_signals"].index("M0")
-        self.iw0 = spec["gear_signals"].index("w0")
-        self._vw0, self._vM0 = [self.motor.vr["w0"]], [self.gear.vr["M0"]]
+        self._vM0 = [self.gear.vr["M0"]]
 
     @property
     def slaves(self) -> tuple:
         return self.motor, self.gear
 
-    def set_w0(self, w: float) -> None:
-        self.motor.fmu.setReal(self._vw0, [w])
-
     def set_M0(self, M: float) -> None:
         self.gear.fmu.setReal(self._vM0, [M])
+
+    def messages(self, n: int = 20) -> str:
+        return "\n".join(self.motor.messages[-n:] + self.gear.messages[-n:])
+
+
+class Coupling(_Pair):
+    """The motor and gear-train slaves of a run, and the two coupling variables."""
+
+    def __init__(self, spec: dict, workdir: str):
+        super().__init__(spec, workdir)
+        self.iw0 = spec["gear_signals"].index("w0")
+        self._vw0 = [self.motor.vr["w0"]]
+
+    def set_w0(self, w: float) -> None:
+        self.motor.fmu.setReal(self._vw0, [w])
 
     def initialize(self, spec: dict) -> tuple:
         """Parameters, initialization mode, consistent coupling at t = 0; returns ``(M0, w0)``."""
@@ -111,9 +123,6 @@ class Coupling:
         for s in self.slaves:
             s.fmu.exitInitializationMode()
         return M, w
-
-    def messages(self, n: int = 20) -> str:
-        return "\n".join(self.motor.messages[-n:] + self.gear.messages[-n:])
 
 
 # ------------------------------------------------------------------------- one macro step each
@@ -232,7 +241,7 @@ def co_simulate(spec: dict, workdir: str) -> tuple:
 
 
 # ------------------------------------------------------------------------- the servo axis
-class ServoCoupling:
+class ServoCoupling(_Pair):
     """``ServoDrive`` (instance ``motor``) and ``GearTrainTorque`` (``gear``) of a servo run.
 
     The drive's feedback inputs are the gear train's outputs ``phi0``, ``w0``, ``phi3`` (as ``phiN``)
@@ -242,28 +251,16 @@ class ServoCoupling:
     def __init__(self, spec: dict, workdir: str):
         from .servo import command_source  # noqa: PLC0415
 
-        self.motor = Slave(os.path.join(workdir, spec["fmus"]["motor"]), "motor", workdir)
-        self.gear = Slave(os.path.join(workdir, spec["fmus"]["gear"]), "gear", workdir)
-        self.read_motor = self.motor.getter(spec["motor_signals"])
-        self.read_gear = self.gear.getter(spec["gear_signals"])
-        self.iM0 = spec["motor_signals"].index("M0")
+        super().__init__(spec, workdir)
         gs = spec["gear_signals"]
         self._ifb = [gs.index(g) for g, _ in spec["feedback"]]
         self._vfb = [self.motor.vr[d] for _, d in spec["feedback"]]
         self._vcmd = [self.motor.vr[n] for n in spec["command_inputs"]]
-        self._vM0 = [self.gear.vr["M0"]]
         self.command = command_source(spec["motion"], float(spec["motor_reals"]["Ts"]))
-
-    @property
-    def slaves(self) -> tuple:
-        return self.motor, self.gear
 
     def set_inputs(self, t: float, gv) -> None:
         """The drive's command at ``t`` and its feedback from the gear row ``gv`` (values at ``t``)."""
         self.motor.fmu.setReal(self._vcmd + self._vfb, self.command(t) + [gv[i] for i in self._ifb])
-
-    def set_M0(self, M: float) -> None:
-        self.gear.fmu.setReal(self._vM0, [M])
 
     def initialize(self, spec: dict) -> tuple:
         """Parameters, initialization mode, the coupling at t = 0; returns ``(M0, gear row)``."""
@@ -282,9 +279,6 @@ class ServoCoupling:
         for s in self.slaves:
             s.fmu.exitInitializationMode()
         return M, self.read_gear()
-
-    def messages(self, n: int = 20) -> str:
-        return "\n".join(self.motor.messages[-n:] + self.gear.messages[-n:])
 
 
 def _servo_loop(c: ServoCoupling, spec: dict, master: str, M: float, gv) -> tuple:
