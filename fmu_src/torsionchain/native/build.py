@@ -32,10 +32,9 @@ from pathlib import Path
 from xml.etree.ElementTree import fromstring
 
 from ..hosts.cross import LINUX64, compiler, missing
-from ..hosts.fmu_files import archive_bytes
 from .description import NATIVE_MODELS, model_table, native_description
 from .toolchain import (CFLAGS, FMU_PLATFORMS, NativeBuildError, c_source_dir, compile_binaries,
-                        compile_binary, find_compiler, fmi_headers_dir, platform_dir)
+                        compile_binary, find_compiler, fmi_headers_dir, platform_dir, write_validated_fmu)
 
 __all__ = ["NATIVE_MODELS", "NativeBuildError", "build_native", "build_native_for_cli", "build_one", "build_fmi3_one",
            "write_native_fmu", "toolchain_note", "fmu_platforms", "platform_note", "binary_member",
@@ -53,14 +52,6 @@ def reference_files(model: str, output_names=None) -> dict:
 
 
 # ----------------------------------------------------------------------------- build
-def _write_fmu(path: Path, members: dict) -> None:
-    """The zip of ``members`` (regular-file modes) written to ``path`` by the package's one atomic
-    writer (usual mode, through symlinks: :func:`torsionchain.files.atomic_write_bytes`)."""
-    from ..files import atomic_write_bytes  # noqa: PLC0415
-
-    atomic_write_bytes(path, archive_bytes(members), "--out")
-
-
 def fmu_platforms() -> tuple:
     """The platforms (:data:`~.toolchain.FMU_PLATFORMS`) whose compiler is found here."""
     return tuple(p for p in FMU_PLATFORMS if p is LINUX64 or compiler(p) is not None)
@@ -117,23 +108,7 @@ def write_native_fmu(model: str, xml: str, sources: dict, extra: dict, out_dir, 
         members.update({f"sources/{n}": d for n, d in sorted(sources.items())})
         members.update({binary_member(p, model): lib.read_bytes() for p, lib in libs.items()})
         members.update(extra)
-        final = out / f"{model}.fmu"
-        if validate:
-            staged = Path(tmp) / f"{model}.fmu"
-            staged.write_bytes(archive_bytes(members))
-            _validate(staged)
-        _write_fmu(final, members)
-    return final
-
-
-def _validate(fmu: Path) -> None:
-    try:
-        from fmpy.validation import validate_fmu  # noqa: PLC0415
-    except ImportError:
-        return
-    problems = validate_fmu(str(fmu))
-    if problems:
-        raise NativeBuildError(f"{fmu.name} fails fmpy validation:\n" + "\n".join(problems))
+        return write_validated_fmu(out / f"{model}.fmu", members, tmp, validate)
 
 
 def build_native(out_dir, models=None, validate: bool = True, cc: str | None = None) -> list:

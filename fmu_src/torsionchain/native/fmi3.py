@@ -33,8 +33,8 @@ from xml.etree.ElementTree import Element, SubElement, fromstring, tostring
 
 from .. import __version__
 from ..hosts.cross import AARCH64, LINUX64, WIN64, compiler
-from ..hosts.fmu_files import archive_bytes
-from .toolchain import FMI3_HEADERS, FMI_HEADERS, NativeBuildError, c_source_dir, compile_binaries, fmi_headers_dir
+from .toolchain import (FMI3_HEADERS, FMI_HEADERS, NativeBuildError, c_source_dir, compile_binaries, fmi_headers_dir,
+                        write_validated_fmu)
 
 __all__ = ["FMI3_PLATFORMS", "FMI3_DIRS", "fmi3_description", "fmi3_sources", "build_description_xml",
            "fmi3_platforms", "write_fmi3_fmu", "build_fmi3"]
@@ -177,8 +177,6 @@ def write_fmi3_fmu(model: str, xml2: str, sources2: dict, extra: dict, out_dir, 
     """Write ``<out_dir>/<model>.fmu`` (FMI 3.0) from the FMI 2.0 native FMU's description ``xml2``
     and ``sources2``: compiled for ``platforms`` (default :func:`fmi3_platforms`), the ``extra``
     files (``{zip path: bytes}``), validated with fmpy, written atomically."""
-    from ..files import atomic_write_bytes  # noqa: PLC0415
-
     guid2 = fromstring(xml2.encode()).get("guid")
     sources, token = fmi3_sources(sources2, guid2, model)
     xml = fmi3_description(xml2, token)
@@ -195,23 +193,7 @@ def write_fmi3_fmu(model: str, xml2: str, sources2: dict, extra: dict, out_dir, 
         members.update({f"sources/{n}": d for n, d in sorted(sources.items())})
         members.update({f"binaries/{FMI3_DIRS[p]}/{model}{p.lib_ext}": lib.read_bytes() for p, lib in libs.items()})
         members.update(extra)
-        if validate:
-            staged = Path(tmp) / f"{model}.fmu"
-            staged.write_bytes(archive_bytes(members))
-            _validate(staged)
-        final = out / f"{model}.fmu"
-        atomic_write_bytes(final, archive_bytes(members), "--out")
-    return final
-
-
-def _validate(fmu: Path) -> None:
-    try:
-        from fmpy.validation import validate_fmu  # noqa: PLC0415
-    except ImportError:
-        return
-    problems = validate_fmu(str(fmu))
-    if problems:
-        raise NativeBuildError(f"{fmu.name} (FMI 3.0) fails fmpy validation:\n" + "\n".join(problems))
+        return write_validated_fmu(out / f"{model}.fmu", members, tmp, validate, " (FMI 3.0)")
 
 
 def build_fmi3(out_dir, models=None, validate: bool = True, platforms=None) -> list:

@@ -125,3 +125,27 @@ def compile_binaries(sources_dir, model_identifier: str, outputs: dict, cc: str 
     if failed:
         raise NativeBuildError("\n".join(failed))
     return {platform: Path(p) for platform, p in outputs.items()}
+
+
+def write_validated_fmu(final: Path, members: dict, staging, validate: bool = True, label: str = "") -> Path:
+    """Zip ``members`` (regular-file modes: :func:`torsionchain.hosts.fmu_files.archive_bytes`) and
+    write it to ``final`` by the package's one atomic writer, after fmpy has validated the archive
+    staged in the folder ``staging`` (where ``validate`` and fmpy is installed); ``label`` names the
+    FMI version in the error (``" (FMI 3.0)"``)."""
+    from ..files import atomic_write_bytes  # noqa: PLC0415
+    from ..hosts.fmu_files import archive_bytes  # noqa: PLC0415
+
+    data = archive_bytes(members)
+    if validate:
+        try:
+            from fmpy.validation import validate_fmu  # noqa: PLC0415
+        except ImportError:
+            validate_fmu = None
+        if validate_fmu is not None:
+            staged = Path(staging) / final.name
+            staged.write_bytes(data)
+            problems = validate_fmu(str(staged))
+            if problems:
+                raise NativeBuildError(f"{final.name}{label} fails fmpy validation:\n" + "\n".join(problems))
+    atomic_write_bytes(final, data, "--out")
+    return final
