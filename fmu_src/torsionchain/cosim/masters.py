@@ -94,6 +94,16 @@ class _Pair:
     def messages(self, n: int = 20) -> str:
         return "\n".join(self.motor.messages[-n:] + self.gear.messages[-n:])
 
+    def _enter_initialization(self, spec: dict) -> None:
+        """Both slaves' experiment and parameters, into initialization mode, the load torque set."""
+        for s in self.slaves:
+            s.fmu.setupExperiment(startTime=0.0)
+        self.motor.set(spec["motor_reals"], spec["motor_ints"])
+        self.gear.set(spec["gear"])
+        for s in self.slaves:
+            s.fmu.enterInitializationMode()
+        self.gear.set({"Mc": spec["Mc"]})
+
 
 class Coupling(_Pair):
     """The motor and gear-train slaves of a run, and the two coupling variables."""
@@ -109,13 +119,7 @@ class Coupling(_Pair):
     def initialize(self, spec: dict) -> tuple:
         """Parameters, initialization mode, consistent coupling at t = 0; returns ``(M0, w0)``."""
         motor, gear = self.motor, self.gear
-        for s in self.slaves:
-            s.fmu.setupExperiment(startTime=0.0)
-        motor.set(spec["motor_reals"], spec["motor_ints"])
-        gear.set(spec["gear"])
-        for s in self.slaves:
-            s.fmu.enterInitializationMode()
-        gear.set({"Mc": spec["Mc"]})
+        self._enter_initialization(spec)
         w = gear.fmu.getReal([gear.vr["w0"]])[0]
         motor.set({"w0": w})
         M = motor.fmu.getReal([motor.vr["M0"]])[0]
@@ -264,14 +268,8 @@ class ServoCoupling(_Pair):
 
     def initialize(self, spec: dict) -> tuple:
         """Parameters, initialization mode, the coupling at t = 0; returns ``(M0, gear row)``."""
-        motor, gear = self.motor, self.gear
-        for s in self.slaves:
-            s.fmu.setupExperiment(startTime=0.0)
-        motor.set(spec["motor_reals"], spec["motor_ints"])
-        gear.set(spec["gear"])
-        for s in self.slaves:
-            s.fmu.enterInitializationMode()
-        gear.set({"Mc": spec["Mc"]})
+        motor = self.motor
+        self._enter_initialization(spec)
         gv = self.read_gear()
         self.set_inputs(0.0, gv)
         M = motor.fmu.getReal([motor.vr["M0"]])[0]
